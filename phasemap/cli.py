@@ -20,6 +20,8 @@ import os
 import sys
 import tempfile
 
+from solver.params import InputError
+
 from . import cases as _cases
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MAX_STEPS = 0, 1, 2, 3
@@ -126,6 +128,8 @@ def build_parser():
     cs = sub.add_parser("cases", allow_abbrev=False, help="list the named --case parameter sets")
     cs.add_argument("--json", action="store_true", help="print the case table as JSON")
     cs.set_defaults(func=cmd_cases)
+    from . import cli_maps
+    cli_maps.add_parsers(sub)
     return parser
 
 
@@ -561,6 +565,9 @@ def main(argv=None):
     try:
         return args.func(args)
     except UsageError as e:
+        print(f"phasemap {args.command}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return EXIT_USAGE
+    except InputError as e:
         print(f"phasemap {args.command}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return EXIT_USAGE
 

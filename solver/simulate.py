@@ -43,8 +43,9 @@ class Options:
     stop_at_plug: end the run at the plug (a caller that needs only the plug kind).
     profile_times: times (in T*) at which the profiles x, w, p, phibar are kept (steps are cut
     to land on them); none are kept otherwise.
-    cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration a
-    cell must reach for an arrest to count as a plug (see `Result.plug`).
+    cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
+    which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
+    asymptotically, hence a value just below 1; see `Result.plug`).
     """
     mesh: str = "bounded"
     n: int = 48
@@ -64,7 +65,7 @@ class Options:
     stop_at_plug: bool = False
     profile_times: tuple = ()
     cfl: float = 0.5
-    plug_phib: float = 0.9
+    plug_phib: float = 0.99
 
     def __post_init__(self):
         if self.mesh not in MESHES:
@@ -140,9 +141,11 @@ class Result:
 
     @property
     def plug(self):
-        """'entry', 'tip' or 'none'. A plug is the first arrest (K_I falls below K_Ic) after
-        particles entered while some cell holds phibar >= plug_phib; its place is the most
-        concentrated cell, entry if that lies in the inner half of the wing, tip otherwise."""
+        """'entry', 'tip' or 'none'. The plug forms when, after particles entered, either a cell
+        jams (phibar >= plug_phib; the paper's plug is phibar = 1, §2.2) or the fracture
+        arrests (K_I < K_Ic, which under a constant inlet pressure only a plug can cause, §6.2);
+        its place is the most concentrated cell: entry if that lies in the inner half of the
+        wing, tip otherwise."""
         e = self.event("plug")
         return e["where"] if e else "none"
 
@@ -290,14 +293,17 @@ class _Particles:
         self.event_entry = None
         self.event_plug = None
 
-    def plug_event(self, t, l, mesh):
-        """An arrest after entry is a plug if some cell is packed to plug_phib (Result.plug)."""
+    def plug_event(self, t, l, mesh, arrested):
+        """The plug (Result.plug): a jammed cell, or an arrest once particles are inside."""
+        if self.event_entry is None or self.event_plug is not None:
+            return None
         i = int(np.argmax(self.phib))
-        if self.phib[i] < self.opt.plug_phib:
+        if self.phib[i] < self.opt.plug_phib and not arrested:
             return None
         x = l * 0.5 * (mesh.xi_f[i] + mesh.xi_f[i + 1])
-        return dict(kind="plug", t=t, l=l, x=x, where="entry" if x < 0.5 * l else "tip",
-                    phib=float(self.phib[i]))
+        self.event_plug = dict(kind="plug", t=t, l=l, x=x, where="entry" if x < 0.5 * l else "tip",
+                               phib=float(self.phib[i]), by="arrest" if arrested else "jam")
+        return self.event_plug
 
     def grow(self, n):
         """The fixed mesh added a cell at the tip: it starts empty."""
@@ -436,11 +442,9 @@ def simulate(params, options=None):
         if propagating != was:
             kind = "propagation" if propagating else "arrest"
             events.append(dict(kind=kind, t=t, l=l))
-            if kind == "arrest" and part.event_entry is not None and part.event_plug is None:
-                plug = part.plug_event(t, l, mesh)
-                if plug is not None:
-                    part.event_plug = plug
-                    events.append(plug)
+        plug = part.plug_event(t, l, mesh, arrested=was and not propagating)
+        if plug is not None:
+            events.append(plug)
         record(q_in, propagating)
         keep_profiles()
         if opt.stop_at_plug and part.event_plug is not None:

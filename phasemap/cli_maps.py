@@ -1,0 +1,190 @@
+"""The mapping commands: sweep, bisect, status (sweeps/ does the work; this parses and prints).
+
+    phasemap sweep PLAN.toml [key=value ...] [--out CUBE.nc] [--workers N] [--scheduler ADDR]
+    phasemap bisect --Phi 0.25 [--tol 0.01] [--cube CUBE.nc] [--plan PLAN.toml] [--json]
+    phasemap status CUBE.nc [--json]
+
+Exit status: 0 done; 1 some runs failed (the sweep still finished and recorded them);
+2 bad input (one line on stderr naming the parameter and its valid range, nothing written).
+"""
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+PLANS = Path(__file__).resolve().parent.parent / "sweeps" / "plans"
+
+
+def default_store():
+    """Where `bisect` keeps its runs when no cube is named."""
+    return Path(os.environ.get("PHASEMAP_STORE", Path.home() / ".cache" / "phasemap" / "runs"))
+
+
+def add_parsers(sub):
+    s = sub.add_parser("sweep", allow_abbrev=False, help="run a plan's rays on dask, write a cube",
+                       description="Run every (lam, Phi) ray of PLAN.toml on a dask cluster, "
+                       "bisect lam_c for its bisect_Phi, and write the cube (netCDF4). Finished "
+                       "runs are kept in CUBE.runs/; a re-run resumes.")
+    s.add_argument("plan", metavar="PLAN.toml", help="a plan file (sweeps/plans/*.toml), or 'default'")
+    s.add_argument("overrides", nargs="*", metavar="key=value", help="plan overrides (TOML values)")
+    _cluster_args(s)
+    s.add_argument("--out", metavar="CUBE.nc", default="outputs/cube.nc", help="the cube to write")
+    s.add_argument("--no-bisect", action="store_true", help="skip the lam_c bisections")
+    s.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    s.set_defaults(func=cmd_sweep)
+
+    b = sub.add_parser("bisect", allow_abbrev=False, help="lam_c for one Phi (entry below, tip above)",
+                       description="Bisect the critical slope lam_c where the plug kind switches "
+                       "from entry to tip at this Phi, with a resolution error bar (the same "
+                       "bisection at the next coarser mesh).")
+    b.add_argument("--Phi", required=True, metavar="PHI", help="injected concentration, in (0, 1)")
+    b.add_argument("--tol", metavar="TOL", help="relative bracket width to stop at, in (0, 1) (default: the plan's)")
+    b.add_argument("--plan", metavar="PLAN.toml", help="resolution and search range (default plan)")
+    b.add_argument("overrides", nargs="*", metavar="key=value", help="plan overrides (TOML values)")
+    b.add_argument("--cube", metavar="CUBE.nc", help="merge lam_c into this cube (and use its run store)")
+    b.add_argument("--no-error-bar", action="store_true", help="skip the coarser-mesh bisection")
+    _cluster_args(b)
+    b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    b.set_defaults(func=cmd_bisect)
+
+    st = sub.add_parser("status", allow_abbrev=False, help="what a cube holds: done, failed, missing")
+    st.add_argument("cube", metavar="CUBE.nc")
+    st.add_argument("--json", action="store_true")
+    st.set_defaults(func=cmd_status)
+
+
+def _cluster_args(p):
+    p.add_argument("--workers", metavar="N", default="2", help="local worker processes (default 2)")
+    p.add_argument("--scheduler", metavar="ADDR", help="use an existing dask scheduler "
+                   "(tcp://host:port or a scheduler JSON file) instead of a local cluster")
+
+
+def workers_of(args):
+    from solver.params import InputError
+    try:
+        n = int(args.workers)
+    except ValueError:
+        raise InputError("workers", "an integer in [1, 256]", args.workers) from None
+    if not 1 <= n <= 256:
+        raise InputError("workers", "an integer in [1, 256]", n)
+    return n
+
+
+def plan_of(path, overrides):
+    from sweeps.plan import load
+    if path in (None, "default"):
+        path = PLANS / "default.toml"
+    return load(path, overrides)
+
+
+def _out_path(text, flag="out"):
+    from solver.params import InputError
+    p = Path(text)
+    if p.suffix != ".nc":
+        raise InputError(flag, "a path ending in .nc", text)
+    if p.exists() and p.is_dir():
+        raise InputError(flag, "a file path, not a directory", text)
+    parent = p.parent if str(p.parent) else Path(".")
+    if parent.exists() and not os.access(parent, os.W_OK):
+        raise InputError(flag, "in a writable directory", text)
+    if not parent.exists() and parent.parent.exists() and not os.access(parent.parent, os.W_OK):
+        raise InputError(flag, "in a writable directory", text)
+    return p
+
+
+def cmd_sweep(args):
+    from sweeps.jobs import sweep
+    plan = plan_of(args.plan, args.overrides)
+    out = _out_path(args.out)
+    n = workers_of(args)
+    ds, summary = sweep(plan, out, workers=n, scheduler=args.scheduler, quiet=False,
+                        bisect=not args.no_bisect)
+    if args.json:
+        print(json.dumps(summary, allow_nan=False, default=str))
+    else:
+        print(f"cube: {out}  ({summary['runs']} rays, {summary['computed']} computed now, "
+              f"{summary['failed']} failed, {summary['wall_s']:.1f} s on {summary['workers']} workers)")
+        for r in summary["lambda_c"]:
+            print(_lambda_line(r))
+    return EXIT_FAILED if summary["failed"] else EXIT_OK
+
+
+def _lambda_line(r):
+    if r["lambda_c"] is None:
+        return f"Phi = {r['Phi']:g}: {r['outcome']}: {r['reason']} ({r['n_runs']} runs)"
+    err = f" +- {r['err']:.3g} (resolution)" if r.get("err") is not None else ""
+    return (f"Phi = {r['Phi']:g}: lambda_c = {r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
+            f"{err} ({r['n_runs']} runs)")
+
+
+def cmd_bisect(args):
+    from solver.params import InputError, in_range
+    from sweeps import cube as _cube
+    from sweeps.driver import cluster
+    from sweeps.jobs import bisect_with, store_for
+    from sweeps.store import RunStore
+    try:
+        Phi = float(args.Phi)
+    except ValueError:
+        raise InputError("Phi", "a number in (0, 1)", args.Phi) from None
+    in_range("Phi", Phi, 0.0, 1.0, lo_open=True)
+    tol = None
+    if args.tol is not None:
+        try:
+            tol = float(args.tol)
+        except ValueError:
+            raise InputError("tol", "a number in (0, 1)", args.tol) from None
+        if not (math.isfinite(tol) and 0.0 < tol < 1.0):
+            raise InputError("tol", "a number in (0, 1)", args.tol)
+    plan = plan_of(args.plan, args.overrides)
+    n = workers_of(args)
+    ds = None
+    if args.cube:
+        cube_path = _out_path(args.cube, "cube")
+        if not cube_path.exists():
+            raise InputError("cube", "an existing cube (make one with phasemap sweep)", args.cube)
+        try:
+            ds = _cube.read(cube_path)
+        except Exception as e:
+            raise InputError("cube", f"a phasemap netCDF cube ({type(e).__name__})", args.cube) from None
+        from sweeps.plan import Plan
+        plan = Plan.from_resolved(ds.attrs["plan"])
+        store = store_for(cube_path)
+    else:
+        store = RunStore(default_store())
+    with cluster(n, args.scheduler, quiet=args.json) as client:
+        slots = len(client.scheduler_info()["workers"])
+        rep = bisect_with(client, store, plan, [Phi], tol=tol, slots=slots,
+                          error_bar=not args.no_error_bar)[0]
+    rep["workers"] = slots
+    if ds is not None:
+        _cube.write(_cube.with_lambda_c(ds, [rep]), cube_path)
+        rep["cube"] = str(cube_path)
+    if args.json:
+        print(json.dumps(rep, allow_nan=False))
+    else:
+        print(_lambda_line(rep) + f"  [{rep['wall_s']:.1f} s, {rep['computed']} runs computed]")
+    return EXIT_OK if rep["outcome"] != "failed" else EXIT_FAILED
+
+
+def cmd_status(args):
+    from solver.params import InputError
+    from sweeps.jobs import status
+    p = Path(args.cube)
+    if not p.is_file():
+        raise InputError("cube", "an existing cube file", args.cube)
+    try:
+        out = status(p)
+    except Exception as e:
+        raise InputError("cube", f"a phasemap netCDF cube ({type(e).__name__})", args.cube) from None
+    if args.json:
+        print(json.dumps(out, allow_nan=False))
+        return EXIT_OK
+    print(f"{out['cube']}: {out['rays']} rays: {out['done']} done, {out['failed']} failed, "
+          f"{out['missing']} missing; plug kinds {out['plug_kinds']}")
+    for r in out.get("lambda_c", []):
+        lc = "n/a" if r["lambda_c"] is None else f"{r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
+        print(f"  Phi = {r['Phi']:g}: lambda_c {lc} ({r['outcome']})")
+    return EXIT_OK

@@ -1,0 +1,114 @@
+"""The jobs the CLI runs: a sweep of rays into a cube, lam_c bisections, a cube's status."""
+import json
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from . import cube as _cube
+from .bisect import Bracket, search
+from .driver import DaskEvaluator, cluster, run_specs
+from .plan import Plan
+from .rays import PLUG_CODES, ray_spec
+from .store import RunStore
+
+
+def store_for(out):
+    """The run store kept beside a cube: CUBE.nc -> CUBE.runs/."""
+    out = Path(out)
+    return RunStore(out.with_suffix(".runs"))
+
+
+def write_plan(plan, out):
+    """The fully resolved plan, next to the output (CUBE.plan.json)."""
+    p = Path(out).with_suffix(".plan.json")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(".tmp")
+    tmp.write_text(json.dumps(plan.resolved(), indent=2, sort_keys=True) + "\n")
+    tmp.replace(p)
+    return p
+
+
+def sweep_specs(plan):
+    return [ray_spec(plan, lam, Phi) for Phi in plan.Phi for lam in plan.lams()]
+
+
+def coarser(plan):
+    """The next coarser resolution (half the cells), for the resolution error bar."""
+    return replace(plan, n=max(4, plan.n // 2), n_tip=plan.n_tip // 2)
+
+
+def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True, quiet=False):
+    """lam_c for each Phi (all advanced concurrently); each report has lambda_c, lo, hi,
+    n_runs, err (the same search at the next coarser resolution) and wall_s."""
+    tol = plan.bisect_tol if tol is None else tol
+    t0 = time.perf_counter()
+
+    def one(pl):
+        brs = [Bracket(P, pl.bisect_lo, pl.bisect_hi, tol, pl.bisect_lam_min, pl.bisect_lam_max)
+               for P in Phis]
+        ev = DaskEvaluator(client, store, lambda i, lam: ray_spec(pl, lam, Phis[i], what="plug"))
+        search(brs, ev, slots)
+        return [b.report() for b in brs], ev.n_computed
+
+    reports, computed = one(plan)
+    if error_bar:
+        coarse, c2 = one(coarser(plan))
+        computed += c2
+        for r, c in zip(reports, coarse):
+            r["coarse_lambda_c"] = c["lambda_c"]
+            r["err"] = (abs(r["lambda_c"] - c["lambda_c"])
+                        if r["lambda_c"] is not None and c["lambda_c"] is not None else None)
+            r["n_runs_coarse"] = c["n_runs"]
+    wall = time.perf_counter() - t0
+    for r in reports:
+        r["wall_s"] = wall
+        r["computed"] = computed
+        r["tol"] = tol
+    return reports
+
+
+def sweep(plan, out, workers=2, scheduler=None, quiet=False, bisect=True):
+    """Run every ray of the plan (resuming from the store), bisect plan.bisect_Phi, write the
+    cube atomically; returns (dataset, summary)."""
+    t0 = time.perf_counter()
+    store = store_for(out)
+    write_plan(plan, out)
+    specs = sweep_specs(plan)
+    with cluster(workers, scheduler, quiet=quiet) as client:
+        n_workers = len(client.scheduler_info()["workers"])
+        records, computed = run_specs(client, specs, store, quiet=quiet)
+        reports = []
+        if bisect and plan.bisect_Phi:
+            reports = bisect_with(client, store, plan, list(plan.bisect_Phi), slots=n_workers,
+                                  quiet=quiet)
+    ds = _cube.build(plan, records, reports)
+    _cube.write(ds, out)
+    failed = sum(r["plug"] == "failed" for r in records)
+    return ds, dict(cube=str(out), runs=len(specs), computed=computed, failed=failed,
+                    workers=n_workers, wall_s=time.perf_counter() - t0, lambda_c=reports)
+
+
+def status(path):
+    """What a cube holds: rays done / failed / missing, and lam_c per bisected Phi."""
+    ds = _cube.read(path)
+    codes = _cube.decode(ds["plug"])
+    plug = ds["plug"].values
+    kinds = {codes[c]: int((plug == c).sum()) for c in codes}
+    out = dict(cube=str(path), rays=int(plug.size), done=int(((plug != 0) & (plug != PLUG_CODES["failed"])).sum()),
+               failed=kinds.get("failed", 0), missing=kinds.get("not_run", 0),
+               plug_kinds={k: v for k, v in kinds.items() if k not in ("not_run", "failed")},
+               Phi=ds["Phi"].values.tolist(), lam_range=[float(ds["lam"].min()), float(ds["lam"].max())])
+    if "Phi_c" in ds.coords:
+        oc = _cube.decode(ds["bisect_outcome"])
+        out["lambda_c"] = [dict(Phi=float(P), lambda_c=_f(ds["lambda_c"].values[i]),
+                                lo=_f(ds["lambda_c_lo"].values[i]), hi=_f(ds["lambda_c_hi"].values[i]),
+                                err=_f(ds["lambda_c_err"].values[i]),
+                                outcome=oc[int(ds["bisect_outcome"].values[i])])
+                           for i, P in enumerate(ds["Phi_c"].values)]
+    return out
+
+
+def _f(v):
+    v = float(v)
+    return None if math.isnan(v) else v

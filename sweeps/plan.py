@@ -1,0 +1,185 @@
+"""Sampling plans: which rays (lam, Phi) to run, at which resolution, and which Phi to bisect.
+
+A run starts at (K0, A0) and, as the fracture grows, follows a ray of slope lam = K^2/A in the
+(l/L_k, l/L_a) plane of figs. 9, 10, 13 (l/L_k = l/(l0 K0^2), l/L_a = l/(l0 A0), eq. 3.15).
+By default every ray starts just past the propagation threshold, l0/L_k = 1.04/32 (table 5).
+
+A plan is a TOML file (sweeps/plans/*.toml) with these keys, any of which `key=value`
+overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
+
+    name        a label (written into the cube)
+    Phi         list of injected concentrations phibar_0, each in (0, 1)
+    lam         explicit list of ray slopes, or
+    lam_min, lam_max, lam_num   log-spaced slopes (used when lam is empty)
+    K, A        optional (K, A) grid: each pair is mapped to the ray lam = K^2/A (added to lam)
+    start_Lk    l0/L_k at the start of every ray (> 1/32, the O-regime boundary)
+    l_max       the largest l/l0 a ray is followed to;  La_max  the largest l/L_a
+    n, n_tip    resolution of the bounded mesh (uniform cells, tip-graded cells)
+    inlet       "blocked" (B(w(0)/a) on the injected flux, the default) or "printed" (eq. 2.12)
+    plug_phib   the jamming concentration that marks a plug (solver.simulate.Options)
+    positions   number of sample points along each ray in the cube
+    bisect_Phi  Phi values whose lam_c is bisected (empty: none)
+    bisect_lo, bisect_hi, bisect_tol, bisect_lam_min, bisect_lam_max   the bisection controls
+"""
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+
+from solver.params import InputError
+
+DEFAULT_START_LK = 1.04 / 32.0
+
+
+@dataclass(frozen=True)
+class Plan:
+    name: str = "default"
+    Phi: tuple = (0.2,)
+    lam: tuple = ()
+    lam_min: float = 0.3
+    lam_max: float = 300.0
+    lam_num: int = 13
+    K: tuple = ()
+    A: tuple = ()
+    start_Lk: float = DEFAULT_START_LK
+    l_max: float = 2000.0
+    La_max: float = 300.0
+    n: int = 24
+    n_tip: int = 8
+    inlet: str = "blocked"
+    plug_phib: float = 0.99
+    positions: int = 64
+    bisect_Phi: tuple = ()
+    bisect_lo: float = 1.0
+    bisect_hi: float = 10.0
+    bisect_tol: float = 0.02
+    bisect_lam_min: float = 0.05
+    bisect_lam_max: float = 2000.0
+
+    def __post_init__(self):
+        _check(self)
+
+    @property
+    def K0(self):
+        """K at the start of every ray: l0/L_k = 1/K0^2 (eq. 3.15)."""
+        return 1.0 / math.sqrt(self.start_Lk)
+
+    def lams(self):
+        """The ray slopes, sorted and unique (explicit list, log range, and the (K, A) grid)."""
+        if self.lam:
+            out = list(self.lam)
+        else:
+            out = list(np.geomspace(self.lam_min, self.lam_max, self.lam_num))
+        out += [k * k / a for k, a in zip(self.K, self.A)]
+        return tuple(sorted({float(f"{v:.12g}") for v in out}))
+
+    def resolved(self):
+        """Everything that decides the results, as plain JSON-able values."""
+        d = asdict(self)
+        d["rays_lam"] = list(self.lams())
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+    @classmethod
+    def from_resolved(cls, d):
+        """The plan back from `resolved()` (e.g. a cube's `plan` attribute)."""
+        d = json.loads(d) if isinstance(d, str) else dict(d)
+        d.pop("rays_lam", None)
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+    def to_json(self):
+        return json.dumps(self.resolved(), sort_keys=True)
+
+
+def _floats(name, v, lo, hi, lo_open=True, hi_open=True):
+    try:
+        vals = tuple(float(x) for x in (v if isinstance(v, (list, tuple)) else [v]))
+    except (TypeError, ValueError):
+        raise InputError(name, f"a list of numbers in {'(' if lo_open else '['}{lo}, {hi}"
+                         f"{')' if hi_open else ']'}", v) from None
+    for x in vals:
+        if not (math.isfinite(x) and (x > lo if lo_open else x >= lo) and (x < hi if hi_open else x <= hi)):
+            raise InputError(name, f"numbers in {'(' if lo_open else '['}{lo}, {hi}"
+                             f"{')' if hi_open else ']'}", x)
+    return vals
+
+
+def _check(p):
+    if not isinstance(p.name, str) or not p.name:
+        raise InputError("name", "a non-empty string", p.name)
+    object.__setattr__(p, "Phi", _floats("Phi", p.Phi, 0.0, 1.0))
+    object.__setattr__(p, "lam", _floats("lam", p.lam, 0.0, math.inf))
+    object.__setattr__(p, "K", _floats("K", p.K, 0.0, math.inf))
+    object.__setattr__(p, "A", _floats("A", p.A, 0.0, math.inf))
+    object.__setattr__(p, "bisect_Phi", _floats("bisect_Phi", p.bisect_Phi, 0.0, 1.0))
+    if len(p.K) != len(p.A):
+        raise InputError("K", f"as many values as A ({len(p.A)})", len(p.K))
+    for name in ("lam_min", "lam_max", "l_max", "La_max", "bisect_lo", "bisect_hi",
+                 "bisect_tol", "bisect_lam_min", "bisect_lam_max", "plug_phib"):
+        _floats(name, getattr(p, name), 0.0, math.inf)
+        object.__setattr__(p, name, float(getattr(p, name)))
+    if p.lam_max < p.lam_min:
+        raise InputError("lam_max", f">= lam_min ({p.lam_min})", p.lam_max)
+    if not p.bisect_lam_min <= p.bisect_lo < p.bisect_hi <= p.bisect_lam_max:
+        raise InputError("bisect_lo", "bisect_lam_min <= bisect_lo < bisect_hi <= bisect_lam_max",
+                         (p.bisect_lo, p.bisect_hi))
+    if not 0.0 < p.bisect_tol < 1.0:
+        raise InputError("bisect_tol", "in (0, 1) (relative width of the bracket)", p.bisect_tol)
+    if not 0.0 < p.plug_phib <= 1.0:
+        raise InputError("plug_phib", "in (0, 1]", p.plug_phib)
+    _floats("start_Lk", p.start_Lk, 1.0 / 32.0, math.inf)
+    object.__setattr__(p, "start_Lk", float(p.start_Lk))
+    if p.l_max <= 1.0:
+        raise InputError("l_max", "> 1 (l/l0 at the end of a ray)", p.l_max)
+    for name, lo, hi in (("lam_num", 1, 10_000), ("n", 4, 2000), ("n_tip", 0, 200),
+                         ("positions", 2, 100_000)):
+        v = getattr(p, name)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise InputError(name, f"an integer in [{lo}, {hi}]", v)
+    if p.inlet not in ("blocked", "printed"):
+        raise InputError("inlet", "blocked or printed", p.inlet)
+
+
+FIELDS = {f.name: f for f in fields(Plan)}
+
+
+def parse_override(text):
+    """`key=value` with a TOML value -> (key, value)."""
+    if "=" not in text:
+        raise InputError("override", "key=value (a plan key and a TOML value)", text)
+    key, raw = (s.strip() for s in text.split("=", 1))
+    if key not in FIELDS:
+        raise InputError("override", "one of the plan keys: " + ", ".join(FIELDS), key)
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw                      # a bare word: a string (e.g. inlet=printed)
+    return key, value
+
+
+def load(path=None, overrides=()):
+    """The plan of a TOML file (None: the defaults) with `key=value` overrides applied."""
+    data = {}
+    if path is not None:
+        try:
+            with open(path, "rb") as f:
+                data = tomllib.load(f)
+        except FileNotFoundError:
+            raise InputError("plan", "an existing TOML file", str(path)) from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+            raise InputError("plan", f"valid TOML ({e})", str(path)) from None
+        data = data.get("plan", data)
+        unknown = sorted(set(data) - set(FIELDS))
+        if unknown:
+            raise InputError(unknown[0], "a plan key (" + ", ".join(FIELDS) + ")", data[unknown[0]])
+    for text in overrides:
+        k, v = parse_override(text)
+        data[k] = v
+    for k, v in list(data.items()):
+        if isinstance(v, list):
+            data[k] = tuple(v)
+    try:
+        return Plan(**data)
+    except TypeError as e:
+        raise InputError("plan", "keys of the right kind", str(e)) from None

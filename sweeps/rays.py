@@ -1,0 +1,101 @@
+"""One ray of a sweep: the run a worker does, reduced to what the cube and the bisection need.
+
+`run_ray(spec)` is a pure function of its spec (a plain dict, see `ray_spec`), so that a run
+store can key it by content and any worker can do it. It never raises for physics: a solver
+failure comes back as status "failed" with the solver's message.
+"""
+import math
+import time
+
+import numpy as np
+
+from solver.params import Dimensionless
+from solver.simulate import FAILED, Options, simulate
+
+# state along a ray (cube variable `state`): integer codes with a not-run code 0
+STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5}
+PLUG_CODES = {"not-run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4}
+STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
+
+
+def ray_spec(plan, lam, Phi, *, what="trajectory"):
+    """The inputs of one run of `plan` on the ray lam at Phi (all that decides its result).
+
+    what="trajectory" samples the series along the ray (figures); "plug" keeps only the plug
+    kind, time and place (bisection), and both stop at the plug."""
+    K0 = plan.K0
+    A0 = K0 * K0 / lam
+    return dict(lam=float(lam), Phi=float(Phi), K0=K0, A0=A0,
+                l_end=float(min(plan.l_max, plan.La_max * A0)), n=plan.n, n_tip=plan.n_tip,
+                inlet=plan.inlet, plug_phib=plan.plug_phib,
+                positions=plan.positions if what == "trajectory" else 0,
+                logl_max=math.log10(plan.l_max))
+
+
+def positions(spec):
+    """Sample points along the ray, common to every ray of a plan: log10(l/l0) from 0 to
+    log10(l_max) (a ray whose l_end is shorter is not-run beyond it)."""
+    return np.linspace(0.0, spec["logl_max"], spec["positions"])
+
+
+def _states(res):
+    """State code at every recorded state of a solver Result."""
+    t = np.asarray(res.t)
+    prop = np.asarray(res.propagating)
+    code = np.where(prop, STATE_CODES["H"], STATE_CODES["O"]).astype(np.int8)
+    entry, plug = res.event("entry"), res.event("plug")
+    if entry is not None:
+        code[t >= entry["t"]] = STATE_CODES["transport"]
+    if plug is not None:
+        code[t >= plug["t"]] = STATE_CODES[plug["where"] + "-plugged"]
+    return code
+
+
+def _sample(res, spec):
+    """The series on the ray's sample points (l is non-decreasing; the last state at or below
+    each point is taken, so a categorical state is never interpolated)."""
+    pos = positions(spec)
+    logl = np.log10(np.maximum(np.asarray(res.l), 1.0))
+    idx = np.searchsorted(logl, pos + 1e-12, side="right") - 1
+    reached = (pos <= logl[-1] + 1e-12) & (idx >= 0)
+    idx = np.clip(idx, 0, logl.size - 1)
+    state = _states(res)[idx]
+    plug = res.event("plug")
+    if plug is not None:                 # past the plug the ray is in the plugged region
+        reached = reached | (pos > logl[-1])
+    state = np.where(reached, state, STATE_CODES["not-run"])
+    lp = np.asarray(res.lp)[idx] / np.asarray(res.l)[idx]
+
+    def col(a):
+        return [float(v) if r else None for v, r in zip(np.asarray(a)[idx], reached)]
+
+    return dict(state=[int(s) for s in state],
+                lp_over_l=[float(v) if r else None for v, r in zip(lp, reached)],
+                t=col(res.t), q0=col(res.q0), logl_reached=float(logl[-1]))
+
+
+def run_ray(spec):
+    """Simulate one ray to its plug or its end; a JSON-able record."""
+    t0 = time.perf_counter()
+    prm = Dimensionless(K0=spec["K0"], A0=spec["A0"], Phi=spec["Phi"])
+    opt = Options(n=spec["n"], n_tip=spec["n_tip"], l_end=spec["l_end"],
+                  inlet_blocking=spec["inlet"] == "blocked", plug_phib=spec["plug_phib"],
+                  stop_at_plug=True, max_steps=400_000)
+    res = simulate(prm, opt)
+    plug, entry, arrest = res.event("plug"), res.event("entry"), res.event("arrest")
+    finite = all(np.all(np.isfinite(getattr(res, k))) for k in ("t", "l", "w0", "p0", "q0"))
+    failed = res.status == FAILED or not finite
+    rec = dict(spec=spec, status=STATUS_NAMES.get(res.status, "failed") if finite else "failed",
+               message=res.message if finite else "non-finite values in the series",
+               plug="failed" if failed and plug is None else (plug["where"] if plug else "none"),
+               plug_by=plug["by"] if plug else None,
+               t_plug=plug["t"] if plug else None, l_plug=plug["l"] if plug else None,
+               x_plug=plug["x"] if plug else None,
+               t_entry=entry["t"] if entry else None, l_entry=entry["l"] if entry else None,
+               t_arrest=arrest["t"] if arrest else None,
+               phib_max=float(res.phib_max), n_steps=int(res.n_steps), substeps=int(res.substeps),
+               mass_error=float(res.mass_error), particle_mass_error=float(res.particle_mass_error),
+               wall_s=time.perf_counter() - t0)
+    if spec["positions"]:
+        rec["series"] = _sample(res, spec)
+    return rec

@@ -1,0 +1,76 @@
+"""The run store: every finished run, one JSON file named by a content hash of its inputs.
+
+The key covers the run's spec (inputs and resolution) and the solver's version, taken as a
+hash of the solver's source files, so that a changed solver never reuses a stale result.
+Files are written atomically (temporary file, fsync, rename): a sweep killed at any moment
+leaves only whole records, and a resumed sweep recomputes exactly the runs that are missing.
+Only the driver writes; workers return records to it.
+"""
+import hashlib
+import json
+import os
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+import solver
+
+
+@lru_cache(maxsize=1)
+def solver_version():
+    """A hash of the solver package's sources (what decides a run's numbers)."""
+    h = hashlib.sha256()
+    root = Path(solver.__file__).parent
+    for p in sorted(root.glob("*.py")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def run_key(spec):
+    """Content hash of a run spec together with the solver version."""
+    text = json.dumps(dict(spec=spec, solver=solver_version()), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+class RunStore:
+    """A directory of finished runs, `<key>.json` each; failed runs go in `failed/`."""
+
+    def __init__(self, root):
+        self.root = Path(root)
+
+    def _path(self, key, failed=False):
+        return self.root / ("failed" if failed else "") / f"{key}.json"
+
+    def get(self, spec):
+        p = self._path(run_key(spec))
+        if not p.exists():
+            return None
+        with open(p) as f:
+            return json.load(f)
+
+    def has(self, spec):
+        return self._path(run_key(spec)).exists()
+
+    def put(self, spec, record, failed=False):
+        """Write a record atomically (a failure record does not count as finished)."""
+        p = self._path(run_key(spec), failed)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=".tmp-", suffix=".json")
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump(record, f, sort_keys=True)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, p)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    def failures(self):
+        d = self.root / "failed"
+        return sorted(d.glob("*.json")) if d.exists() else []
+
+    def __len__(self):
+        return len(list(self.root.glob("*.json"))) if self.root.exists() else 0
