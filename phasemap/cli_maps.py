@@ -49,6 +49,36 @@ def add_parsers(sub):
     b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     b.set_defaults(func=cmd_bisect)
 
+    f = sub.add_parser("figures", allow_abbrev=False, help="draw figs. 9, 10, 13, 14 from a cube",
+                       description="Draw the paper's figures 9, 10, 13, 14 (PNG and PDF) from a cube.")
+    f.add_argument("which", nargs="*", metavar="FIG", help="figure numbers (default: all of 9 10 13 14)")
+    f.add_argument("--cube", metavar="CUBE.nc", default="outputs/cube.nc")
+    f.add_argument("--out", metavar="DIR", default="outputs")
+    f.set_defaults(func=cmd_figures)
+
+    p = sub.add_parser("predict", allow_abbrev=False, help="plug kind (and time) from the cube",
+                       description="Answer a plug prediction from the cube: give --lam --Phi, or "
+                       "--K --A --Phi, or the physical --E --nu --KIc --mu --Pw --l0 --a --Phi.")
+    for flag, h in (("lam", "ray slope lambda = K^2/A, > 0"), ("K", "dimensionless toughness, > 0"),
+                    ("A", "dimensionless particle size, > 0"),
+                    ("Phi", "injected concentration phibar_0, in (0, 1)"),
+                    ("phi0", "injected volume fraction phi_0 (= 0.585 Phi), in (0, 0.585)"),
+                    ("E", "[Pa]"), ("nu", ""), ("KIc", "[Pa m^0.5]"), ("mu", "[Pa s]"),
+                    ("Pw", "[Pa]"), ("l0", "[m]"), ("a", "particle radius [m]")):
+        p.add_argument(f"--{flag}", metavar="X", help=h or None)
+    p.add_argument("--cube", metavar="CUBE.nc", default="outputs/cube.nc")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_predict)
+
+    r = sub.add_parser("reproduce", allow_abbrev=False, help="the main job: cube and figures into outputs/",
+                       description="Run the default plan on the local cluster (resuming if "
+                       "interrupted), write outputs/cube.nc and figures 9, 10, 13, 14.")
+    r.add_argument("--plan", metavar="PLAN.toml", help="default: sweeps/plans/default.toml")
+    r.add_argument("overrides", nargs="*", metavar="key=value")
+    r.add_argument("--out", metavar="DIR", default="outputs")
+    _cluster_args(r)
+    r.set_defaults(func=cmd_reproduce)
+
     st = sub.add_parser("status", allow_abbrev=False, help="what a cube holds: done, failed, missing")
     st.add_argument("cube", metavar="CUBE.nc")
     st.add_argument("--json", action="store_true")
@@ -188,3 +218,118 @@ def cmd_status(args):
         lc = "n/a" if r["lambda_c"] is None else f"{r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
         print(f"  Phi = {r['Phi']:g}: lambda_c {lc} ({r['outcome']})")
     return EXIT_OK
+
+
+def _read_cube(text):
+    from solver.params import InputError
+    from sweeps import cube as _cube
+    p = Path(text)
+    if not p.is_file():
+        raise InputError("cube", "an existing cube file (make one with phasemap reproduce)", text)
+    try:
+        ds = _cube.read(p)
+        ds["plug"], ds["state"]
+    except Exception as e:
+        raise InputError("cube", f"a phasemap netCDF cube ({type(e).__name__})", text) from None
+    return ds
+
+
+def cmd_figures(args):
+    from solver.params import InputError
+    from .figures import FIGURES, draw
+    which = args.which or list(FIGURES)
+    for w in which:
+        if w not in FIGURES:
+            raise InputError("FIG", "figure numbers among " + " ".join(FIGURES), w)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError("out", "a directory", args.out)
+    ds = _read_cube(args.cube)
+    for p in draw(ds, out, which):
+        print(p)
+    return EXIT_OK
+
+
+def _float_flag(args, name, lo=None, hi=None):
+    from solver.params import InputError
+    raw = getattr(args, name)
+    if raw is None:
+        return None
+    try:
+        v = float(raw)
+    except ValueError:
+        raise InputError(name, "a number", raw) from None
+    if not math.isfinite(v) or (lo is not None and v <= lo) or (hi is not None and v >= hi):
+        rng = f"in ({lo}, {hi})" if hi is not None else f"> {lo}"
+        raise InputError(name, rng, raw)
+    return v
+
+
+def cmd_predict(args):
+    from solver.params import InputError, Physical
+    from .predict import OutOfRange, predict
+    phys_flags = ("E", "nu", "KIc", "mu", "Pw", "l0", "a")
+    Phi = _float_flag(args, "Phi", 0.0, 1.0)
+    phi0 = _float_flag(args, "phi0", 0.0, 0.585)
+    if phi0 is not None:
+        if Phi is not None:
+            raise InputError("phi0", "not given together with --Phi", args.phi0)
+        Phi = phi0 / 0.585
+    given = [f for f in phys_flags if getattr(args, f) is not None]
+    kw = {}
+    if given:
+        missing = [f for f in phys_flags if getattr(args, f) is None]
+        if missing:
+            raise InputError(missing[0], "given (a physical query needs --" +
+                             " --".join(phys_flags) + " and --Phi or --phi0)", None)
+        vals = {f: _float_flag(args, f, -math.inf) for f in phys_flags}
+        if Phi is None:
+            raise InputError("Phi", "given (or --phi0)", None)
+        kw["physical"] = Physical(**vals, Phi=Phi)
+    else:
+        kw.update(lam=_float_flag(args, "lam", 0.0), K=_float_flag(args, "K", 0.0),
+                  A=_float_flag(args, "A", 0.0))
+    kw["Phi"] = Phi
+    ds = _read_cube(args.cube)
+    out = predict(ds, **kw)
+    if args.json:
+        print(json.dumps(out, allow_nan=False))
+        return EXIT_OK
+    lc = ("n/a (" + out["lambda_c_outcome"] + ")" if out["lambda_c"] is None else
+          f"{out['lambda_c']:.4g} in [{out['lambda_c_lo']:.4g}, {out['lambda_c_hi']:.4g}]")
+    print(f"lam = {out['lam']:.4g}, Phi = {out['Phi']:g}: regime {out['regime']}, lambda_c {lc}; "
+          f"plug expected: {out['plug']}")
+    if out.get("note"):
+        print("  " + out["note"])
+    if out.get("ray"):
+        r = out["ray"]
+        if r["t_plug_Tstar"] is not None:
+            print(f"  cube ray lam = {r['lam']:.4g}: plug at t = {r['t_plug_Tstar']:.4g} T*, "
+                  f"l = {r['l_plug_over_Lk']:.4g} L_k")
+    return EXIT_OK
+
+
+def cmd_reproduce(args):
+    import time
+    from solver.params import InputError
+    from sweeps.jobs import sweep
+    from .figures import draw
+    t0 = time.perf_counter()
+    plan = plan_of(args.plan, args.overrides)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError("out", "a directory", args.out)
+    n = workers_of(args)
+    cube_path = out / "cube.nc"
+    ds, summary = sweep(plan, cube_path, workers=n, scheduler=args.scheduler)
+    figs = draw(ds, out)
+    wall = time.perf_counter() - t0
+    print(f"cube:    {cube_path}  ({summary['runs']} rays, {summary['computed']} computed now, "
+          f"{summary['failed']} failed)")
+    print(f"plan:    {cube_path.with_suffix('.plan.json')}")
+    print(f"runs:    {cube_path.with_suffix('.runs')}/")
+    print("figures: " + " ".join(str(p) for p in figs))
+    for r in summary["lambda_c"]:
+        print(_lambda_line(r))
+    print(f"wall time {wall:.1f} s on {summary['workers']} workers")
+    return EXIT_FAILED if summary["failed"] else EXIT_OK
