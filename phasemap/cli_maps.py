@@ -79,6 +79,14 @@ def add_parsers(sub):
     _cluster_args(r)
     r.set_defaults(func=cmd_reproduce)
 
+    c = sub.add_parser("convergence", allow_abbrev=False, help="error against run time, per quantity",
+                       description="Measure each quantity's error against the wall time it cost over "
+                       "resolution ladders (both meshes); write outputs/convergence.csv and "
+                       "outputs/work_precision.png.")
+    c.add_argument("--quick", action="store_true", help="shorter ladders (about a minute)")
+    c.add_argument("--out", metavar="DIR", default="outputs")
+    c.set_defaults(func=cmd_convergence)
+
     st = sub.add_parser("status", allow_abbrev=False, help="what a cube holds: done, failed, missing")
     st.add_argument("cube", metavar="CUBE.nc")
     st.add_argument("--json", action="store_true")
@@ -333,3 +341,13 @@ def cmd_reproduce(args):
         print(_lambda_line(r))
     print(f"wall time {wall:.1f} s on {summary['workers']} workers")
     return EXIT_FAILED if summary["failed"] else EXIT_OK
+
+
+def cmd_convergence(args):
+    from solver.params import InputError
+    from .convergence import run
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError("out", "a directory", args.out)
+    run(quick=args.quick, out=out)
+    return EXIT_OK

@@ -43,6 +43,9 @@ class Options:
     stop_at_plug: end the run at the plug (a caller that needs only the plug kind).
     profile_times: times (in T*) at which the profiles x, w, p, phibar are kept (steps are cut
     to land on them); none are kept otherwise.
+    blocking_at: "face" (default): the blocking function B is evaluated at each face's opening;
+    "upwind": at the upwind cell's opening (the paper's rule 4.2 read literally; see
+    solver.transport.face_coefficients).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).
@@ -64,6 +67,7 @@ class Options:
     inlet_blocking: bool = True
     stop_at_plug: bool = False
     profile_times: tuple = ()
+    blocking_at: str = "face"
     cfl: float = 0.5
     plug_phib: float = 0.99
 
@@ -85,6 +89,8 @@ class Options:
         positive("dw_max", self.dw_max)
         if any(not (math.isfinite(float(t)) and t >= 0) for t in self.profile_times):
             raise InputError("profile_times", "finite times >= 0", self.profile_times)
+        if self.blocking_at not in ("face", "upwind"):
+            raise InputError("blocking_at", "face or upwind", self.blocking_at)
         if not 0.0 < self.cfl <= 1.0:
             raise InputError("cfl", "in (0, 1]", self.cfl)
         if not 0.0 < self.plug_phib <= 1.0:
@@ -323,7 +329,7 @@ class _Particles:
         if kappa_in == 0.0 and self.injected == 0.0:
             return 0.0                           # no particle work while every particle waits
         kappa, swept = face_coefficients(w, flow.pressures(mesh.C, w, l), l, mesh.xi_f, x_old,
-                                         self.A)
+                                         self.A, self.opt.blocking_at == "upwind")
         V_new = w * l * mesh.dxi
         self.N, self.phib, m, phmax, injected = transport_step(
             self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl, PHIB_STAR,

@@ -55,16 +55,23 @@ def godunov(kappa, phL, phR, phstar):
 
 
 @njit(cache=True, nogil=True)
-def face_coefficients(w, p, l, xi_f, x_old, A):
-    """kappa_f = B(w_f/a) (-w_f^3 dp/dx) / phi_m and the slurry volume swept by each interior
-    face over the step (ALE), from the converged step's openings and pressures."""
+def face_coefficients(w, p, l, xi_f, x_old, A, upwind_blocking):
+    """kappa_f = B (-w_f^3 dp/dx) / phi_m and the slurry volume swept by each interior face over
+    the step (ALE), from the converged step's openings and pressures.
+
+    B = B(w_f/a) at the face opening (the default: particles cross a face only where it is
+    wider than 6a), or, with upwind_blocking, B of the upwind cell's opening, as the paper's
+    upwind rule (4.2) can also be read: particles then enter a cell narrower than 6a and jam
+    it, since they cannot leave it."""
     n = w.size
     kappa = np.zeros(n + 1)
     swept = np.zeros(n + 1)
     for f in range(1, n):
         wf = 0.5 * (w[f - 1] + w[f])
         dxc = l * 0.5 * (xi_f[f + 1] - xi_f[f - 1])
-        kappa[f] = blocking(wf / A)[0] * (-wf ** 3 * (p[f] - p[f - 1]) / dxc) / PHI_M
+        g = -wf ** 3 * (p[f] - p[f - 1]) / dxc
+        wb = wf if not upwind_blocking else (w[f - 1] if g >= 0.0 else w[f])
+        kappa[f] = blocking(wb / A)[0] * g / PHI_M
         swept[f] = (l * xi_f[f] - x_old[f]) * wf
     return kappa, swept
 

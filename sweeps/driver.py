@@ -66,9 +66,14 @@ class Progress:
     def show(self, end=False):
         if self.quiet:
             return
+        tty = sys.stderr.isatty()
+        step = max(1, self.total // 20)
+        if not tty and not end and self.done % step and self.done != self.total:
+            return                       # a log file gets a line every 5 %, a terminal every run
         rate = 60.0 * self.done / max(time.perf_counter() - self.t0, 1e-9)
-        print(f"\r[{self.label}] {self.done}/{self.total} done, {self.running} running, "
-              f"{self.failed} failed, {rate:.1f} runs/min", end="\n" if end else "",
+        print(f"{chr(13) if tty else ''}[{self.label}] {self.done}/{self.total} done, "
+              f"{self.running} running, {self.failed} failed, {rate:.1f} runs/min",
+              end="\n" if end or not tty else "",
               file=sys.stderr, flush=True)
 
 

@@ -1,0 +1,229 @@
+"""`phasemap convergence`: each reported quantity's error against the wall time it cost.
+
+For a ladder of resolutions (cells n, tip cells, growth per step; the paper's element size dx)
+it measures, against analytic or self-similar references (or, for the plugging case, against
+the finest run with a Richardson estimate where the observed order is clear):
+  griffith     opening (max relative, away from the tip cell) and K_I vs Sneddon (eqs. 6.1-6.2);
+  chebyshev    opening under p = (12x^2 + 2)/16 (closed form sqrt(1 - x^2)(1 + x^2));
+  kgd          l, w(0), p(0) at t = 100 s, table 2, vs solver.reference.kgd_solution;
+  exponential  growth rate c of l ~ exp(c t/T*) at K = 0 vs solver.reference (c = 3.579107);
+  table4       l(t) from l0 to 10 l0, bounded and fixed meshes, vs a Richardson reference;
+  table5       t_entry (and t_plug / l_plug when a plug forms) vs the finest run;
+  lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions.
+Writes outputs/convergence.csv and outputs/work_precision.png; figures are printed, never
+asserted.
+"""
+import csv
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from solver.elasticity import influence_matrix, opening_profile, stress_intensity
+from solver.params import Dimensionless, Physical
+from solver.reference import exponential_growth, griffith_KI, kgd_solution, sneddon_opening
+from solver.simulate import Options, simulate
+
+TABLE2 = dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, inlet="rate", Q0=5e-4)
+TABLE4 = dict(E=50e9, nu=0.2, KIc=2.4e6, mu=0.05, Pw=16e6, l0=0.1)
+TABLE5 = dict(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2)
+COLUMNS = ("quantity", "mesh", "resolution", "value", "reference", "error", "wall_s")
+
+
+def _timed(fn, *a, **k):
+    t0 = time.perf_counter()
+    out = fn(*a, **k)
+    return out, time.perf_counter() - t0
+
+
+def griffith_rows(ns=(5, 10, 20, 40, 80)):
+    rows = []
+    for n in ns:
+        def solve(p):
+            xi_f = np.linspace(0.0, 1.0, n + 1)
+            xc = 0.5 * (xi_f[1:] + xi_f[:-1])
+            return xi_f, np.linalg.solve(influence_matrix(xi_f), p(xc))
+        (xi_f, w), wall = _timed(solve, np.ones_like)
+        x = np.linspace(0.0, 1.0 - 1.0 / n, 200)
+        ref = sneddon_opening(x, 1.0, 1.0, 1.0)
+        err = float(np.max(np.abs(opening_profile(x, xi_f, w, 1.0) / ref - 1.0)))
+        rows.append(("griffith opening", "bounded", f"n={n}", np.nan, np.nan, err, wall))
+        K = stress_intensity(w[-1], xi_f, 1.0) / (4 * math.sqrt(2 / math.pi))
+        rows.append(("griffith K_I", "bounded", f"n={n}", K, griffith_KI(1.0, 1.0),
+                     abs(K / griffith_KI(1.0, 1.0) - 1.0), wall))
+        (xi_f, w), wall = _timed(solve, lambda x: (12 * x ** 2 + 2) / 16)
+        ref = np.sqrt(1 - x ** 2) * (1 + x ** 2)     # its closed-form opening (tests/test_elasticity)
+        err = float(np.max(np.abs(opening_profile(x, xi_f, w, 1.0) - ref)) / ref[0])
+        rows.append(("chebyshev opening", "bounded", f"n={n}", np.nan, np.nan, err, wall))
+    return rows
+
+
+def kgd_rows(ns=(12, 24, 48, 96), dxs=(0.1, 0.05)):
+    ph = Physical(**TABLE2)
+    t_s = 100.0
+    lr, wr, pr = kgd_solution(np.array([t_s]), ph.Ep, ph.mup, ph.Kp, ph.Q0)
+    rows = []
+    configs = [("bounded", f"n={n}", Options(n=n, t_end=t_s / ph.T_star)) for n in ns]
+    configs += [("fixed", f"dx={dx} m", Options(mesh="fixed", dx=dx / ph.l0, t_end=t_s / ph.T_star))
+                for dx in dxs]
+    for mesh, res, opt in configs:
+        r, wall = _timed(simulate, ph, opt)
+        t = r.t * ph.T_star
+        for name, series, scale, ref in (("kgd l", r.l, ph.l0, lr[0]), ("kgd w(0)", r.w0, ph.W_scale, wr[0]),
+                                         ("kgd p(0)", r.p0, ph.Pw, pr[0])):
+            v = float(np.interp(t_s, t, series)) * scale
+            rows.append((name, mesh, res, v, ref, abs(v / ref - 1.0), wall))
+    return rows
+
+
+def exponential_rows(configs=((12, 0.002), (24, 0.004), (24, 0.002), (24, 0.001), (48, 0.002), (96, 0.002))):
+    c_ref = exponential_growth()[0]
+    rows = []
+    for n, g in configs:
+        r, wall = _timed(simulate, Dimensionless(K0=0.0), Options(n=n, growth=g, start="griffith", l_end=1e3))
+        i = np.searchsorted(r.l, 100.0)
+        c = math.log(r.l[-1] / r.l[i]) / (r.t[-1] - r.t[i])
+        rows.append(("exponential rate c", "bounded", f"n={n}, growth={g}", c, c_ref, abs(c / c_ref - 1), wall))
+    return rows
+
+
+def table4_rows(l_end=10.0, bounded=((12, 0.005), (24, 0.005), (24, 0.002), (48, 0.002), (48, 0.001)),
+                dxs=(0.04, 0.02, 0.01)):
+    from .bench import l_error
+    prm = Physical(**TABLE4)
+    start = "griffith"
+    ref_1 = simulate(prm, Options(n=64, growth=5e-4, l_end=l_end, start=start))
+    ref_2 = simulate(prm, Options(n=64, growth=2.5e-4, l_end=l_end, start=start))
+    l_ref = np.geomspace(1.0 + 1e-6, l_end, 2000)
+    t_ref = 2.0 * np.interp(l_ref, ref_2.l, ref_2.t) - np.interp(l_ref, ref_1.l, ref_1.t)
+    rows = []
+    for n, g in bounded:
+        r, wall = _timed(simulate, prm, Options(n=n, growth=g, l_end=l_end, start=start))
+        rows.append(("table4 l(t)", "bounded", f"n={n}, growth={g}", np.nan, np.nan,
+                     l_error(r.t, r.l, t_ref, l_ref), wall))
+    for dx in dxs:
+        r, wall = _timed(simulate, prm, Options(mesh="fixed", dx=dx / TABLE4["l0"], l_end=l_end, start=start))
+        rows.append(("table4 l(t)", "fixed", f"dx={dx} m", np.nan, np.nan,
+                     l_error(r.t, r.l, t_ref, l_ref), wall))
+    return rows
+
+
+def table5_rows(ladder=((12, 4), (24, 8), (48, 16)), l_end=400.0):
+    """Table 5 (the paper's entry case): entry, plug, and the tip pile, vs the finest run."""
+    ph = Physical(**TABLE5)
+    runs = []
+    for n, nt in ladder:
+        r, wall = _timed(simulate, ph, Options(n=n, n_tip=nt, l_end=l_end, stop_at_plug=True))
+        runs.append((f"n={n}, n_tip={nt}", r, wall))
+    fin = runs[-1][1]
+    rows = []
+
+    def ev(r, kind, key):
+        e = r.event(kind)
+        return np.nan if e is None else e[key] * (ph.T_star if key == "t" else ph.l0)
+
+    quantities = (("table5 t_entry [s]", lambda r: ev(r, "entry", "t")),
+                  ("table5 t_plug [s]", lambda r: ev(r, "plug", "t")),
+                  ("table5 l_plug [m]", lambda r: ev(r, "plug", "l")),
+                  ("table5 tip pile phibar_max", lambda r: r.phib_max))
+    for name, f in quantities:
+        vals = [f(r) for _, r, _ in runs]
+        ref = vals[-1]
+        if len(vals) >= 3 and all(np.isfinite(vals[-3:])):
+            d1, d2 = vals[-2] - vals[-3], vals[-1] - vals[-2]
+            if d1 != 0 and 0 < d2 / d1 < 1:       # a clear order: Richardson
+                ref = vals[-1] + d2 * (d2 / d1) / (1 - d2 / d1)
+        for (res, r, wall), v in zip(runs, vals):
+            err = abs(v / ref - 1.0) if np.isfinite(v) and np.isfinite(ref) and ref != 0 else np.nan
+            rows.append((name, "bounded", res, v, ref, err, wall))
+    return rows
+
+
+def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
+    from sweeps.bisect import Bracket
+    from sweeps.plan import Plan
+    from sweeps.rays import ray_spec, run_ray
+    rows = []
+    for n, nt in ladder:
+        plan = Plan(n=n, n_tip=nt)
+        b = Bracket(Phi, plan.bisect_lo, plan.bisect_hi, plan.bisect_tol, plan.bisect_lam_min,
+                    plan.bisect_lam_max)
+        t0 = time.perf_counter()
+        while b.outcome is None:
+            for lam in b.wants(1):
+                b.update(lam, run_ray(ray_spec(plan, lam, Phi, what="plug"))["plug"])
+        wall = time.perf_counter() - t0
+        lc = b.lambda_c if b.lambda_c is not None else np.nan
+        rows.append((f"lambda_c(Phi={Phi}) [{b.outcome}]", "bounded", f"n={n}, n_tip={nt}", lc,
+                     np.nan, np.nan, wall))
+    fin = rows[-1][3]
+    return [r[:4] + (fin, abs(r[3] / fin - 1) if np.isfinite(r[3]) and np.isfinite(fin) else np.nan, r[6])
+            for r in rows]
+
+
+def run(quick=False, out="outputs"):
+    """All ladders; writes the CSV and the plot; returns the rows."""
+    simulate(Dimensionless(K0=5.0, A0=10.0, Phi=0.2), Options(n=8, l_end=1.05))   # load kernels
+    parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows, table5_rows, lambda_c_rows]
+    if quick:
+        parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48), dxs=(0.1,)),
+                 lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
+                 lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)), dxs=(0.04, 0.02)),
+                 lambda: table5_rows(ladder=((12, 4), (24, 8)), l_end=200.0),
+                 lambda: lambda_c_rows(ladder=((8, 2), (12, 4)))]
+    rows = []
+    for part in parts:
+        new = part()
+        for r in new:
+            print(_fmt(r), flush=True)
+        rows += new
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_csv(rows, out / "convergence.csv")
+    plot(rows, out / "work_precision.png")
+    print(f"# written {out / 'convergence.csv'} and {out / 'work_precision.png'}")
+    return rows
+
+
+def _fmt(r):
+    q, mesh, res, v, ref, err, wall = r
+    e = "n/a" if not np.isfinite(err) else f"{err:.2e}"
+    return f"{q:32s} {mesh:7s} {res:22s} value={v:.6g} ref={ref:.6g} err={e} wall={wall:.3f}s"
+
+
+def _write_csv(rows, path):
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(COLUMNS)
+        for r in rows:
+            w.writerow([r[0], r[1], r[2]] + [("" if not np.isfinite(x) else f"{x:.10g}") for x in r[3:]])
+    os.replace(tmp, path)
+
+
+def plot(rows, path):
+    """Error against wall time, log-log, one line per quantity and mesh."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    groups = {}
+    for q, mesh, res, v, ref, err, wall in rows:
+        if np.isfinite(err) and err > 0:
+            groups.setdefault((q, mesh), []).append((wall, err))
+    with plt.rc_context({"font.size": 8}):
+        fig, ax = plt.subplots(figsize=(7, 5))
+        for (q, mesh), pts in sorted(groups.items()):
+            pts.sort()
+            ax.plot(*zip(*pts), "o-" if mesh == "bounded" else "s--", ms=3, label=f"{q} ({mesh})")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time [s] (after compilation)")
+        ax.set_ylabel("relative error")
+        ax.set_title("phasemap work-precision: error against run time")
+        ax.legend(fontsize=6, ncol=2)
+        fig.tight_layout()
+        fig.savefig(path, metadata={"Software": None})
+        plt.close(fig)
