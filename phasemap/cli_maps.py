@@ -158,6 +158,8 @@ def _lambda_line(r):
 
 
 def cmd_bisect(args):
+    import time
+    t_start = time.perf_counter()
     from solver.params import InputError, in_range
     from sweeps import cube as _cube
     from sweeps.driver import cluster
@@ -197,6 +199,8 @@ def cmd_bisect(args):
         rep = bisect_with(client, store, plan, [Phi], tol=tol, slots=slots,
                           error_bar=not args.no_error_bar)[0]
     rep["workers"] = slots
+    rep["search_s"] = rep["wall_s"]
+    rep["wall_s"] = time.perf_counter() - t_start       # cluster start included
     if ds is not None:
         _cube.write(_cube.with_lambda_c(ds, [rep]), cube_path)
         rep["cube"] = str(cube_path)

@@ -5,7 +5,8 @@ it measures, against analytic or self-similar references (or, for the plugging c
 the finest run with a Richardson estimate where the observed order is clear):
   griffith     opening (max relative, away from the tip cell) and K_I vs Sneddon (eqs. 6.1-6.2);
   chebyshev    opening under p = (12x^2 + 2)/16 (closed form sqrt(1 - x^2)(1 + x^2));
-  kgd          l, w(0), p(0) at t = 100 s, table 2, vs solver.reference.kgd_solution;
+  kgd          l, w(0), p(0) at t = 100 s, table 2, vs solver.reference.kgd_solution (bounded
+               mesh; the fixed one needs 240 elements by then and is compared on table 4);
   exponential  growth rate c of l ~ exp(c t/T*) at K = 0 vs solver.reference (c = 3.579107);
   table4       l(t) from l0 to 10 l0, bounded and fixed meshes, vs a Richardson reference;
   table5       t_entry (and t_plug / l_plug when a plug forms) vs the finest run;
@@ -61,14 +62,14 @@ def griffith_rows(ns=(5, 10, 20, 40, 80)):
     return rows
 
 
-def kgd_rows(ns=(12, 24, 48, 96), dxs=(0.1, 0.05)):
+def kgd_rows(ns=(12, 24, 48, 96), dxs=()):
     ph = Physical(**TABLE2)
     t_s = 100.0
     lr, wr, pr = kgd_solution(np.array([t_s]), ph.Ep, ph.mup, ph.Kp, ph.Q0)
     rows = []
     configs = [("bounded", f"n={n}", Options(n=n, t_end=t_s / ph.T_star)) for n in ns]
-    configs += [("fixed", f"dx={dx} m", Options(mesh="fixed", dx=dx / ph.l0, t_end=t_s / ph.T_star))
-                for dx in dxs]
+    configs += [("fixed", f"dx={dx} m", Options(mesh="fixed", dx=1.0 / round(ph.l0 / dx),
+                                                 t_end=t_s / ph.T_star)) for dx in dxs]
     for mesh, res, opt in configs:
         r, wall = _timed(simulate, ph, opt)
         t = r.t * ph.T_star
@@ -91,7 +92,7 @@ def exponential_rows(configs=((12, 0.002), (24, 0.004), (24, 0.002), (24, 0.001)
 
 
 def table4_rows(l_end=10.0, bounded=((12, 0.005), (24, 0.005), (24, 0.002), (48, 0.002), (48, 0.001)),
-                dxs=(0.04, 0.02, 0.01)):
+                dxs=(0.02, 0.01, 0.005)):
     from .bench import l_error
     prm = Physical(**TABLE4)
     start = "griffith"
@@ -105,7 +106,8 @@ def table4_rows(l_end=10.0, bounded=((12, 0.005), (24, 0.005), (24, 0.002), (48,
         rows.append(("table4 l(t)", "bounded", f"n={n}, growth={g}", np.nan, np.nan,
                      l_error(r.t, r.l, t_ref, l_ref), wall))
     for dx in dxs:
-        r, wall = _timed(simulate, prm, Options(mesh="fixed", dx=dx / TABLE4["l0"], l_end=l_end, start=start))
+        r, wall = _timed(simulate, prm, Options(mesh="fixed", dx=1.0 / round(TABLE4["l0"] / dx),
+                                                l_end=l_end, start=start))
         rows.append(("table4 l(t)", "fixed", f"dx={dx} m", np.nan, np.nan,
                      l_error(r.t, r.l, t_ref, l_ref), wall))
     return rows
@@ -169,9 +171,9 @@ def run(quick=False, out="outputs"):
     simulate(Dimensionless(K0=5.0, A0=10.0, Phi=0.2), Options(n=8, l_end=1.05))   # load kernels
     parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows, table5_rows, lambda_c_rows]
     if quick:
-        parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48), dxs=(0.1,)),
+        parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
-                 lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)), dxs=(0.04, 0.02)),
+                 lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)), dxs=(0.02, 0.01)),
                  lambda: table5_rows(ladder=((12, 4), (24, 8)), l_end=200.0),
                  lambda: lambda_c_rows(ladder=((8, 2), (12, 4)))]
     rows = []

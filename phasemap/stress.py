@@ -65,11 +65,12 @@ def _options(rng):
     """Short run controls, drawn (bounded mesh; both ends finite, whichever comes first)."""
     return dict(n=int(rng.integers(8, 25)), n_tip=int(rng.integers(0, 5)),
                 l_end=round(min(5.0, _log_uniform(rng, 1.2, 6.0)), 6),
-                t_end=round(_log_uniform(rng, 0.1, 3.0), 6),
+                t_end=round(_log_uniform(rng, 0.3, 30.0), 6),
                 growth=round(_log_uniform(rng, 0.002, 0.02), 6),
                 dw_max=round(_log_uniform(rng, 0.05, 0.2), 6),
                 start="closed" if rng.random() < 0.8 else "griffith",
-                inlet_blocking=bool(rng.random() < 0.8), max_steps=20000)
+                inlet_blocking=bool(rng.random() < 0.8),
+                blocking_at="face" if rng.random() < 0.8 else "upwind", max_steps=20000)
 
 
 def _k0_for_lam(rng, lam):
@@ -86,9 +87,20 @@ def make_case(K0, A0, Phi, options, kind="given", index=0):
     return dict(index=int(index), kind=kind, K0=K0, A0=A0, Phi=Phi, lam=lam, options=dict(options))
 
 
+def _phi(rng):
+    """Phi over PHI_RANGE, weighted to its ends: dense slurries (0.8..0.99, where cells jam) and
+    traces (0.01..0.05) besides the uniform bulk."""
+    u = rng.random()
+    if u < 0.3:
+        return 1.0 - _log_uniform(rng, 1.0 - PHI_RANGE[1], 0.2)
+    if u < 0.4:
+        return _log_uniform(rng, PHI_RANGE[0], 0.05)
+    return float(rng.uniform(*PHI_RANGE))
+
+
 def _draw(rng, kind):
     """(K0, A0, Phi) of one random case of a kind."""
-    Phi = float(rng.uniform(*PHI_RANGE))
+    Phi = _phi(rng)
     if kind == "lam":
         lam = _log_uniform(rng, *LAM_RANGE)
         K0 = _k0_for_lam(rng, lam)
@@ -396,8 +408,8 @@ def run_stress(n=500, seed=0, workers=1, worst=5, records=False):
 def _brief(rec):
     o = rec["obs"]
     keep = ("status", "message", "n_steps", "t_last", "l_last", "nonfinite", "w_min", "p_max",
-            "p0_max", "q0_last", "phib_min", "phib_max", "mass_error", "particle_mass_error",
-            "dl_min", "plug")
+            "p0_max", "q0_last", "phib_min", "phib_final_max", "phib_max", "mass_error",
+            "particle_mass_error", "dl_min", "plug")
     return dict(case=rec["case"], violated=rec["violated"], error=rec["error"],
                 backflow=rec["backflow"], status=rec["status"], wall_s=rec["wall_s"],
                 observed={k: o[k] for k in keep if k in o})

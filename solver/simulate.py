@@ -85,6 +85,8 @@ class Options:
         positive("dx", self.dx)
         if self.mesh == "fixed" and abs(round(1.0 / self.dx) * self.dx - 1.0) > 1e-9:
             raise InputError("dx", "a divisor of l0 (l0/dx an integer)", self.dx)
+        if self.mesh == "fixed" and round(1.0 / self.dx) < 4:
+            raise InputError("dx", "at most l0/4 (four elements on the initial crack)", self.dx)
         positive("growth", self.growth)
         positive("dw_max", self.dw_max)
         if any(not (math.isfinite(float(t)) and t >= 0) for t in self.profile_times):

@@ -24,44 +24,67 @@ class Bracket:
 
     # -- what to run next ------------------------------------------------------------------
     def wants(self, k, pending=()):
-        """Up to k lam values to evaluate now (none while the search waits or is done)."""
+        """Up to k lam values to evaluate now: the two ends of the bracket first; then, while
+        the bracket does not yet enclose the switch, the next k growth steps (idle workers
+        speculate further out); then k interior points (k-section). Nothing while the search
+        waits for its pending runs, or is done."""
         if self.outcome is not None:
             return []
-        need = [x for x in (self.lo, self.hi) if x not in self.kinds and x not in pending]
-        if need or any(x not in self.kinds for x in (self.lo, self.hi)):
-            return need[:max(k, 1)] if need else []
-        if any(self.lo < x < self.hi for x in pending):
-            return []                    # a k-section of this bracket is still running
         k = max(1, k)
-        r = math.log(self.hi / self.lo)
-        return [self.lo * math.exp(r * i / (k + 1)) for i in range(1, k + 1)]
+        need = [x for x in (self.lo, self.hi) if x not in self.kinds and x not in pending]
+        if need:
+            return need[:k]
+        if self.lo not in self.kinds or self.hi not in self.kinds:
+            return []                    # an end of the bracket is still running
+        if self.kinds[self.lo] != ENTRY:         # grow downward from lo
+            steps = [max(self.lam_min, self.lo / self.grow ** i) for i in range(1, k + 1)]
+        elif self.kinds[self.hi] == ENTRY:       # grow upward from hi
+            steps = [min(self.lam_max, self.hi * self.grow ** i) for i in range(1, k + 1)]
+        else:
+            if any(self.lo < x < self.hi for x in pending):
+                return []                # a k-section of this bracket is still running
+            r = math.log(self.hi / self.lo)
+            return [self.lo * math.exp(r * i / (k + 1)) for i in range(1, k + 1)]
+        out = []
+        for x in steps:
+            if x not in out and x not in self.kinds and x not in pending:
+                out.append(x)
+        return out
 
     # -- what came back --------------------------------------------------------------------
     def update(self, lam, kind):
+        """Take a plug kind and re-derive the bracket from everything known so far."""
         self.kinds[lam] = kind
         if kind == "failed":
             self.outcome, self.reason = "failed", f"the run at lam = {lam:.6g} failed"
             return
         if self.lo not in self.kinds or self.hi not in self.kinds:
             return
-        if self.kinds[self.lo] != ENTRY:         # the switch lies below lo: grow downward
-            if self.lo <= self.lam_min:
+        entry = sorted(x for x, v in self.kinds.items() if v == ENTRY)
+        other = sorted(x for x, v in self.kinds.items() if v != ENTRY)
+        if not entry:                            # the switch lies below everything run
+            low = other[0]
+            if low <= self.lam_min * (1 + 1e-12):
                 self.outcome = "no-switch"
-                self.reason = f"no entry plug down to lam = {self.lo:.4g} ({self.kinds[self.lo]})"
+                self.reason = f"no entry plug down to lam = {low:.4g} ({self.kinds[low]})"
                 return
-            self.hi, self.lo = self.lo, max(self.lam_min, self.lo / self.grow)
+            self.hi, self.lo = low, max(self.lam_min, low / self.grow)
+            if self.lo in self.kinds:            # already known (not entry): keep growing
+                self.update(self.lo, self.kinds[self.lo])
             return
-        if self.kinds[self.hi] == ENTRY:         # the switch lies above hi: grow upward
-            if self.hi >= self.lam_max:
+        hi_candidates = [x for x in other if x > entry[0]]
+        if not hi_candidates:                    # the switch lies above everything run
+            high = entry[-1]
+            if high >= self.lam_max * (1 - 1e-12):
                 self.outcome = "no-switch"
-                self.reason = f"entry plugs up to lam = {self.hi:.4g}"
+                self.reason = f"entry plugs up to lam = {high:.4g}"
                 return
-            self.lo, self.hi = self.hi, min(self.lam_max, self.hi * self.grow)
+            self.lo, self.hi = high, min(self.lam_max, high * self.grow)
+            if self.hi in self.kinds:
+                self.update(self.hi, self.kinds[self.hi])
             return
-        inside = sorted(x for x in self.kinds if self.lo <= x <= self.hi)
-        entry = [x for x in inside if self.kinds[x] == ENTRY]
-        self.lo = max(entry)
-        self.hi = min(x for x in inside if x > self.lo and self.kinds[x] != ENTRY)
+        self.hi = min(x for x in other if x > entry[0])
+        self.lo = max(x for x in entry if x < self.hi)
         if self.hi / self.lo - 1.0 <= self.tol:
             self.outcome = "found"
 

@@ -1,0 +1,191 @@
+"""`phasemap stress`: the case set spans its ranges, the checks can fail, and the solver keeps
+its invariants on drawn extreme cases (hypothesis, derandomized)."""
+import argparse
+import contextlib
+import dataclasses
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, example, given, settings, strategies as st
+
+from phasemap import stress
+from solver.params import K_STATIC, InputError
+from solver.simulate import FAILED, Options, simulate
+from solver.params import Dimensionless
+
+SUMMARY_KEYS = {"cases", "violations", "counts", "worst", "statuses", "wall_s", "backflow"}
+FAST = dict(n=10, n_tip=1, l_end=1.5, t_end=2.0, growth=0.005, max_steps=20000)
+
+
+@pytest.fixture(scope="module")
+def real():
+    """A real run with particles inside (the template the bad Results are made from)."""
+    r = simulate(Dimensionless(K0=1.0, A0=0.01, Phi=0.3), Options(**FAST))
+    assert r.particles_injected > 0 and len(r.t) > 10
+    return r
+
+
+# ---------------------------------------------------------------------------------- property
+@settings(derandomize=True, max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(log_lam=st.floats(math.log10(stress.LAM_RANGE[0]), math.log10(stress.LAM_RANGE[1])),
+       Phi=st.floats(*stress.PHI_RANGE),
+       K0=st.one_of(st.just(0.0), st.floats(stress.K0_MIN, K_STATIC * (1 + 1e-3))),
+       n=st.integers(8, 24), n_tip=st.integers(0, 4))
+def test_invariants_hold_on_drawn_cases(log_lam, Phi, K0, n, n_tip):
+    lam = 10.0 ** log_lam
+    # K0 = 0 has lam = 0 whatever A0: then log_lam only sets the particle size, A0 = 1/lam
+    A0 = K0 * K0 / lam if K0 > 0 else 1.0 / lam
+    assume(stress.A0_RANGE[0] <= A0 <= stress.A0_RANGE[1])
+    case = stress.make_case(K0, A0, Phi, dict(n=n, n_tip=n_tip, l_end=5.0, t_end=30.0,
+                                              growth=0.003, max_steps=20000), "hypothesis")
+    rec = stress.run_case(case)
+    assert rec["violated"] == [], (rec["violated"], rec["error"], rec["obs"])
+
+
+# ---------------------------------------------------------------------------------- cases
+def test_cases_span_the_stated_ranges():
+    cs = stress.cases(500)
+    assert len(cs) == 500 and [c["index"] for c in cs] == list(range(500))
+    assert cs == stress.cases(500, seed=0)                          # deterministic
+    assert cs != stress.cases(500, seed=1)
+    laden = [c for c in cs if math.isfinite(c["A0"])]
+    lam = [c["lam"] for c in laden if c["kind"] == "lam"]
+    assert min(lam) == pytest.approx(1e-2) and max(lam) == pytest.approx(1e3)
+    assert all(1e-2 * (1 - 1e-9) <= x <= 1e3 * (1 + 1e-9) for x in lam)
+    Phi = [c["Phi"] for c in laden]
+    assert min(Phi) == pytest.approx(0.01) and max(Phi) == pytest.approx(0.99)
+    assert all(0.01 - 1e-12 <= x <= 0.99 + 1e-12 for x in Phi)
+    A0 = [c["A0"] for c in laden]
+    assert min(A0) == pytest.approx(1e-4) and max(A0) == pytest.approx(1e4)
+    K0 = [c["K0"] for c in cs]
+    assert 0.0 in K0                                                 # viscous tip
+    assert min(k for k in K0 if k > 0) == pytest.approx(0.01)        # far past the threshold
+    below = [k for k in K0 if K_STATIC * (1 - 1e-3) < k < K_STATIC]
+    above = [k for k in K0 if K_STATIC < k < K_STATIC * (1 + 1e-3)]
+    assert below and above
+    assert min(K_STATIC - k for k in below) <= 1e-5 and min(k - K_STATIC for k in above) <= 1e-5
+    assert any(math.isinf(c["A0"]) for c in cs)                       # clean fluid
+    for c in cs:                                                      # short, valid runs
+        o = stress.options_of(c)
+        assert 8 <= o.n <= 24 and 0 <= o.n_tip <= 4 and o.l_end <= 5 and o.max_steps <= 20000
+        stress.params_of(c)
+    assert {c["kind"] for c in cs} == set(stress.KINDS)
+
+
+@pytest.mark.parametrize("bad", [0, -1, "x", "1.5", True])
+def test_bad_n_is_an_input_error(bad):
+    with pytest.raises(InputError) as e:
+        stress.cases(bad)
+    assert e.value.param == "n" and "an integer >= 1" in str(e.value)
+
+
+# ---------------------------------------------------------------------------------- checks
+def test_a_real_result_passes(real):
+    assert not any(stress.check(real).values())
+    assert set(stress.check(real)) == set(stress.INVARIANTS)
+    assert not stress.backflow(real)
+
+
+def _bad(real, **changes):
+    return dataclasses.replace(real, **{k: (v(real) if callable(v) else v)
+                                        for k, v in changes.items()})
+
+
+def _with(arr, i, value):
+    a = np.array(arr, dtype=float)
+    a[i] = value
+    return a
+
+
+@pytest.mark.parametrize("changes, invariant", [
+    (dict(w0=lambda r: _with(r.w0, 3, np.nan)), "finite"),
+    (dict(K=lambda r: _with(r.K, -1, np.inf)), "finite"),
+    (dict(p=lambda r: _with(r.p, 0, np.nan)), "finite"),
+    (dict(phib=lambda r: _with(r.phib, 0, 1.01)), "phibar"),
+    (dict(phib=lambda r: _with(r.phib, 0, -1e-6)), "phibar"),
+    (dict(phib_max=1.0 + 1e-9), "phibar"),
+    (dict(w=lambda r: _with(r.w, -1, -1e-12)), "w_nonneg"),
+    (dict(p=lambda r: _with(r.p, 2, 1.0 + 1e-6)), "pressure"),
+    (dict(p0=lambda r: _with(r.p0, 5, 1.0 + 1e-6)), "pressure"),
+    (dict(volume=lambda r: r.volume * (1 + 1e-6)), "fluid_mass"),
+    (dict(particles_in=lambda r: r.particles_in * (1 - 1e-6)), "particle_mass"),
+    (dict(l=lambda r: _with(r.l, -2, r.l[-1] + 1e-3)), "l_monotone"),
+    (dict(status=7), "status"),
+    (dict(status=FAILED, message=""), "status"),
+    (dict(status=FAILED, q0=lambda r: _with(r.q0, 4, np.nan)), "status"),
+])
+def test_check_flags_a_bad_result(real, changes, invariant):
+    v = stress.check(_bad(real, **changes))
+    assert v[invariant], v
+    assert not any(val for k, val in v.items() if k not in (invariant, "finite", "status")), v
+
+
+def test_backflow_is_reported_apart(real):
+    bf = _bad(real, p=lambda r: _with(r.p, 1, 1.2), q0=lambda r: _with(r.q0, -1, -1e-3))
+    assert not stress.check(bf)["pressure"] and stress.backflow(bf)
+    fw = _bad(real, p=lambda r: _with(r.p, 1, 1.2))          # q0 > 0: a real violation
+    assert stress.check(fw)["pressure"] and not stress.backflow(fw)
+
+
+def test_an_exception_is_a_violation(monkeypatch):
+    import solver.simulate
+
+    def boom(*a, **k):
+        raise ZeroDivisionError("division by zero")
+    monkeypatch.setattr(solver.simulate, "simulate", boom)
+    rec = stress.run_case(stress.cases(1)[0])
+    assert rec["violated"] == ["raised"] and "ZeroDivisionError" in rec["error"]
+
+
+# ---------------------------------------------------------------------------------- running
+def test_run_stress_returns_the_summary():
+    s = stress.run_stress(n=20, seed=3, workers=1)
+    assert SUMMARY_KEYS <= set(s)
+    assert s["cases"] == 20 and set(s["counts"]) == set(stress.INVARIANTS)
+    assert s["violations"] == sum(s["counts"].values())
+    assert sum(s["statuses"].values()) == 20 and s["statuses"]["static"] >= 1
+    assert len(s["worst"]) == min(5, s["cases_violating"])
+    json.dumps(stress._jsonable(s), allow_nan=False)
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(prog="phasemap")
+    stress.add_parser(p.add_subparsers(dest="command"))
+    return p.parse_args(argv)
+
+
+def test_cli_json_in_worker_processes():
+    args = _parse(["stress", "--n", "3", "--workers", "2", "--json"])
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = stress.cmd_stress(args)
+    out = json.loads(buf.getvalue())
+    assert {"cases", "violations", "counts"} <= set(out) and out["cases"] == 3
+    assert code == (0 if out["violations"] == 0 else 1)
+
+
+def test_cli_defaults_and_text():
+    args = _parse(["stress"])
+    assert (args.n, args.seed, args.workers, args.json) == ("500", "0", "2", False)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = stress.cmd_stress(_parse(["stress", "--n", "2", "--workers", "1"]))
+    assert code in (0, 1) and "per invariant" in buf.getvalue()
+
+
+@pytest.mark.parametrize("bad", ["0", "-1", "x", "2.5", ""])
+def test_cli_bad_n(bad):
+    with pytest.raises(InputError) as e:
+        stress.cmd_stress(_parse(["stress", f"--n={bad}"]))
+    assert e.value.param == "n" and "an integer >= 1" in str(e.value)
+
+
+@pytest.mark.parametrize("flag, bad", [("--workers", "0"), ("--seed", "-1"), ("--seed", "y")])
+def test_cli_bad_seed_and_workers(flag, bad):
+    with pytest.raises(InputError) as e:
+        stress.cmd_stress(_parse(["stress", "--n", "1", f"{flag}={bad}"]))
+    assert e.value.param == flag[2:]

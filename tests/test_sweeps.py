@@ -1,0 +1,638 @@
+"""The sweep engine (sweeps/): bisection logic, plans, the run store, the dask sweep and its CLI.
+
+The bisection tests drive sweeps.bisect against a synthetic plug-kind function (no solver, no
+dask). The sweep tests run real (tiny) plans on real dask clusters: an embedded LocalCluster of
+worker processes, and a scheduler + workers started with the `dask` command line. Every sweep
+here uses a plan of n=8 cells and l/l0 <= 20 (a run takes ~0.2 s), so the cost is dominated
+by starting clusters (~5 s each).
+"""
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray.testing as xrt
+
+from solver.params import InputError
+from sweeps import cube as _cube
+from sweeps import jobs
+from sweeps.bisect import Bracket, search
+from sweeps.plan import Plan, load
+from sweeps.rays import PLUG_CODES, STATE_CODES, ray_spec
+from sweeps.store import RunStore, run_key
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANS = ROOT / "sweeps" / "plans"
+
+# the plan of every sweep below: 2 Phi x 2 rays, ~0.2 s a run
+TINY = dict(name="t", Phi=(0.2, 0.4), lam=(1.0, 10.0), l_max=20.0, n=8, n_tip=2, positions=8,
+            bisect_Phi=())
+TINY_TOML = """[plan]
+name = "t"
+Phi = [0.2, 0.4]
+lam = [1.0, 10.0]
+l_max = 20.0
+n = 8
+n_tip = 2
+positions = 8
+bisect_Phi = []
+"""
+
+
+def tiny_plan(**kw):
+    return Plan(**{**TINY, **kw})
+
+
+def env_for_subprocess(**extra):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.setdefault("NUMBA_NUM_THREADS", "1")
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+def phasemap(*args, timeout=180, **env):
+    return subprocess.run([sys.executable, "-m", "phasemap", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout, env=env_for_subprocess(**env), cwd=ROOT)
+
+
+def no_history(ds):
+    ds = ds.copy()
+    ds.attrs.pop("history", None)
+    return ds
+
+
+# ===================================================================================== bisection
+class FakeCluster:
+    """evaluate_many for sweeps.bisect.search: a FIFO of asks, one result popped per call.
+
+    kinds[i](lam) is the plug kind of bracket i at lam. Besides the calls it keeps a simulated
+    clock: every run takes one time unit and starts when asked (search never has more than
+    `slots` pending), so `clock` at the end is the wall time of the search in run durations."""
+
+    def __init__(self, kinds):
+        self.kinds = kinds
+        self.queue = []                  # (finish time, (i, lam)), in submission order
+        self.clock = 0.0
+        self.calls = 0
+        self.asked = []                  # every ask, in order
+        self.batches = []                # the asks of each call
+        self.max_pending = 0
+
+    def __call__(self, asks):
+        self.calls += 1
+        self.batches.append(list(asks))
+        for a in asks:
+            self.queue.append((self.clock + 1.0, a))
+            self.asked.append(a)
+        self.max_pending = max(self.max_pending, len(self.queue))
+        assert self.queue, "search asked for a result with nothing pending"
+        finish, (i, lam) = self.queue.pop(0)
+        self.clock = max(self.clock, finish)
+        return (i, lam), self.kinds[i](lam)
+
+
+def switch_at(lam_true, above="tip"):
+    return lambda lam: "entry" if lam < lam_true else above
+
+
+def bracket(Phi=0.2, lo=1.0, hi=10.0, tol=0.02, lam_min=0.05, lam_max=2000.0):
+    return Bracket(Phi, lo, hi, tol, lam_min, lam_max)
+
+
+@pytest.mark.parametrize("slots", [1, 2, 3])
+@pytest.mark.parametrize("lam_true", [0.07, 3.3, 47.0, 1500.0])
+def test_bisect_finds_a_known_switch(lam_true, slots):
+    """outcome found, lo < lam_true <= hi (lo is an entry plug, hi is not), hi/lo - 1 <= tol;
+    the start bracket [1, 10] grows when it does not hold the switch; never more than `slots`
+    runs at once; no lam evaluated twice."""
+    tol = 0.02
+    b = bracket(tol=tol)
+    ev = FakeCluster([switch_at(lam_true)])
+    search([b], ev, slots)
+    assert b.outcome == "found", b.reason
+    assert b.lo <= lam_true <= b.hi
+    assert b.kinds[b.lo] == "entry" and b.kinds[b.hi] == "tip"
+    assert b.hi / b.lo - 1.0 <= tol * (1 + 1e-12)
+    assert b.lo < b.lambda_c < b.hi and b.lambda_c == pytest.approx(lam_true, rel=tol)
+    assert ev.max_pending <= slots
+    lams = [lam for _, lam in ev.asked]
+    assert len(lams) == len(set(lams)), "a lam was evaluated twice"
+    assert all(0.05 <= x <= 2000.0 for x in lams)
+    if lam_true < 1.0:                   # grew downward, past the start bracket
+        assert min(lams) < 1.0 and b.hi <= 1.0
+    elif lam_true > 10.0:                # grew upward
+        assert max(lams) > 10.0 and b.lo >= 10.0
+    else:                                # no growth: nothing asked outside [1, 10]
+        assert 1.0 <= min(lams) and max(lams) <= 10.0
+    rep = b.report()
+    assert rep["outcome"] == "found" and rep["monotone"] and rep["above"] == ["tip"]
+    # runs still pending when the search ends are launched but never counted as runs
+    assert len(ev.queue) <= slots - 1
+    assert rep["n_runs"] == len(lams) - len(ev.queue) == ev.calls
+    assert rep["lo"] == b.lo and rep["hi"] == b.hi
+
+
+def test_bisect_growth_is_geometric_from_the_start_bracket():
+    """Bracket [1, 10], grow 4: a switch at 47 is found after evaluating 1, 10, 40, 160 (in this
+    order, with one slot); one at 0.07 after 1, 10, 0.25, 0.0625."""
+    for lam_true, first in ((47.0, [1.0, 10.0, 40.0, 160.0]), (0.07, [1.0, 10.0, 0.25, 0.0625])):
+        b = bracket()
+        ev = FakeCluster([switch_at(lam_true)])
+        search([b], ev, 1)
+        assert b.outcome == "found"
+        assert [lam for _, lam in ev.asked[:4]] == pytest.approx(first, rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["tip", "none", "entry"])
+@pytest.mark.parametrize("slots", [1, 3])
+def test_bisect_reports_no_switch(kind, slots):
+    """All tip / all none: grows down to lam_min and stops "no-switch"; all entry: grows up to
+    lam_max. The bracket never leaves [lam_min, lam_max] and lambda_c is None."""
+    b = bracket(lam_min=0.05, lam_max=2000.0)
+    ev = FakeCluster([lambda lam: kind])
+    search([b], ev, slots)
+    assert b.outcome == "no-switch", (b.outcome, b.reason)
+    assert b.lambda_c is None and b.report()["lo"] is None and b.report()["hi"] is None
+    lams = [lam for _, lam in ev.asked]
+    assert all(0.05 <= x <= 2000.0 for x in lams)
+    if kind == "entry":
+        assert max(lams) == 2000.0
+    else:
+        assert min(lams) == 0.05
+    assert ev.calls <= 12                # 1, 10 and the growth steps only
+
+
+def test_bisect_failed_run_stops_the_bracket():
+    b = bracket()
+    ev = FakeCluster([lambda lam: "failed" if lam > 5 else "entry"])
+    search([b], ev, 1)
+    assert b.outcome == "failed" and "10" in b.reason
+
+
+def test_bisect_brackets_advance_concurrently():
+    """Three Phi with switches at 0.3, 5 and 300, three slots: all three are found, each
+    within its own tolerance, the first call already asks for all three brackets, and the
+    search takes less (simulated) wall time than the three searches one after another."""
+    truths = [0.3, 5.0, 300.0]
+    brs = [bracket(Phi=P) for P in (0.1, 0.2, 0.4)]
+    ev = FakeCluster([switch_at(t) for t in truths])
+    search(brs, ev, 3)
+    for b, t in zip(brs, truths):
+        assert b.outcome == "found" and b.lo <= t <= b.hi and b.hi / b.lo - 1 <= 0.02 * (1 + 1e-12)
+    assert {i for i, _ in ev.batches[0]} == {0, 1, 2}
+    assert ev.max_pending <= 3
+    sequential = 0.0
+    for t in truths:
+        one = FakeCluster([switch_at(t)])
+        search([bracket()], one, 1)
+        sequential += one.clock
+    assert ev.clock < 0.6 * sequential, (ev.clock, sequential)
+    # results of one bracket never leak into another
+    for i, b in enumerate(brs):
+        assert set(b.kinds) == {lam for j, lam in ev.asked if j == i}
+
+
+@pytest.mark.parametrize("lam_true", [3.3, 47.0])
+def test_bisect_ksection_takes_fewer_rounds(lam_true):
+    """k-section with 3 slots needs fewer rounds (simulated wall time, one unit per run) than
+    bisection with 1 slot. (Each call of evaluate_many returns exactly one result, so the
+    number of calls is the number of runs, which k-section *increases*; the rounds are what
+    it saves.) Also fewer calls that submit work (batches)."""
+    out = {}
+    for slots in (1, 3):
+        b = bracket()
+        ev = FakeCluster([switch_at(lam_true)])
+        search([b], ev, slots)
+        assert b.outcome == "found"
+        out[slots] = ev
+    assert out[1].clock == out[1].calls            # one at a time: one round per run
+    assert out[3].clock < out[1].clock, (out[3].clock, out[1].clock)
+    assert out[3].clock <= 0.75 * out[1].clock
+    submits = {s: sum(1 for a in ev.batches if a) for s, ev in out.items()}
+    assert submits[3] < submits[1]
+
+
+# ========================================================================================= plans
+@pytest.mark.parametrize("path", sorted(PLANS.glob("*.toml")), ids=lambda p: p.name)
+def test_every_plan_file_loads(path):
+    p = load(path)
+    assert isinstance(p, Plan) and p.name and p.lams() and p.Phi
+    assert all(0 < x < 1 for x in p.Phi + p.bisect_Phi)
+    assert Plan.from_resolved(p.to_json()) == p
+
+
+def test_plan_files_exist():
+    names = {p.name for p in PLANS.glob("*.toml")}
+    assert {"default.toml", "tiny.toml"} <= names
+
+
+def test_plan_overrides():
+    p = load(PLANS / "tiny.toml", ["n=16", "Phi=[0.1,0.3]", "inlet=printed"])
+    base = load(PLANS / "tiny.toml")
+    assert p.n == 16 and p.Phi == (0.1, 0.3) and p.inlet == "printed"
+    assert p.lam == base.lam == (1.0, 10.0, 100.0) and p.l_max == base.l_max == 30.0
+    assert load(None, ["lam_num=3", "lam_min=1", "lam_max=100"]).lams() == pytest.approx((1.0, 10.0, 100.0))
+    assert load(None, ['name="x"']).name == "x"
+
+
+def test_plan_lams_merge_the_KA_grid():
+    p = Plan(lam=(1.0, 4.0), K=(2.0, 3.0), A=(1.0, 9.0))     # K^2/A = 4 (dup) and 1 (dup)
+    assert p.lams() == (1.0, 4.0)
+    p = Plan(lam=(1.0,), K=(4.0,), A=(2.0,))
+    assert p.lams() == (1.0, 8.0)
+
+
+@pytest.mark.parametrize("case, param", [
+    (["Phi=[1.5]"], "Phi"),
+    (["Phi=[0.0]"], "Phi"),
+    (["n=3"], "n"),
+    (["n=8.5"], "n"),
+    (["lam_min=10", "lam_max=1"], "lam_max"),
+    (["bisect_lo=20"], "bisect_lo"),
+    (["bisect_tol=1.5"], "bisect_tol"),
+    (["inlet=sideways"], "inlet"),
+    (["l_max=1"], "l_max"),
+    (["start_Lk=0.01"], "start_Lk"),
+    (["K=[1.0]"], "K"),
+    (["nosuchkey=1"], "override"),
+    (["n 16"], "override"),
+])
+def test_plan_bad_overrides_raise_input_error(case, param):
+    with pytest.raises(InputError) as e:
+        load(PLANS / "tiny.toml", case)
+    assert e.value.param == param
+    assert param in str(e.value)
+    if param == "override":
+        assert case[0].split("=")[0] in str(e.value)      # the offending text is named
+
+
+def test_plan_bad_files_raise_input_error(tmp_path):
+    bad = tmp_path / "unknown.toml"
+    bad.write_text('[plan]\nname = "x"\nwobble = 3\n')
+    with pytest.raises(InputError) as e:
+        load(bad)
+    assert e.value.param == "wobble" and "wobble" in str(e.value)
+
+    mal = tmp_path / "malformed.toml"
+    mal.write_text('[plan]\nname = "x\nPhi = [0.2\n')
+    with pytest.raises(InputError) as e:
+        load(mal)
+    assert e.value.param == "plan" and str(mal) in str(e.value)
+
+    missing = tmp_path / "missing.toml"
+    with pytest.raises(InputError) as e:
+        load(missing)
+    assert e.value.param == "plan" and str(missing) in str(e.value)
+
+    wrong = tmp_path / "wrong.toml"
+    wrong.write_text('[plan]\nPhi = [1.5]\n')
+    with pytest.raises(InputError) as e:
+        load(wrong)
+    assert e.value.param == "Phi"
+
+
+# ===================================================================================== run store
+def _spec(**kw):
+    return {**ray_spec(tiny_plan(), 10.0, 0.2), **kw}
+
+
+def test_store_round_trip(tmp_path):
+    st = RunStore(tmp_path / "runs")
+    spec = _spec()
+    assert st.get(spec) is None and not st.has(spec) and len(st) == 0
+    rec = dict(spec=spec, status="success", plug="tip", t_plug=1.25, l_plug=None,
+               series=dict(state=[1, 2, 5], t=[0.1, None, 0.3]))
+    st.put(spec, rec)
+    assert st.has(spec) and len(st) == 1
+    assert st.get(spec) == rec
+    assert st.get(dict(reversed(list(spec.items())))) == rec      # key order does not matter
+    assert RunStore(tmp_path / "runs").get(spec) == rec            # a new store object sees it
+    rec2 = dict(rec, plug="entry")
+    st.put(spec, rec2)                                             # overwrite in place
+    assert st.get(spec) == rec2 and len(st) == 1
+
+
+def test_run_key_covers_every_spec_field():
+    spec = _spec()
+    k0 = run_key(spec)
+    assert run_key(dict(spec)) == k0
+    assert run_key(_spec()) == k0                                   # deterministic
+    for name, v in spec.items():
+        if isinstance(v, int):
+            new = v + 1
+        elif isinstance(v, float):
+            new = v * (1 + 1e-9) if v else 1e-9         # a change in the 10th digit is seen
+        else:
+            new = v + "x"
+        assert run_key({**spec, name: new}) != k0, name
+    assert run_key({**spec, "extra": 1}) != k0
+    assert run_key(ray_spec(tiny_plan(), 10.0, 0.2, what="plug")) != k0
+    assert run_key(ray_spec(tiny_plan(n=16), 10.0, 0.2)) != k0
+    assert run_key(ray_spec(tiny_plan(inlet="printed"), 10.0, 0.2)) != k0
+
+
+def test_store_writes_are_atomic(tmp_path):
+    st = RunStore(tmp_path / "runs")
+    for lam in (1.0, 2.0, 3.0):
+        st.put(_spec(lam=lam), dict(plug="none", status="success"))
+    st.put(_spec(lam=4.0), dict(plug="failed", status="failed"), failed=True)
+    # a write that dies half-way (the record cannot be serialised) leaves nothing behind
+    with pytest.raises(TypeError):
+        st.put(_spec(lam=5.0), dict(plug="none", bad=object()))
+    assert not st.has(_spec(lam=5.0))
+    with pytest.raises(TypeError):
+        st.put(_spec(lam=1.0), dict(plug="none", bad=object()))
+    assert st.get(_spec(lam=1.0)) == dict(plug="none", status="success")   # old record intact
+    leftovers = [p for p in (tmp_path / "runs").rglob("*") if p.name.startswith(".tmp-")]
+    assert leftovers == []
+    for p in (tmp_path / "runs").rglob("*.json"):
+        json.loads(p.read_text())                                  # every file is whole JSON
+    assert len(st) == 3
+
+
+def test_store_failed_runs_do_not_count(tmp_path):
+    st = RunStore(tmp_path / "runs")
+    spec = _spec(lam=7.0)
+    st.put(spec, dict(spec=spec, status="failed", plug="failed", message="boom"), failed=True)
+    assert st.get(spec) is None and not st.has(spec) and len(st) == 0
+    assert [p.name for p in st.failures()] == [f"{run_key(spec)}.json"]
+    assert (tmp_path / "runs" / "failed" / f"{run_key(spec)}.json").exists()
+    st.put(spec, dict(spec=spec, status="success", plug="none"))       # a later success counts
+    assert st.has(spec) and len(st) == 1 and st.get(spec)["plug"] == "none"
+
+
+# ===================================================================================== sweeps
+@pytest.fixture(scope="module")
+def base_sweep(tmp_path_factory):
+    """The tiny plan swept once on a LocalCluster of 2 worker processes."""
+    out = tmp_path_factory.mktemp("base") / "c.nc"
+    t0 = time.perf_counter()
+    ds, summary = jobs.sweep(tiny_plan(), out, workers=2, quiet=True)
+    summary["test_wall"] = time.perf_counter() - t0
+    return out, ds, summary
+
+
+def test_sweep_cube_layout(base_sweep):
+    out, ds, summary = base_sweep
+    plan = tiny_plan()
+    assert summary["runs"] == 4 and summary["computed"] == 4 and summary["failed"] == 0
+    assert summary["workers"] == 2
+    assert set(ds["state"].dims) == {"Phi", "lam", "logl"}
+    assert ds["state"].dims == ("Phi", "lam", "logl")
+    assert ds["plug"].dims == ("Phi", "lam")
+    assert ds.sizes == {"Phi": 2, "lam": 2, "logl": 8}
+    np.testing.assert_array_equal(ds["Phi"].values, [0.2, 0.4])
+    np.testing.assert_array_equal(ds["lam"].values, [1.0, 10.0])
+    np.testing.assert_allclose(ds["logl"].values, np.linspace(0, math.log10(20.0), 8), rtol=1e-12)
+    for name, codes in (("state", STATE_CODES), ("plug", PLUG_CODES)):
+        v = ds[name]
+        assert v.dtype == np.int8
+        assert "flag_values" in v.attrs and "flag_meanings" in v.attrs
+        meanings = _cube.decode(v)
+        assert meanings[0] == "not_run"
+        assert meanings == {c: k.replace("-", "_") for k, c in codes.items()}
+        assert set(np.unique(v.values)) <= set(meanings)
+    assert (ds["plug"].values != PLUG_CODES["not-run"]).all()
+    assert (ds["plug"].values != PLUG_CODES["failed"]).all()
+    assert (ds["state"].values[..., 0] != 0).all()          # every ray has its start
+    for c in ds.coords:
+        assert ds[c].attrs.get("units") and ds[c].attrs.get("long_name"), c
+    for v in ds.data_vars:
+        assert ds[v].attrs.get("long_name"), v
+    assert Plan.from_resolved(ds.attrs["plan"]) == plan
+    assert ds.attrs["Conventions"].startswith("CF")
+    np.testing.assert_allclose(ds["l_over_Lk"].values, 10 ** ds["logl"].values / plan.K0 ** 2, rtol=1e-12)
+    # the run store beside the cube holds every run, and the plan is written next to it
+    assert len(jobs.store_for(out)) == 4
+    assert json.loads(out.with_suffix(".plan.json").read_text()) == plan.resolved()
+
+
+def test_sweep_cube_round_trips_netcdf(base_sweep):
+    out, ds, _ = base_sweep
+    back = _cube.read(out)
+    xrt.assert_identical(no_history(ds), no_history(back))
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".tmp-")]
+
+
+def test_sweep_status(base_sweep):
+    out, ds, _ = base_sweep
+    st = jobs.status(out)
+    assert st["rays"] == 4 and st["done"] == 4 and st["failed"] == 0 and st["missing"] == 0
+    assert sum(st["plug_kinds"].values()) == 4
+    assert st["Phi"] == [0.2, 0.4] and st["lam_range"] == [1.0, 10.0]
+
+
+def test_sweep_resumes_from_the_store(base_sweep, tmp_path):
+    """Cube deleted, store kept: nothing is recomputed and the cube comes back identical
+    (wall_s too, it comes from the stored records). One record removed: exactly one run."""
+    src, ds0, _ = base_sweep
+    out = tmp_path / "c.nc"
+    shutil.copytree(src.with_suffix(".runs"), out.with_suffix(".runs"))
+    ds1, s1 = jobs.sweep(tiny_plan(), out, workers=2, quiet=True)
+    assert s1["computed"] == 0 and s1["runs"] == 4 and s1["failed"] == 0
+    xrt.assert_identical(no_history(ds1), no_history(ds0))
+    xrt.assert_identical(no_history(_cube.read(out)), no_history(ds0))
+
+    store = jobs.store_for(out)
+    spec = ray_spec(tiny_plan(), 10.0, 0.4)
+    victim = store.root / f"{run_key(spec)}.json"
+    assert victim.exists()
+    victim.unlink()
+    out.unlink()
+    ds2, s2 = jobs.sweep(tiny_plan(), out, workers=2, quiet=True)
+    assert s2["computed"] == 1 and len(store) == 4 and victim.exists()
+    xrt.assert_identical(no_history(ds2.drop_vars("wall_s")), no_history(ds0.drop_vars("wall_s")))
+
+
+def test_sweep_independent_of_worker_count(base_sweep, tmp_path):
+    _, ds2, _ = base_sweep
+    ds1, s1 = jobs.sweep(tiny_plan(), tmp_path / "one.nc", workers=1, quiet=True)
+    assert s1["workers"] == 1 and s1["computed"] == 4
+    xrt.assert_identical(no_history(ds1.drop_vars("wall_s")), no_history(ds2.drop_vars("wall_s")))
+
+
+def test_cube_lambda_c_merge(base_sweep, tmp_path):
+    """Bisection reports merged into a cube (Phi_c): written, read back identical, reported by
+    status; a later report for the same Phi replaces the old one, other Phi are kept."""
+    _, ds, _ = base_sweep
+    reps = [dict(Phi=0.2, outcome="found", lambda_c=3.0, lo=2.95, hi=3.05, err=0.2, n_runs=9),
+            dict(Phi=0.6, outcome="no-switch", lambda_c=None, lo=None, hi=None, n_runs=5)]
+    ds1 = _cube.with_lambda_c(ds, reps)
+    out = tmp_path / "l.nc"
+    _cube.write(ds1, out)
+    back = _cube.read(out)
+    xrt.assert_identical(no_history(ds1), no_history(back))
+    np.testing.assert_array_equal(back["Phi_c"].values, [0.2, 0.6])
+    lc = {r["Phi"]: r for r in jobs.status(out)["lambda_c"]}
+    assert lc[0.2]["lambda_c"] == 3.0 and lc[0.2]["lo"] == 2.95 and lc[0.2]["err"] == 0.2
+    assert lc[0.2]["outcome"] == "found"
+    assert lc[0.6]["lambda_c"] is None and lc[0.6]["outcome"] in ("no-switch", "no_switch")
+    ds2 = _cube.with_lambda_c(back, [dict(Phi=0.2, outcome="found", lambda_c=4.0, lo=3.9, hi=4.1,
+                                          n_runs=7)])
+    assert ds2["lambda_c"].values[0] == 4.0 and math.isnan(ds2["lambda_c_err"].values[0])
+    assert math.isnan(ds2["lambda_c"].values[1])
+    assert _cube.decode(ds2["bisect_outcome"])[int(ds2["bisect_outcome"].values[1])] == "no_switch"
+    xrt.assert_identical(ds2.drop_dims("Phi_c"), ds)
+
+
+def test_driver_records_failures_and_retries_them(tmp_path):
+    """A run that raises on its worker (here: a spec without K0) is recorded in failed/ with its
+    error, the other runs finish; the cube marks it failed; a second pass recomputes only it."""
+    from distributed import Client, LocalCluster
+    from sweeps.driver import run_specs
+    plan = tiny_plan()
+    specs = jobs.sweep_specs(plan)
+    bad = dict(ray_spec(plan, 10.0, 0.4))
+    del bad["K0"]
+    specs = [bad if (s["lam"], s["Phi"]) == (10.0, 0.4) else s for s in specs]
+    store = RunStore(tmp_path / "c.runs")
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as lc, \
+            Client(lc) as client:
+        recs, computed = run_specs(client, specs, store, retries=1, quiet=True)
+        assert computed == 4
+        assert [r["plug"] == "failed" for r in recs] == [s is bad for s in specs]
+        failed = next(r for r in recs if r["plug"] == "failed")
+        assert failed["status"] == "failed" and "KeyError" in failed["message"]
+        assert len(store) == 3 and len(store.failures()) == 1 and not store.has(bad)
+        recs2, computed2 = run_specs(client, specs, store, retries=0, quiet=True)
+        assert computed2 == 1
+    ds = _cube.build(plan, recs)
+    assert int((ds["plug"].values == PLUG_CODES["failed"]).sum()) == 1
+    assert ds["plug"].sel(Phi=0.4, lam=10.0).item() == PLUG_CODES["failed"]
+    _cube.write(ds, tmp_path / "c.nc")
+    st = jobs.status(tmp_path / "c.nc")
+    assert st["done"] == 3 and st["failed"] == 1 and st["missing"] == 0
+
+
+def _wait_for(pred, timeout, what, procs=()):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if pred():
+            return
+        for p in procs:
+            if p.poll() is not None:
+                raise AssertionError(f"{p.args} exited with {p.returncode} while waiting for {what}")
+        time.sleep(0.2)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _stop(procs):
+    """End the processes this test started (each in its own session: the worker's nanny and
+    its worker process go together)."""
+    for p in reversed(procs):            # workers first, then the scheduler
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    for p in procs:
+        try:
+            p.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait(timeout=5)
+
+
+def test_sweep_on_an_external_cluster(base_sweep, tmp_path):
+    """`dask scheduler` + two `dask worker` processes, `phasemap sweep --scheduler FILE`: the
+    same cube as the LocalCluster sweep (all but wall_s)."""
+    from distributed import Client
+    _, ds_local, _ = base_sweep
+    sched_file = tmp_path / "scheduler.json"
+    env = env_for_subprocess(NUMBA_NUM_THREADS=1)
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    procs = []
+
+    def start(name, *args):
+        log = open(logs / f"{name}.log", "w")
+        p = subprocess.Popen([sys.executable, "-m", "dask", *args], env=env, cwd=tmp_path,
+                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        log.close()
+        procs.append(p)
+        return p
+
+    try:
+        start("scheduler", "scheduler", "--scheduler-file", str(sched_file), "--port", "0",
+              "--dashboard-address", ":0")
+        _wait_for(sched_file.exists, 60, "the scheduler file", procs)
+        for k in range(2):
+            start(f"worker{k}", "worker", "--scheduler-file", str(sched_file), "--nworkers", "1",
+                  "--nthreads", "1")
+        with Client(scheduler_file=str(sched_file), timeout="30s") as client:
+            client.wait_for_workers(2, timeout=60)
+            assert len(client.scheduler_info()["workers"]) == 2
+
+        plan_file = tmp_path / "tiny.toml"
+        plan_file.write_text(TINY_TOML)
+        out = tmp_path / "c.nc"
+        r = phasemap("sweep", plan_file, "--out", out, "--scheduler", sched_file, "--json")
+        assert r.returncode == 0, r.stderr
+        summary = json.loads(r.stdout)
+        assert summary["workers"] == 2 and summary["computed"] == 4 and summary["failed"] == 0
+        ds = _cube.read(out)
+        xrt.assert_identical(no_history(ds.drop_vars("wall_s")), no_history(ds_local.drop_vars("wall_s")))
+    except BaseException:
+        for f in sorted(logs.iterdir()):
+            print(f"--- {f.name}\n{f.read_text()[-3000:]}", file=sys.stderr)
+        raise
+    finally:
+        _stop(procs)
+
+
+# ======================================================================================= the CLI
+def test_cli_bisect_json(tmp_path):
+    store = tmp_path / "store"
+    r = phasemap("bisect", "--Phi", "0.3", "--tol", "0.05", "--json", "n=8", "n_tip=2", "l_max=20",
+                 PHASEMAP_STORE=store)
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    for k in ("lambda_c", "lo", "hi", "n_runs", "wall_s"):
+        assert k in rep, k
+    assert rep["Phi"] == 0.3 and rep["tol"] == 0.05 and rep["workers"] == 2
+    assert rep["outcome"] in ("found", "no-switch")
+    assert rep["n_runs"] >= 2 and rep["wall_s"] > 0
+    if rep["outcome"] == "found":
+        assert rep["lo"] <= rep["lambda_c"] <= rep["hi"] and rep["hi"] / rep["lo"] - 1 <= 0.05
+    else:
+        assert rep["lambda_c"] is None and rep["lo"] is None and rep["hi"] is None
+    # the runs went to PHASEMAP_STORE (fine and coarse mesh): computed == stored
+    assert len(RunStore(store)) == rep["computed"] == rep["n_runs"] + rep["n_runs_coarse"]
+
+
+def test_cli_errors(tmp_path):
+    """Bad input: exit 2, one line on stderr naming the parameter, nothing written."""
+    plan_file = tmp_path / "tiny.toml"
+    plan_file.write_text(TINY_TOML)
+    out = tmp_path / "c.nc"
+    cmds = {
+        "status": ["status", tmp_path / "missing.nc"],
+        "sweep-key": ["sweep", plan_file, "wobble=3", "--out", out],
+        "sweep-range": ["sweep", plan_file, "n=3", "--out", out],
+        "bisect-Phi": ["bisect", "--Phi", "1.5"],
+    }
+    env = env_for_subprocess(PHASEMAP_STORE=tmp_path / "store")
+    procs = {k: subprocess.Popen([sys.executable, "-m", "phasemap", *map(str, a)], env=env, cwd=ROOT,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for k, a in cmds.items()}
+    res = {k: (p.communicate(timeout=120), p.returncode) for k, p in procs.items()}
+    names = {"status": "cube", "sweep-key": "wobble", "sweep-range": "n=3", "bisect-Phi": "Phi"}
+    for k, ((stdout, stderr), rc) in res.items():
+        assert rc == 2, (k, rc, stderr)
+        assert names[k] in stderr, (k, stderr)
+        assert len(stderr.strip().splitlines()) == 1, (k, stderr)
+        assert "Traceback" not in stderr
+        assert stdout == ""
+    assert "Phi=1.5" in res["bisect-Phi"][0][1]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.toml"]     # no cube, store, plan
