@@ -128,8 +128,9 @@ def build_parser():
     cs = sub.add_parser("cases", allow_abbrev=False, help="list the named --case parameter sets")
     cs.add_argument("--json", action="store_true", help="print the case table as JSON")
     cs.set_defaults(func=cmd_cases)
-    from . import cli_maps
+    from . import cli_maps, stress
     cli_maps.add_parsers(sub)
+    stress.add_parser(sub)
     return parser
 
 

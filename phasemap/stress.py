@@ -115,13 +115,13 @@ def _draw(rng, kind):
         return K0, K0 * K0 / lam, Phi
     if kind == "size":
         A0 = _log_uniform(rng, *A0_RANGE)
-        K0 = float(rng.uniform(0.0, K_STATIC * (1.0 - THRESHOLD_GAPS[1])))
+        K0 = float(rng.uniform(K0_MIN, K_STATIC * (1.0 - THRESHOLD_GAPS[1])))
         return K0, A0, Phi
     if kind == "violent":
         K0 = _log_uniform(rng, K0_MIN, 0.1)
         return K0, _log_uniform(rng, *A0_RANGE), Phi
     if kind == "clean":
-        K0 = float(rng.uniform(0.0, K_STATIC * (1.0 + THRESHOLD_GAPS[1])))
+        K0 = float(rng.uniform(K0_MIN, K_STATIC * (1.0 + THRESHOLD_GAPS[1])))
         return K0, math.inf, (0.0 if rng.random() < 0.5 else Phi)
     raise ValueError(kind)
 
@@ -176,14 +176,12 @@ def _all_finite(x):
     return x is None or bool(np.all(np.isfinite(x)))
 
 
-def _max(x):
+def _extreme(x, fn):
+    """fn (np.nanmin / np.nanmax) of an array: None if absent or empty, NaN if nothing finite."""
     x = _arr(x)
-    return None if x is None or x.size == 0 else float(np.nanmax(x)) if np.any(np.isfinite(x)) else float("nan")
-
-
-def _min(x):
-    x = _arr(x)
-    return None if x is None or x.size == 0 else float(np.nanmin(x)) if np.any(np.isfinite(x)) else float("nan")
+    if x is None or x.size == 0:
+        return None
+    return float(fn(x)) if np.any(np.isfinite(x)) else float("nan")
 
 
 def observe(result):
@@ -191,31 +189,26 @@ def observe(result):
     series = {k: _arr(getattr(result, k, None)) for k in SERIES}
     nonfinite = [k for k, v in series.items() if not _all_finite(v)]
     nonfinite += [k for k in ("w", "p", "phib") if not _all_finite(_arr(getattr(result, k, None)))]
-    for k in ("mass_error", "particle_mass_error", "phib_max"):
-        try:
-            v = float(getattr(result, k))
-        except (TypeError, ValueError, AttributeError):
-            v = float("nan")
-        if not math.isfinite(v):
-            nonfinite.append(k)
-    l = series["l"]
+    nonfinite += [k for k in ("mass_error", "particle_mass_error", "phib_max")
+                  if not math.isfinite(_float(getattr(result, k, None)))]
+    l, q0, p0 = series["l"], series["q0"], series["p0"]
     dl = np.diff(l) if l is not None and l.size > 1 else np.zeros(0)
-    p, q0, p0 = _arr(result.p), series["q0"], series["p0"]
+    p = _arr(result.p)
     over_p = bool(p is not None and p.size and np.any(p > 1.0 + P_TOL))   # NaN: "finite"'s job
-    over_p0 = np.zeros(0, bool) if p0 is None else p0 > 1.0 + P_TOL
     q_last = float(q0[-1]) if q0 is not None and q0.size else float("nan")
-    # a record with p > 1: backflow when the inlet flux there is negative, else a violation
-    bad_p0 = over_p0 & ~(q0 < 0.0) if q0 is not None and q0.size == over_p0.size else over_p0
-    back_p0 = over_p0 & (q0 < 0.0) if q0 is not None and q0.size == over_p0.size else over_p0 & False
+    # a record with p0 > 1: backflow where the inlet flux there is negative, else a violation
+    over_p0 = np.zeros(0, bool) if p0 is None else p0 > 1.0 + P_TOL
+    q_neg = (q0 < 0.0) if q0 is not None and q0.size == over_p0.size else np.zeros_like(over_p0)
     return dict(
-        status=int(result.status), message=str(result.message), n_steps=int(result.n_steps),
+        status=result.status, message=str(result.message), n_steps=int(result.n_steps),
         wall_s=float(result.wall_s), t_last=_last(series["t"]), l_last=_last(l),
-        nonfinite=nonfinite,
-        w_min=_min(result.w), p_max=_max(p), p0_max=_max(p0), q0_last=q_last,
-        q0_min=_min(q0), p_over_records=int(over_p0.sum()),
-        p_over_backflow_records=int(back_p0.sum()), p_over_forward_records=int(bad_p0.sum()),
+        nonfinite=nonfinite, w_min=_extreme(result.w, np.nanmin), p_max=_extreme(p, np.nanmax),
+        p0_max=_extreme(p0, np.nanmax), q0_last=q_last, q0_min=_extreme(q0, np.nanmin),
+        p_over_records=int(over_p0.sum()),
+        p_over_backflow_records=int((over_p0 & q_neg).sum()),
+        p_over_forward_records=int((over_p0 & ~q_neg).sum()),
         final_p_over=over_p, final_p_backflow=bool(over_p and q_last < 0.0),
-        phib_min=_min(result.phib), phib_final_max=_max(result.phib),
+        phib_min=_extreme(result.phib, np.nanmin), phib_final_max=_extreme(result.phib, np.nanmax),
         phib_max=_float(result.phib_max), mass_error=_float(result.mass_error),
         particle_mass_error=_float(result.particle_mass_error),
         dl_min=float(dl.min()) if dl.size else 0.0, l_decreases=int(np.sum(~(dl >= 0.0))),
@@ -263,8 +256,12 @@ def check(result, obs=None):
         p_bad = False
     l = _arr(result.l)
     l_ok = l is not None and l.size >= 1 and bool(np.all(np.diff(l) >= 0.0))
-    status_ok = int(result.status) in STATUSES
-    if int(result.status) == -1:
+    try:
+        status = int(result.status)
+    except (TypeError, ValueError):
+        status = None
+    status_ok = status in STATUSES
+    if status == -1:
         status_ok = status_ok and bool(str(result.message or "").strip()) and series_ok
     return {
         "raised": False,
@@ -343,7 +340,7 @@ def run_case(case, time_limit=60.0):
         violated.update(check(res, obs))
         rec["obs"] = obs
         rec["backflow"] = backflow(res, obs)
-        rec["status"] = STATUSES.get(int(res.status), str(res.status))
+        rec["status"] = STATUSES.get(res.status, str(res.status))
     rec["wall_s"] = time.perf_counter() - t0
     rec["violated"] = [k for k in INVARIANTS if violated[k]]
     return rec

@@ -409,6 +409,10 @@ def simulate(params, options=None):
             status = SUCCESS
             message = "reached t_end" if t >= opt.t_end * (1 - 1e-12) else "reached l_end"
             break
+        if dt < 1e-13 * max(t, 1.0):
+            status, message = FAILED, (f"time step collapsed to {dt:.3g} at t = {t:.6g} (a cell "
+                                       "is pinching shut; the solution cannot be continued)")
+            break
         dt = min(dt, opt.t_end - t)
         if pending and not fixed:
             dt = min(dt, max(pending[0] - t, 1e-12 * max(t, 1.0)))

@@ -93,13 +93,15 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     rate = 0.0
     for i in range(n):
         vmin = min(V_old[i], V_new[i]) if V_old[i] > 0.0 else V_new[i]
+        if not vmin > 0.0:
+            vmin = 1e-300                # a cell pinched shut: the CFL count saturates below
         out = dt * dqp_max * (abs(kappa[i]) + abs(kappa[i + 1])) + abs(swept[i]) + abs(swept[i + 1])
         if i == 0:
             out += dt * dqp_max * abs(kappa_in)
         r = out / vmin
         if r > rate:
             rate = r
-    m = max(1, int(np.ceil(rate / cfl)))
+    m = max(1, int(np.ceil(min(rate / cfl, 1e7))))
     dth = 1.0 / m
     ph = np.empty(n)
     flux = np.zeros(n + 1)
@@ -122,8 +124,30 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
         flux[n] = 0.0
         for i in range(n):
             N[i] += dth * (flux[i] - flux[i + 1])
+        injected -= squeeze(N, V_old, V_new, theta + dth)
     for i in range(n):
-        ph[i] = N[i] / V_new[i]
+        ph[i] = N[i] / V_new[i] if V_new[i] > 0.0 else 0.0
         if ph[i] > phmax:
             phmax = ph[i]
     return N, ph, m, phmax, injected
+
+
+@njit(cache=True, nogil=True)
+def squeeze(N, V_old, V_new, theta):
+    """The compaction flux: a packed cell whose slurry volume shrinks cannot hold its particles
+    (phibar = 1 is the packing limit, and Q^p(1) = 0 lets none leave through its faces), so the
+    excess over the packed content is squeezed into the neighbour on the inlet side, where the
+    pack came from; what cell 0 cannot hold returns to the wellbore. Conservative: what leaves
+    a cell enters another, or the wellbore (counted as negative injection). Returns that."""
+    n = N.size
+    returned = 0.0
+    for i in range(n - 1, -1, -1):               # inward sweep: excess moves toward the inlet
+        V = V_old[i] + theta * (V_new[i] - V_old[i])
+        e = N[i] - V
+        if e > 0.0:
+            N[i] = V
+            if i == 0:
+                returned += e
+            else:
+                N[i - 1] += e
+    return returned

@@ -29,20 +29,58 @@ def real():
 
 
 # ---------------------------------------------------------------------------------- property
-@settings(derandomize=True, max_examples=25, deadline=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-@given(log_lam=st.floats(math.log10(stress.LAM_RANGE[0]), math.log10(stress.LAM_RANGE[1])),
-       Phi=st.floats(*stress.PHI_RANGE),
-       K0=st.one_of(st.just(0.0), st.floats(stress.K0_MIN, K_STATIC * (1 + 1e-3))),
-       n=st.integers(8, 24), n_tip=st.integers(0, 4))
-def test_invariants_hold_on_drawn_cases(log_lam, Phi, K0, n, n_tip):
+def _drawn_case(log_lam, Phi, K0, n, n_tip):
     lam = 10.0 ** log_lam
     # K0 = 0 has lam = 0 whatever A0: then log_lam only sets the particle size, A0 = 1/lam
     A0 = K0 * K0 / lam if K0 > 0 else 1.0 / lam
     assume(stress.A0_RANGE[0] <= A0 <= stress.A0_RANGE[1])
-    case = stress.make_case(K0, A0, Phi, dict(n=n, n_tip=n_tip, l_end=5.0, t_end=30.0,
+    return stress.make_case(K0, A0, Phi, dict(n=n, n_tip=n_tip, l_end=5.0, t_end=30.0,
                                               growth=0.003, max_steps=20000), "hypothesis")
-    rec = stress.run_case(case)
+
+
+DRAWS = dict(log_lam=st.floats(math.log10(stress.LAM_RANGE[0]), math.log10(stress.LAM_RANGE[1])),
+             Phi=st.floats(*stress.PHI_RANGE),
+             K0=st.one_of(st.just(0.0), st.floats(stress.K0_MIN, K_STATIC * (1 + 1e-3))),
+             n=st.integers(8, 24), n_tip=st.integers(0, 4))
+PROPERTY = settings(derandomize=True, max_examples=25, deadline=None, database=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+
+
+@PROPERTY
+@example(log_lam=1.0, Phi=0.9375, K0=0.0, n=8, n_tip=0)     # once overfilled its inlet cell
+@given(**DRAWS)
+def test_invariants_hold_on_drawn_cases(log_lam, Phi, K0, n, n_tip):
+    rec = stress.run_case(_drawn_case(log_lam, Phi, K0, n, n_tip))
+    assert rec["violated"] == [], (rec["violated"], rec["error"], rec["obs"])
+
+
+def _pinned(reason, K0, A0, Phi, **options):
+    return pytest.param(dict(K0=K0, A0=A0, Phi=Phi, options=dict(options, max_steps=20000)),
+                        id=reason.split(":")[0])
+
+
+# solver bugs found by `phasemap stress --n 500 --seed 0` (its cases #40, #396, #301), fixed
+# by a time-step collapse check (status FAILED) and the compaction flux in solver.transport
+PINNED = [
+    _pinned("raised ZeroDivisionError: cell 8 of 11 pinches shut during the arrest at t = 5.6012, "
+            "dt underflows to 3e-321 (no FAILED) and transport_step divides by its zero volume",
+            0.042804705879225455, 0.07094411427940317, 0.8807200891732702, n=9, n_tip=2,
+            l_end=1.727819, t_end=10.769846, growth=0.002959, dw_max=0.111296, start="closed",
+            inlet_blocking=True, blocking_at="face"),
+    _pinned("phibar: final phib[0] = 1.047 (inlet cell overfilled, printed inlet, griffith start)",
+            1.4412788132953718, 0.5126305662784119, 0.9887993100016172, n=19, n_tip=4,
+            l_end=1.944826, t_end=0.420191, growth=0.003666, dw_max=0.097577, start="griffith",
+            inlet_blocking=False, blocking_at="face"),
+    _pinned("phibar: final phib[0] = 1.024 (the packed inlet cell is squeezed, K0 = 0)",
+            0.0, 0.05133932300901461, 0.9762546851926064, n=24, n_tip=1, l_end=3.433475,
+            t_end=1.759183, growth=0.016087, dw_max=0.150141, start="closed",
+            inlet_blocking=True, blocking_at="face"),
+]
+
+
+@pytest.mark.parametrize("case", PINNED)
+def test_pinned_stress_cases(case):
+    rec = stress.run_case(stress.make_case(case["K0"], case["A0"], case["Phi"], case["options"]))
     assert rec["violated"] == [], (rec["violated"], rec["error"], rec["obs"])
 
 
