@@ -92,7 +92,7 @@ def exponential_rows(configs=((12, 0.002), (24, 0.004), (24, 0.002), (24, 0.001)
 
 
 def table4_rows(l_end=10.0, bounded=((12, 0.005), (24, 0.005), (24, 0.002), (48, 0.002), (48, 0.001)),
-                dxs=(0.02, 0.01, 0.005)):
+                dxs=(0.02, 0.01)):
     from .bench import l_error
     prm = Physical(**TABLE4)
     start = "griffith"
@@ -136,7 +136,7 @@ def table5_rows(ladder=((12, 4), (24, 8), (48, 16)), l_end=400.0):
         ref = vals[-1]
         if len(vals) >= 3 and all(np.isfinite(vals[-3:])):
             d1, d2 = vals[-2] - vals[-3], vals[-1] - vals[-2]
-            if d1 != 0 and 0 < d2 / d1 < 1:       # a clear order: Richardson
+            if d1 != 0 and 0 < d2 / d1 <= 0.6:    # a clear order (> 0.7): Richardson
                 ref = vals[-1] + d2 * (d2 / d1) / (1 - d2 / d1)
         for (res, r, wall), v in zip(runs, vals):
             err = abs(v / ref - 1.0) if np.isfinite(v) and np.isfinite(ref) and ref != 0 else np.nan

@@ -217,26 +217,22 @@ def fig14(ds, out):
                 ax.errorbar(P[ok], lc[ok], yerr=[low, up], fmt="o-", color="k", ms=4,
                             capsize=3, label=r"$\lambda_c$ (bracket and resolution)")
             oc = _decode(ds["bisect_outcome"])
-            miss = [p for p, c in zip(P, ds["bisect_outcome"].values) if oc[int(c)] == "no_switch"]
+            miss = [i for i, c in enumerate(ds["bisect_outcome"].values) if oc[int(c)] == "no_switch"]
             if miss:
-                lam_hi = float(json_plan(ds).get("bisect_lam_max", 2000.0))
-                lam_lo = float(json_plan(ds).get("bisect_lam_min", 0.05))
-                ax.vlines(miss, lam_lo, lam_hi, colors="0.6", lw=3, alpha=0.6,
-                          label="no entry/tip switch in the searched range")
+                ax.vlines(P[miss], ds["lam_searched_min"].values[miss], ds["lam_searched_max"].values[miss],
+                          colors="0.6", lw=3, alpha=0.6,
+                          label="no entry/tip switch: the range searched")
+        # the paper's statements (§6.3): 2.50 < lam_c(0.2) < 4.00 (table 5 and fig. 12), and
+        # lam_c >= 60 at Phi = 0.6 (entry plugs cover the whole H-S regime)
+        ax.vlines([0.2], 2.5, 4.0, colors="tab:orange", lw=5, label="paper: 2.50 < $\\lambda_c$ < 4.00")
+        ax.plot([0.6], [60.0], marker="^", color="tab:orange", ls="none", ms=7,
+                label="paper: $\\lambda_c \\geq$ 60 at 0.6")
         ax.set_ylim(1e-2, 1e4)
-        ax.legend(loc="upper left")
+        ax.legend(loc="upper left", fontsize=6)
         fig.tight_layout()
         paths = _save(fig, out, "fig14")
         plt.close(fig)
     return paths
-
-
-def json_plan(ds):
-    import json
-    try:
-        return json.loads(ds.attrs.get("plan", "{}"))
-    except ValueError:
-        return {}
 
 
 def draw(ds, out, which=FIGURES):

@@ -127,12 +127,15 @@ def with_lambda_c(ds, reports):
     if "Phi_c" in ds.coords:
         for i, P in enumerate(ds["Phi_c"].values):
             old[float(P)] = {k: ds[k].values[i].item() for k in
-                             ("lambda_c", "lambda_c_lo", "lambda_c_hi", "lambda_c_err", "bisect_runs")}
+                             ("lambda_c", "lambda_c_lo", "lambda_c_hi", "lambda_c_err", "bisect_runs",
+                              "lam_searched_min", "lam_searched_max")}
             old[float(P)]["outcome"] = decode(ds["bisect_outcome"])[int(ds["bisect_outcome"].values[i])]
         ds = ds.drop_dims("Phi_c")
     for r in reports:
         old[float(r["Phi"])] = dict(lambda_c=r["lambda_c"], lambda_c_lo=r["lo"], lambda_c_hi=r["hi"],
                                     lambda_c_err=r.get("err"), bisect_runs=r["n_runs"],
+                                    lam_searched_min=min(map(float, r["runs"])) if r.get("runs") else None,
+                                    lam_searched_max=max(map(float, r["runs"])) if r.get("runs") else None,
                                     outcome=r["outcome"].replace("-", "_"))
     if not old:
         return ds
@@ -147,6 +150,8 @@ def with_lambda_c(ds, reports):
     ds["lambda_c_lo"] = ("Phi_c", col("lambda_c_lo"), dict(units="1", long_name="lower end of the final bracket (entry plug)"))
     ds["lambda_c_hi"] = ("Phi_c", col("lambda_c_hi"), dict(units="1", long_name="upper end of the final bracket (not entry)"))
     ds["lambda_c_err"] = ("Phi_c", col("lambda_c_err"), dict(units="1", long_name="resolution error: |lambda_c - lambda_c at the next coarser mesh|"))
+    ds["lam_searched_min"] = ("Phi_c", col("lam_searched_min"), dict(units="1", long_name="smallest lambda the bisection ran"))
+    ds["lam_searched_max"] = ("Phi_c", col("lam_searched_max"), dict(units="1", long_name="largest lambda the bisection ran"))
     ds["bisect_runs"] = ("Phi_c", col("bisect_runs"), dict(units="1", long_name="runs the bisection took"))
     ds["bisect_outcome"] = ("Phi_c", np.array([codes[old[p]["outcome"]] for p in P], np.int8),
                             dict(long_name="outcome of the bisection", **_flags(OUTCOME_CODES)))
