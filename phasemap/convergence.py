@@ -203,6 +203,7 @@ def _write_csv(rows, path):
         w.writerow(COLUMNS)
         for r in rows:
             w.writerow([r[0], r[1], r[2]] + [("" if not np.isfinite(x) else f"{x:.10g}") for x in r[3:]])
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
 
 

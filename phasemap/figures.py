@@ -143,7 +143,7 @@ def _state_panel(ax, ds, P, title, legend=True):
     if lc is not None:
         ax.plot(xs, lc * xs, color="k", lw=1.4, label=rf"$\lambda_c$ = {lc:.3g}")
     else:
-        ax.text(0.03, 0.97, r"no $\lambda_c$: no entry/tip switch found", transform=ax.transAxes,
+        ax.text(0.14, 0.97, r"no $\lambda_c$: no entry/tip switch found", transform=ax.transAxes,
                 va="top", fontsize=7)
     if legend:
         ax.legend(loc="lower right", frameon=True, markerscale=1.5)

@@ -419,14 +419,17 @@ def simulate(params, options=None):
         mesh.blend(l, V_front, prm.K0)
         advance = fixed and flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0] > 0.0
         for _ in range(30):
-            if advance:
-                w_new, l_new, dt_new, iters, code, x_old, V_old, new_mesh = _fixed_advance(
-                    mesh, w, l, dt, prm, opt, inlet, inlet_value, part)
-            else:
-                mode = flow.FROZEN if fixed else flow.PROPAGATE_L
-                (w_new, l_new, dt_new, iters, code), x_old, V_old = mesh.stepper(
-                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A)
-                new_mesh = mesh
+            try:
+                if advance:
+                    w_new, l_new, dt_new, iters, code, x_old, V_old, new_mesh = _fixed_advance(
+                        mesh, w, l, dt, prm, opt, inlet, inlet_value, part)
+                else:
+                    mode = flow.FROZEN if fixed else flow.PROPAGATE_L
+                    (w_new, l_new, dt_new, iters, code), x_old, V_old = mesh.stepper(
+                        w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A)
+                    new_mesh = mesh
+            except np.linalg.LinAlgError:        # a singular Jacobian: as a failed Newton solve
+                iters, code = 0, flow.DIVERGED
             n_newton += iters
             if code == flow.CONVERGED:
                 break

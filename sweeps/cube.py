@@ -158,6 +158,12 @@ def with_lambda_c(ds, reports):
     return ds
 
 
+def _umask():
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
 def write(ds, path):
     """Write atomically as netCDF4 (temporary file in the same directory, then rename)."""
     path = Path(path)
@@ -167,6 +173,7 @@ def write(ds, path):
     try:
         enc = {k: {"zlib": True, "complevel": 4} for k in ds.data_vars if ds[k].dtype.kind == "f"}
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
