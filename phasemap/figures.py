@@ -136,17 +136,21 @@ def _state_panel(ax, ds, P, title, legend=True):
         m = s == code
         if name == "not_run" or not m.any():
             continue
-        ax.scatter(x[m], y[m], s=10, marker="s", color=STATE_COLOURS[name], lw=0,
-                   label=STATE_LABELS[name])
+        ax.scatter(x[m], y[m], s=10, marker="s", color=STATE_COLOURS[name], lw=0)
     lc = _lambda_c(ds, P)
     xs = np.geomspace(*xlim, 20)
     if lc is not None:
-        ax.plot(xs, lc * xs, color="k", lw=1.4, label=rf"$\lambda_c$ = {lc:.3g}")
+        ax.plot(xs, lc * xs, color="k", lw=1.4)
     else:
         ax.text(0.14, 0.97, r"no $\lambda_c$: no entry/tip switch found", transform=ax.transAxes,
                 va="top", fontsize=7)
-    if legend:
-        ax.legend(loc="lower right", frameon=True, markerscale=1.5)
+    if legend:                           # every state, so that one legend serves all panels
+        from matplotlib.lines import Line2D
+        handles = [Line2D([], [], ls="none", marker="s", color=STATE_COLOURS[k], label=STATE_LABELS[k])
+                   for k in ("O", "H", "transport", "entry_plugged", "tip_plugged")]
+        if lc is not None:
+            handles.append(Line2D([], [], color="k", lw=1.4, label=rf"$\lambda_c$ = {lc:.3g}"))
+        ax.legend(handles=handles, loc="lower right", frameon=True)
 
 
 def fig10(ds, out, Phi=0.2):

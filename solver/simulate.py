@@ -46,6 +46,8 @@ class Options:
     blocking_at: "face" (default): the blocking function B is evaluated at each face's opening;
     "upwind": at the upwind cell's opening (the paper's rule 4.2 read literally; see
     solver.transport.face_coefficients).
+    transport: "godunov" (default, bounded by construction) or "donor" (the paper's upwind rule
+    read literally, a diagnostic; see solver.transport.transport_step).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).
@@ -68,6 +70,7 @@ class Options:
     stop_at_plug: bool = False
     profile_times: tuple = ()
     blocking_at: str = "face"
+    transport: str = "godunov"
     cfl: float = 0.5
     plug_phib: float = 0.99
 
@@ -91,6 +94,8 @@ class Options:
         positive("dw_max", self.dw_max)
         if any(not (math.isfinite(float(t)) and t >= 0) for t in self.profile_times):
             raise InputError("profile_times", "finite times >= 0", self.profile_times)
+        if self.transport not in ("godunov", "donor"):
+            raise InputError("transport", "godunov or donor", self.transport)
         if self.blocking_at not in ("face", "upwind"):
             raise InputError("blocking_at", "face or upwind", self.blocking_at)
         if not 0.0 < self.cfl <= 1.0:
@@ -335,7 +340,7 @@ class _Particles:
         V_new = w * l * mesh.dxi
         self.N, self.phib, m, phmax, injected = transport_step(
             self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl, PHIB_STAR,
-            DQP_MAX)
+            DQP_MAX, self.opt.transport == "donor")
         self.injected += injected
         self.substeps += m
         self.phib_max = max(self.phib_max, phmax)

@@ -77,7 +77,8 @@ def face_coefficients(w, p, l, xi_f, x_old, A, upwind_blocking):
 
 
 @njit(cache=True, nogil=True)
-def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phstar, dqp_max):
+def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phstar, dqp_max,
+                   donor):
     """Advance the particle contents N over one implicit step of length dt.
 
     kappa: face coefficients (n + 1; face 0 = inlet, face n = tip, both unused here);
@@ -86,6 +87,11 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     between the injected state phi_in and cell 0, with coefficient kappa_in (chosen by the
     caller so that kappa_in Q^p(phi_in) is the injected rate): a packed first cell chokes the
     inflow instead of being filled beyond phibar = 1.
+    donor=True replaces the Godunov flux by the donor-cell (first-order upwind) flux
+    kappa_f Q^p(phibar_upwind), the paper's rule 4.2 read literally: it is not limited at
+    phibar -> 1, so a cell that receives particles but cannot emit them (B = 0 downstream) fills
+    past 1 in finite time, and no compaction flux is applied. A diagnostic of the paper's
+    scheme (README, "Particles and plugging"), not bounded by construction.
     Returns (N, phibar at the end, sub-steps, max phibar seen, particles injected).
     """
     n = N.size
@@ -114,17 +120,24 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
             ph[i] = N[i] / V if V > 0.0 else 0.0
             if ph[i] > phmax:
                 phmax = ph[i]
-        flux[0] = dt * godunov(kappa_in, phi_in, ph[0], phstar)
+        if donor:
+            flux[0] = dt * kappa_in * Qp(min(phi_in if kappa_in >= 0.0 else ph[0], 1.0))
+        else:
+            flux[0] = dt * godunov(kappa_in, phi_in, ph[0], phstar)
         injected += dth * flux[0]
         for f in range(1, n):
-            flux[f] = dt * godunov(kappa[f], ph[f - 1], ph[f], phstar)
+            if donor:
+                flux[f] = dt * kappa[f] * Qp(min(ph[f - 1] if kappa[f] >= 0.0 else ph[f], 1.0))
+            else:
+                flux[f] = dt * godunov(kappa[f], ph[f - 1], ph[f], phstar)
             # ALE: a face moving towards +x hands the content of the cell ahead to the one behind
             s = swept[f]
             flux[f] -= s * (ph[f] if s > 0.0 else ph[f - 1])
         flux[n] = 0.0
         for i in range(n):
             N[i] += dth * (flux[i] - flux[i + 1])
-        injected -= squeeze(N, V_old, V_new, theta + dth)
+        if not donor:
+            injected -= squeeze(N, V_old, V_new, theta + dth)
     for i in range(n):
         ph[i] = N[i] / V_new[i] if V_new[i] > 0.0 else 0.0
         if ph[i] > phmax:

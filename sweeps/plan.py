@@ -16,6 +16,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     l_max       the largest l/l0 a ray is followed to;  La_max  the largest l/L_a
     n, n_tip    resolution of the bounded mesh (uniform cells, tip-graded cells)
     inlet       "blocked" (B(w(0)/a) on the injected flux, the default) or "printed" (eq. 2.12)
+    transport   "godunov" (default) or "donor" (the paper's upwind rule read literally, a
+                diagnostic: README "Particles and plugging")
+    blocking_at "face" (default) or "upwind" (where B(w/a) is evaluated)
     plug_phib   the jamming concentration that marks a plug (solver.simulate.Options)
     positions   number of sample points along each ray in the cube
     bisect_Phi  Phi values whose lam_c is bisected (empty: none)
@@ -49,6 +52,8 @@ class Plan:
     n: int = 24
     n_tip: int = 8
     inlet: str = "blocked"
+    transport: str = "godunov"
+    blocking_at: str = "face"
     plug_phib: float = 0.99
     positions: int = 64
     bisect_Phi: tuple = ()
@@ -139,6 +144,10 @@ def _check(p):
             raise InputError(name, f"an integer in [{lo}, {hi}]", v)
     if p.inlet not in ("blocked", "printed"):
         raise InputError("inlet", "blocked or printed", p.inlet)
+    if p.transport not in ("godunov", "donor"):
+        raise InputError("transport", "godunov or donor", p.transport)
+    if p.blocking_at not in ("face", "upwind"):
+        raise InputError("blocking_at", "face or upwind", p.blocking_at)
 
 
 FIELDS = {f.name: f for f in fields(Plan)}

@@ -28,6 +28,8 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
     return dict(lam=float(lam), Phi=float(Phi), K0=K0, A0=A0,
                 l_end=float(min(plan.l_max, plan.La_max * A0)), n=plan.n, n_tip=plan.n_tip,
                 inlet=plan.inlet, plug_phib=plan.plug_phib,
+                **({} if plan.transport == "godunov" and plan.blocking_at == "face" else
+                   dict(transport=plan.transport, blocking_at=plan.blocking_at)),
                 positions=plan.positions if what == "trajectory" else 0,
                 logl_max=math.log10(plan.l_max))
 
@@ -61,8 +63,8 @@ def _sample(res, spec):
     idx = np.clip(idx, 0, logl.size - 1)
     state = _states(res)[idx]
     plug = res.event("plug")
-    if plug is not None:                 # past the plug the ray is in the plugged region
-        reached = reached | (pos > logl[-1])
+    if plug is not None:                 # past the plug, to the ray's end: the plugged region
+        reached = reached | ((pos > logl[-1]) & (pos <= math.log10(spec["l_end"]) + 1e-12))
     state = np.where(reached, state, STATE_CODES["not-run"])
     lp = np.asarray(res.lp)[idx] / np.asarray(res.l)[idx]
 
@@ -80,6 +82,8 @@ def run_ray(spec):
     prm = Dimensionless(K0=spec["K0"], A0=spec["A0"], Phi=spec["Phi"])
     opt = Options(n=spec["n"], n_tip=spec["n_tip"], l_end=spec["l_end"],
                   inlet_blocking=spec["inlet"] == "blocked", plug_phib=spec["plug_phib"],
+                  transport=spec.get("transport", "godunov"),
+                  blocking_at=spec.get("blocking_at", "face"),
                   stop_at_plug=True, max_steps=400_000)
     res = simulate(prm, opt)
     plug, entry, arrest = res.event("plug"), res.event("entry"), res.event("arrest")

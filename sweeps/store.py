@@ -1,7 +1,7 @@
 """The run store: every finished run, one JSON file named by a content hash of its inputs.
 
 The key covers the run's spec (inputs and resolution) and the solver's version, taken as a
-hash of the solver's source files, so that a changed solver never reuses a stale result.
+hash of the solver's source files and of the reduction in sweeps/rays.py, so that a changed solver never reuses a stale result.
 Files are written atomically (temporary file, fsync, rename): a sweep killed at any moment
 leaves only whole records, and a resumed sweep recomputes exactly the runs that are missing.
 Only the driver writes; workers return records to it.
@@ -18,10 +18,11 @@ import solver
 
 @lru_cache(maxsize=1)
 def solver_version():
-    """A hash of the solver package's sources (what decides a run's numbers)."""
+    """A hash of the sources that decide a record: the solver package and sweeps/rays.py (which
+    reduces a run to its record)."""
     h = hashlib.sha256()
     root = Path(solver.__file__).parent
-    for p in sorted(root.glob("*.py")):
+    for p in sorted(root.glob("*.py")) + [Path(__file__).with_name("rays.py")]:
         h.update(p.name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:16]

@@ -68,7 +68,7 @@ def run(uL, uR, M, T, kappa=1.0, wall=None, L=2.0, x0=1.0):
     total_in = 0.0
     for _ in range(steps):
         N, ph, m, phmax, inj = transport_step(N, V, V, kap, swept, kappa, uL, dt, 0.9,
-                                              PHIB_STAR, DQP_MAX)
+                                              PHIB_STAR, DQP_MAX, False)
         total_in += inj
     return xc, ph, N, total_in
 
@@ -130,3 +130,29 @@ def test_godunov_is_the_papers_upwind_rule():
     assert godunov(k, 0.2, 0.95, PHIB_STAR) == pytest.approx(min(Qp(0.2), Qp(0.95)))
     assert godunov(k, 0.9, 0.1, PHIB_STAR) == pytest.approx(Qp(PHIB_STAR))  # transonic rarefaction
     assert godunov(-k, 0.2, 0.1, PHIB_STAR) == pytest.approx(-Qp(0.1))
+
+
+def test_donor_cell_reading_overfills_a_blocked_cell_godunov_does_not():
+    """The paper's upwind rule read literally (donor-cell flux kappa Q^p(upwind), solver option
+    transport="donor") keeps feeding a cell whose outlet is blocked, so it passes phibar = 1 in
+    finite time (the mechanism that makes that reading plug); the Godunov flux shuts as the
+    cell packs and stays <= 1. Both conserve particles to round-off (1e-12 relative)."""
+    M, kappa, uL = 40, 1.0, 0.3
+    V = np.full(M, 1.0 / M)
+    kap = np.full(M + 1, kappa)
+    kap[M - 10] = 0.0                                   # a blocked face: B = 0
+    dt = 0.4 * (1.0 / M) / (kappa * DQP_MAX)
+    out = {}
+    for donor in (False, True):
+        N = np.zeros(M)
+        total_in = 0.0
+        peak = 0.0
+        for _ in range(3000):
+            N, ph, m, phmax, inj = transport_step(N, V, V, kap, np.zeros(M + 1), kappa, uL, dt,
+                                                  0.9, PHIB_STAR, DQP_MAX, donor)
+            total_in += inj
+            peak = max(peak, phmax)
+        assert abs(N.sum() - total_in) <= 1e-12 * total_in
+        out[donor] = peak
+    assert out[False] <= 1.0 + 1e-12
+    assert out[True] > 1.0
