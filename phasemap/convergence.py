@@ -10,6 +10,7 @@ the finest run with a Richardson estimate where the observed order is clear):
   exponential  growth rate c of l ~ exp(c t/T*) at K = 0 vs solver.reference (c = 3.579107);
   table4       l(t) from l0 to 10 l0, bounded and fixed meshes, vs a Richardson reference;
   table5       t_entry (and t_plug / l_plug when a plug forms) vs the finest run;
+  plug_phib    the plug's kind and time against its jamming threshold (0.95, 0.99, 0.999);
   lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions.
 Writes outputs/convergence.csv and outputs/work_precision.png; figures are printed, never
 asserted.
@@ -144,6 +145,33 @@ def table5_rows(ladder=((12, 4), (24, 8), (48, 16)), l_end=400.0):
     return rows
 
 
+def plug_threshold_rows(thresholds=(0.95, 0.99, 0.999)):
+    """Sensitivity of the plug to its jamming threshold plug_phib: the kind must not move, the
+    time may. Two runs that plug: the donor-cell reading of table 5 (tip) and a dense slurry
+    far past threshold (entry, stress case #60). Error = relative change of t_plug from 0.99."""
+    ph = Physical(**TABLE5)
+    runs = {
+        "table5 donor (tip)": (ph, dict(n=24, n_tip=8, start="griffith", transport="donor",
+                                        blocking_at="upwind", t_end=150.0 / ph.T_star, l_end=2000.0)),
+        "dense slurry #60 (entry)": (Dimensionless(K0=0.1262789179401319, A0=0.05481467450925798,
+                                                   Phi=0.9897146955263355),
+                                     dict(n=14, n_tip=4, l_end=1.346151, t_end=10.958012)),
+    }
+    rows = []
+    for name, (prm, kw) in runs.items():
+        got = []
+        for th in thresholds:
+            r, wall = _timed(simulate, prm, Options(plug_phib=th, stop_at_plug=True, **kw))
+            p = r.event("plug")
+            got.append((th, r.plug, p["t"] if p else np.nan, wall))
+        ref = dict((th, t) for th, _, t, _ in got).get(0.99, np.nan)
+        for th, kind, t, wall in got:
+            err = abs(t / ref - 1) if np.isfinite(t) and np.isfinite(ref) else np.nan
+            rows.append((f"plug_phib sensitivity: {name} -> {kind}", "bounded", f"plug_phib={th}",
+                         t, ref, err, wall))
+    return rows
+
+
 def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
     from sweeps.bisect import Bracket
     from sweeps.plan import Plan
@@ -169,12 +197,14 @@ def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
 def run(quick=False, out="outputs"):
     """All ladders; writes the CSV and the plot; returns the rows."""
     simulate(Dimensionless(K0=5.0, A0=10.0, Phi=0.2), Options(n=8, l_end=1.05))   # load kernels
-    parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows, table5_rows, lambda_c_rows]
+    parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows, table5_rows,
+             plug_threshold_rows, lambda_c_rows]
     if quick:
         parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
                  lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)), dxs=(0.02, 0.01)),
                  lambda: table5_rows(ladder=((12, 4), (24, 8)), l_end=200.0),
+                 plug_threshold_rows,
                  lambda: lambda_c_rows(ladder=((8, 2), (12, 4)))]
     rows = []
     for part in parts:

@@ -72,3 +72,61 @@ def test_profiles_only_at_requested_times():
     assert [p["t"] for p in r.profiles] == pytest.approx([0.5, 1.0], rel=1e-9)
     assert all(p["w"].size == 24 and np.all(p["w"] > 0) for p in r.profiles)
     assert simulate(ph, Options(n=24, start="griffith", t_end=0.5)).profiles == []
+
+
+@pytest.fixture(scope="module")
+def plugging_runs():
+    """Runs that plug: a Godunov entry plug (a dense slurry, Phi = 0.99, far past threshold:
+    phasemap stress case #60) and the donor-cell reading of table 5 (a tip plug, README)."""
+    entry = simulate(Dimensionless(K0=0.1262789179401319, A0=0.05481467450925798,
+                                   Phi=0.9897146955263355),
+                     Options(n=14, n_tip=4, l_end=1.346151, t_end=10.958012))
+    ph = Physical(**TABLE5)
+    tip = simulate(ph, Options(n=24, n_tip=8, start="griffith", transport="donor",
+                               blocking_at="upwind", t_end=150.0 / ph.T_star, l_end=2000.0))
+    return entry, tip
+
+
+def test_particle_mass_over_whole_plugging_runs(plugging_runs):
+    """Injected = in the fracture to 1e-8 relative over runs that go through their plug (the
+    Godunov one goes on past it to its end; the compaction flux returns what a squeezed inlet
+    cell cannot hold to the wellbore and counts it). Fluid mass to 1e-8 as well."""
+    for r in plugging_runs:
+        assert r.plug in ("entry", "tip")
+        assert r.particle_mass_error < 1e-8, r.particle_mass_error
+        assert r.mass_error < 1e-8
+
+
+def test_plug_event_kind_place_and_states(plugging_runs):
+    """The plug event carries t, l, x and its kind from its place: entry in the inner half of
+    the wing, tip otherwise; the states along the run switch to the plugged code at t_plug."""
+    from sweeps.rays import STATE_CODES, _states
+    for r, kind in zip(plugging_runs, ("entry", "tip")):
+        p = r.event("plug")
+        assert p["where"] == kind and r.plug == kind
+        assert (p["x"] < 0.5 * p["l"]) == (kind == "entry")
+        s = _states(r)
+        assert np.all(s[r.t >= p["t"]] == STATE_CODES[kind + "-plugged"])
+        assert np.all(s[r.t < p["t"]] != STATE_CODES[kind + "-plugged"])
+    assert plugging_runs[0].phib_max <= 1.0                 # Godunov: bounded by construction
+
+
+def test_plug_is_dimensionless_invariant():
+    """Two physical sets with the same (K0, lam, Phi): the same plug kind, and t_plug/T* and
+    l_plug/L_k within 1 % (the issue's tolerance; measured: equal to ~1e-12, since the solver
+    works in these variables and the two sets differ only at round-off)."""
+    a = Physical(**TABLE5)
+    b = Physical(E=40e9 * (1 - 0.3 ** 2) / (1 - 0.2 ** 2), nu=0.3, KIc=1.1e6 * 2 * 2 ** 0.5,
+                 mu=0.2, Pw=4e6, l0=0.2, a=1.183e-4 * 2, Phi=0.2)
+    assert a.dimensionless().lam == pytest.approx(b.dimensionless().lam, rel=1e-12)
+    out = []
+    for ph in (a, b):
+        r = simulate(ph, Options(n=16, n_tip=4, start="griffith", transport="donor",
+                                 blocking_at="upwind", t_end=150.0 / ph.T_star, l_end=2000.0,
+                                 stop_at_plug=True))
+        p = r.event("plug")
+        assert p is not None
+        out.append((p["where"], p["t"], p["l"] * ph.l0 / ph.L_k))
+    assert out[0][0] == out[1][0]
+    assert out[0][1] == pytest.approx(out[1][1], rel=1e-2)
+    assert out[0][2] == pytest.approx(out[1][2], rel=1e-2)
