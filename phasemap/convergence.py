@@ -244,13 +244,16 @@ def plot(rows, path):
     import matplotlib.pyplot as plt
     groups = {}
     for q, mesh, res, v, ref, err, wall in rows:
-        if np.isfinite(err) and err > 0:
+        if np.isfinite(err) and err > 0 and not q.startswith("plug_phib"):   # not a resolution
             groups.setdefault((q, mesh), []).append((wall, err))
     with plt.rc_context({"font.size": 8}):
         fig, ax = plt.subplots(figsize=(7, 5))
-        for (q, mesh), pts in sorted(groups.items()):
+        colours = plt.get_cmap("tab20").colors
+        for k, ((q, mesh), pts) in enumerate(sorted(groups.items())):
             pts.sort()
-            ax.plot(*zip(*pts), "o-" if mesh == "bounded" else "s--", ms=3, label=f"{q} ({mesh})")
+            ax.plot(*zip(*pts), "o-" if mesh == "bounded" else "s--", ms=3,
+                    color=colours[(2 * k) % 20 if k < 10 else (2 * k + 1) % 20],
+                    label=f"{q} ({mesh})")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("wall time [s] (after compilation)")
