@@ -178,7 +178,7 @@ def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
     from sweeps.rays import ray_spec, run_ray
     rows = []
     for n, nt in ladder:
-        plan = Plan(n=n, n_tip=nt)
+        plan = Plan(n=n, n_tip=nt, tip_cell=0.1 * 24 / n)
         b = Bracket(Phi, plan.bisect_lo, plan.bisect_hi, plan.bisect_tol, plan.bisect_lam_min,
                     plan.bisect_lam_max)
         t0 = time.perf_counter()

@@ -34,8 +34,9 @@ def sweep_specs(plan):
 
 
 def coarser(plan):
-    """The next coarser resolution (half the cells), for the resolution error bar."""
-    return replace(plan, n=max(4, plan.n // 2), n_tip=plan.n_tip // 2)
+    """The next coarser resolution (half the cells, a twice larger smallest tip cell), for the
+    resolution error bar."""
+    return replace(plan, n=max(4, plan.n // 2), n_tip=plan.n_tip // 2, tip_cell=2.0 * plan.tip_cell)
 
 
 def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True, quiet=False):

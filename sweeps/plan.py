@@ -14,7 +14,10 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     K, A        optional (K, A) grid: each pair is mapped to the ray lam = K^2/A (added to lam)
     start_Lk    l0/L_k at the start of every ray (> 1/32, the O-regime boundary)
     l_max       the largest l/l0 a ray is followed to;  La_max  the largest l/L_a
-    n, n_tip    resolution of the bounded mesh (uniform cells, tip-graded cells)
+    n, n_tip    resolution of the bounded mesh (uniform cells, at least n_tip tip-graded cells)
+    tip_cell    the largest size (in l0) of the smallest tip cell at the end of a ray: more
+                graded cells are added until it holds, so that the blocked zone behind the tip
+                (where w < 6a, of a fixed physical size) stays resolved as l grows; inf: off
     inlet       "blocked" (B(w(0)/a) on the injected flux, the default) or "printed" (eq. 2.12)
     transport   "godunov" (default) or "donor" (the paper's upwind rule read literally, a
                 diagnostic: README "Particles and plugging")
@@ -51,6 +54,7 @@ class Plan:
     La_max: float = 300.0
     n: int = 24
     n_tip: int = 8
+    tip_cell: float = 0.1
     inlet: str = "blocked"
     transport: str = "godunov"
     blocking_at: str = "face"
@@ -120,7 +124,7 @@ def _check(p):
     object.__setattr__(p, "bisect_Phi", _floats("bisect_Phi", p.bisect_Phi, 0.0, 1.0))
     if len(p.K) != len(p.A):
         raise InputError("K", f"as many values as A ({len(p.A)})", len(p.K))
-    for name in ("lam_min", "lam_max", "l_max", "La_max", "bisect_lo", "bisect_hi",
+    for name in ("lam_min", "lam_max", "l_max", "La_max", "tip_cell", "bisect_lo", "bisect_hi",
                  "bisect_tol", "bisect_lam_min", "bisect_lam_max", "plug_phib"):
         _floats(name, getattr(p, name), 0.0, math.inf)
         object.__setattr__(p, name, float(getattr(p, name)))

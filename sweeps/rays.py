@@ -10,12 +10,21 @@ import time
 import numpy as np
 
 from solver.params import Dimensionless
-from solver.simulate import FAILED, Options, simulate
+from solver.simulate import FAILED, Options, simulate, tip_graded_faces
 
 # state along a ray (cube variable `state`): integer codes with a not-run code 0
 STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5}
 PLUG_CODES = {"not-run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4}
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
+
+
+def tip_cells(n, n_tip, l_end, tip_cell, ratio=1.5, most=60):
+    """The number of tip-graded cells (at least n_tip) that makes the smallest cell no larger
+    than tip_cell (in l0) when the fracture reaches l_end."""
+    k = n_tip
+    while k < most and l_end * (1.0 - tip_graded_faces(n, k, ratio)[-2]) > tip_cell:
+        k += 1
+    return k
 
 
 def ray_spec(plan, lam, Phi, *, what="trajectory"):
@@ -25,8 +34,11 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
     kind, time and place (bisection), and both stop at the plug."""
     K0 = plan.K0
     A0 = K0 * K0 / lam
+    l_end = float(min(plan.l_max, plan.La_max * A0))
+    n_tip = plan.n_tip if math.isinf(plan.tip_cell) else tip_cells(plan.n, plan.n_tip, l_end,
+                                                                   plan.tip_cell)
     return dict(lam=float(lam), Phi=float(Phi), K0=K0, A0=A0,
-                l_end=float(min(plan.l_max, plan.La_max * A0)), n=plan.n, n_tip=plan.n_tip,
+                l_end=l_end, n=plan.n, n_tip=n_tip,
                 inlet=plan.inlet, plug_phib=plan.plug_phib,
                 **({} if plan.transport == "godunov" and plan.blocking_at == "face" else
                    dict(transport=plan.transport, blocking_at=plan.blocking_at)),
