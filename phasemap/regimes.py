@@ -15,7 +15,7 @@ H_THRESHOLD = 1.875
 S_LAMBDA = 60.0
 REGIONS = ("O", "H", "S", "H-S")
 
-# states along a run (Result series), as integer codes for the cube
+# states along a run (Result series); the cube stores the same states with a not-run code 0
 STATES = ("O", "H", "transport", "entry-plugged", "tip-plugged")
 
 
@@ -33,18 +33,5 @@ def region(l_over_Lk, l_over_La, lam=None):
 
 def states(result):
     """State code (index into STATES) at every recorded state of a solver Result."""
-    t = np.asarray(result.t)
-    code = np.full(t.size, STATES.index("H"), dtype=np.int8)
-    if result.status == 1:
-        return np.zeros(t.size, dtype=np.int8)
-    entry = result.event("entry")
-    if entry is not None:
-        code[t >= entry["t"]] = STATES.index("transport")
-    plug = result.event("plug")
-    if plug is not None:
-        kind = "entry-plugged" if plug["where"] == "entry" else "tip-plugged"
-        code[t >= plug["t"]] = STATES.index(kind)
-    if entry is None:
-        code[~np.asarray(result.propagating)] = STATES.index("O")
-        code[np.asarray(result.propagating)] = STATES.index("H")
-    return code
+    from sweeps.rays import _states
+    return (_states(result) - 1).astype(np.int8)

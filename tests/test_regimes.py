@@ -24,3 +24,9 @@ def test_states_along_a_run():
     assert s[0] == STATES.index("H") or s[0] == STATES.index("O")
     assert np.all(s[r.t >= e["t"]] == STATES.index("transport"))
     assert np.all(s[(r.t < e["t"]) & r.propagating] == STATES.index("H"))
+
+
+def test_state_codes_match_the_cube():
+    """The run's state indices are the cube's codes minus its not-run code 0."""
+    from sweeps.rays import STATE_CODES
+    assert all(STATE_CODES[k] == i + 1 for i, k in enumerate(STATES))
