@@ -189,8 +189,16 @@ def cmd_bisect(args):
             ds = _cube.read(cube_path)
         except Exception as e:
             raise InputError("cube", f"a phasemap netCDF cube ({type(e).__name__})", args.cube) from None
-        from sweeps.plan import Plan
-        plan = Plan.from_resolved(ds.attrs["plan"])
+        from sweeps.plan import Plan, parse_override
+        if args.plan:
+            raise InputError("plan", "left out with --cube (the cube's own plan is used)", args.plan)
+        plan = Plan.from_resolved(ds.attrs["plan"])     # the cube's plan, then the overrides
+        changes = dict(parse_override(o) for o in args.overrides)
+        if changes:
+            try:
+                plan = Plan.from_resolved({**json.loads(plan.to_json()), **changes})
+            except TypeError as e:
+                raise InputError("override", "plan keys of the right kind", str(e)) from None
         store = store_for(cube_path)
     else:
         store = RunStore(default_store())
