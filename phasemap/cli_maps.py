@@ -66,7 +66,8 @@ def add_parsers(sub):
                     ("E", "[Pa]"), ("nu", ""), ("KIc", "[Pa m^0.5]"), ("mu", "[Pa s]"),
                     ("Pw", "[Pa]"), ("l0", "[m]"), ("a", "particle radius [m]")):
         p.add_argument(f"--{flag}", metavar="X", help=h or None)
-    p.add_argument("--cube", metavar="CUBE.nc", default="outputs/cube.nc")
+    p.add_argument("--cube", metavar="CUBE.nc", default="outputs/cube.nc",
+                   help="default: ./outputs/cube.nc, else the cube shipped in phasemap's outputs/")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_predict)
 
@@ -310,7 +311,10 @@ def cmd_predict(args):
         kw.update(lam=_float_flag(args, "lam", 0.0), K=_float_flag(args, "K", 0.0),
                   A=_float_flag(args, "A", 0.0))
     kw["Phi"] = Phi
-    ds = _read_cube(args.cube)
+    cube = args.cube
+    if cube == "outputs/cube.nc" and not Path(cube).exists():
+        cube = str(PLANS.parent.parent / "outputs" / "cube.nc")   # the cube shipped with phasemap
+    ds = _read_cube(cube)
     out = predict(ds, **kw)
     if args.json:
         print(json.dumps(out, allow_nan=False))
