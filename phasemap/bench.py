@@ -25,6 +25,17 @@ def l_error(t, l, t_ref, l_ref):
     return float(np.max(np.abs(np.log(l[keep]) - np.interp(t[keep], t_ref, np.log(l_ref)))))
 
 
+def l_reference(prm, l_end, start="griffith"):
+    """l_ref(t) from l0 to l_end: bounded n = 64 at growth 5e-4 and 2.5e-4 per step, combined
+    by Richardson extrapolation in the step (backward Euler is first order in dt).
+    Returns (t_ref, l_ref, the 5e-4 run, the 2.5e-4 run)."""
+    ref_1 = simulate(prm, Options(n=64, growth=5e-4, l_end=l_end, start=start))
+    ref_2 = simulate(prm, Options(n=64, growth=2.5e-4, l_end=l_end, start=start))
+    l_ref = np.geomspace(1.0 + 1e-6, l_end, 2000)
+    t_ref = 2.0 * np.interp(l_ref, ref_2.l, ref_2.t) - np.interp(l_ref, ref_1.l, ref_1.t)
+    return t_ref, l_ref, ref_1, ref_2
+
+
 def _timed(prm, opt, repeat):
     best, r = np.inf, None
     for _ in range(repeat):
@@ -44,13 +55,9 @@ def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md"):
 
     rows = _bench(quick, paper, out or emit)
     if path and out is None:
-        import os
-        import tempfile
-        os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path) or ".", suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
+        from sweeps.atomic import atomic_text
+        with atomic_text(path) as fh:
             fh.write("\n".join(lines) + "\n")
-        os.replace(tmp, path)
         print(f"# written to {path}")
     return rows
 
@@ -64,11 +71,8 @@ def _bench(quick, paper, out):
     out(f"# first call in this process (numba cache load or compile): {time.perf_counter() - t0:.2f} s")
     # reference: n = 64 (space converged to ~0.05 %), backward Euler's first-order error in the
     # step removed by Richardson extrapolation in the growth per step
-    l_ref = np.geomspace(1.0 + 1e-6, GROWTH, 2000)
-    ref_1 = simulate(prm, Options(n=64, growth=5e-4, l_end=GROWTH, start=start))
-    ref_2 = simulate(prm, Options(n=64, growth=2.5e-4, l_end=GROWTH, start=start))
+    t_ref, l_ref, ref_1, ref_2 = l_reference(prm, GROWTH, start)
     ref_s = simulate(prm, Options(n=128, growth=5e-4, l_end=GROWTH, start=start))
-    t_ref = 2.0 * np.interp(l_ref, ref_2.l, ref_2.t) - np.interp(l_ref, ref_1.l, ref_1.t)
     out("# reference: bounded n=64, growth 5e-4 and 2.5e-4 per step, Richardson in the step; "
         f"n=128 differs from n=64 by {100 * l_error(ref_s.t, ref_s.l, ref_1.t, ref_1.l):.2f} % "
         f"and the step extrapolation moved l(t) by {100 * l_error(ref_2.t, ref_2.l, t_ref, l_ref):.2f} %")

@@ -18,7 +18,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 
 from solver.params import InputError
 
@@ -454,28 +453,13 @@ def build_report(phys, opt, res, values, case, error=None):
 
 
 def write_series_csv(path, series):
-    """Write the SI series with a header line, atomically: a temp file in the same directory,
-    flushed and fsynced, then os.replace; the temp file is removed if anything fails."""
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(SERIES_HEADER + "\n")
-            cols = [series[k] for k in ("t", "l", "w0", "p0", "q0", "lp")]
-            for row in zip(*cols):
-                f.write(",".join("nan" if v is None else repr(float(v)) for v in row) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    """Write the SI series with a header line, atomically (sweeps.atomic)."""
+    from sweeps.atomic import atomic_text
+    with atomic_text(path, newline="") as f:
+        f.write(SERIES_HEADER + "\n")
+        cols = [series[k] for k in ("t", "l", "w0", "p0", "q0", "lp")]
+        for row in zip(*cols):
+            f.write(",".join("nan" if v is None else repr(float(v)) for v in row) + "\n")
 
 
 def _fmt(v, unit="", none="n/a"):

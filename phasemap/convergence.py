@@ -17,8 +17,6 @@ asserted.
 """
 import csv
 import math
-import os
-import tempfile
 import time
 from pathlib import Path
 
@@ -27,7 +25,8 @@ import numpy as np
 from solver.elasticity import influence_matrix, opening_profile, stress_intensity
 from solver.params import Dimensionless, Physical
 from solver.reference import exponential_growth, griffith_KI, kgd_solution, sneddon_opening
-from solver.simulate import Options, simulate
+from solver.simulate import Options, load_kernels, simulate
+from sweeps.atomic import atomic_text
 
 TABLE2 = dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, inlet="rate", Q0=5e-4)
 TABLE4 = dict(E=50e9, nu=0.2, KIc=2.4e6, mu=0.05, Pw=16e6, l0=0.1)
@@ -94,13 +93,10 @@ def exponential_rows(configs=((12, 0.002), (24, 0.004), (24, 0.002), (24, 0.001)
 
 def table4_rows(l_end=10.0, bounded=((12, 0.005), (24, 0.005), (24, 0.002), (48, 0.002), (48, 0.001)),
                 dxs=(0.02, 0.01)):
-    from .bench import l_error
+    from .bench import l_error, l_reference
     prm = Physical(**TABLE4)
     start = "griffith"
-    ref_1 = simulate(prm, Options(n=64, growth=5e-4, l_end=l_end, start=start))
-    ref_2 = simulate(prm, Options(n=64, growth=2.5e-4, l_end=l_end, start=start))
-    l_ref = np.geomspace(1.0 + 1e-6, l_end, 2000)
-    t_ref = 2.0 * np.interp(l_ref, ref_2.l, ref_2.t) - np.interp(l_ref, ref_1.l, ref_1.t)
+    t_ref, l_ref, _, _ = l_reference(prm, l_end, start)
     rows = []
     for n, g in bounded:
         r, wall = _timed(simulate, prm, Options(n=n, growth=g, l_end=l_end, start=start))
@@ -196,7 +192,7 @@ def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
 
 def run(quick=False, out="outputs"):
     """All ladders; writes the CSV and the plot; returns the rows."""
-    simulate(Dimensionless(K0=5.0, A0=10.0, Phi=0.2), Options(n=8, l_end=1.05))   # load kernels
+    load_kernels()
     parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows, table5_rows,
              plug_threshold_rows, lambda_c_rows]
     if quick:
@@ -227,14 +223,11 @@ def _fmt(r):
 
 
 def _write_csv(rows, path):
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w", newline="") as f:
+    with atomic_text(path, newline="") as f:
         w = csv.writer(f)
         w.writerow(COLUMNS)
         for r in rows:
             w.writerow([r[0], r[1], r[2]] + [("" if not np.isfinite(x) else f"{x:.10g}") for x in r[3:]])
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
 
 
 def plot(rows, path):

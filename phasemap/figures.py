@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sweeps.cube import decode
+
 from .regimes import H_THRESHOLD, O_THRESHOLD, S_LAMBDA
 
 STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fontsize": 7,
@@ -27,11 +29,6 @@ def _plt():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
-
-
-def _decode(var):
-    vals = np.atleast_1d(var.attrs["flag_values"]).tolist()
-    return dict(zip(vals, var.attrs["flag_meanings"].split()))
 
 
 def _extent(ds):
@@ -129,7 +126,7 @@ def fig9(ds, out, Phi=0.2):
 
 
 def _state_panel(ax, ds, P, title, legend=True):
-    codes = _decode(ds["state"])
+    codes = decode(ds["state"])
     xlim, ylim = _axes(ax, ds, title)
     x, y, s = _points(ds, P, "state")
     for code, name in codes.items():
@@ -176,7 +173,7 @@ def fig13(ds, out, Phis=(0.1, 0.2, 0.4, 0.6)):
             P = _nearest_Phi(ds, Phi)
             _state_panel(ax, ds, P, f"({'abcd'[k]}) " + rf"$\bar\phi_0$ = {P:g}", legend=k == 0)
         ax = fig.add_subplot(2, 3, 3, projection="3d")
-        codes = _decode(ds["state"])
+        codes = decode(ds["state"])
         for P in ds["Phi"].values:
             x, y, s = _points(ds, float(P), "state")
             for code, name in codes.items():
@@ -220,7 +217,7 @@ def fig14(ds, out):
                 up = np.maximum(hi[ok], lc[ok] + err[ok]) - lc[ok]
                 ax.errorbar(P[ok], lc[ok], yerr=[low, up], fmt="o-", color="k", ms=4,
                             capsize=3, label=r"$\lambda_c$ (bracket and resolution)")
-            oc = _decode(ds["bisect_outcome"])
+            oc = decode(ds["bisect_outcome"])
             miss = [i for i, c in enumerate(ds["bisect_outcome"].values) if oc[int(c)] == "no_switch"]
             if miss:
                 ax.vlines(P[miss], ds["lam_searched_min"].values[miss], ds["lam_searched_max"].values[miss],

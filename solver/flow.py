@@ -220,7 +220,10 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     for it in range(1, max_iter + 1):
         if not (np.all(np.isfinite(J)) and np.all(np.isfinite(R))):
             return w, l, dt, it, DIVERGED
-        dX = np.linalg.solve(J, -R)
+        try:
+            dX = np.linalg.solve(J, -R)
+        except Exception:                # a singular Jacobian: this Newton solve has failed
+            return w, l, dt, it, DIVERGED
         if not np.all(np.isfinite(dX)):
             return w, l, dt, it, DIVERGED
         alpha = 1.0

@@ -189,6 +189,12 @@ class Result:
         return abs(self.volume - self.injected) / max(abs(self.injected), 1e-300)
 
 
+def load_kernels():
+    """Compile or load from numba's cache every kernel a particle-laden run uses (a tiny run),
+    so that timings and workers start warm."""
+    simulate(Dimensionless(K0=5.0, A0=10.0, Phi=0.2), Options(n=8, l_end=1.05))
+
+
 def _griffith_means(xi_f, l):
     """Cell means of the uniformly pressurised opening w = 4 sqrt(l^2 - x^2) (eq. 6.1, p = 1)."""
     return 4.0 * l * griffith_cell_means(xi_f)
@@ -424,17 +430,14 @@ def simulate(params, options=None):
         mesh.blend(l, V_front, prm.K0)
         advance = fixed and flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0] > 0.0
         for _ in range(30):
-            try:
-                if advance:
-                    w_new, l_new, dt_new, iters, code, x_old, V_old, new_mesh = _fixed_advance(
-                        mesh, w, l, dt, prm, opt, inlet, inlet_value, part)
-                else:
-                    mode = flow.FROZEN if fixed else flow.PROPAGATE_L
-                    (w_new, l_new, dt_new, iters, code), x_old, V_old = mesh.stepper(
-                        w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A)
-                    new_mesh = mesh
-            except np.linalg.LinAlgError:        # a singular Jacobian: as a failed Newton solve
-                iters, code = 0, flow.DIVERGED
+            if advance:
+                w_new, l_new, dt_new, iters, code, x_old, V_old, new_mesh = _fixed_advance(
+                    mesh, w, l, dt, prm, opt, inlet, inlet_value, part)
+            else:
+                mode = flow.FROZEN if fixed else flow.PROPAGATE_L
+                (w_new, l_new, dt_new, iters, code), x_old, V_old = mesh.stepper(
+                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A)
+                new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
                 break

@@ -118,17 +118,15 @@ class Bracket:
                     runs={f"{x:.12g}": k for x, k in sorted(self.kinds.items())})
 
 
-def search(brackets, evaluate_many, slots, max_rounds=200):
+def search(brackets, evaluate_many, slots):
     """Advance all brackets concurrently.
 
-    evaluate_many(list of (bracket index, lam)) -> iterator yielding ((index, lam), kind) as
-    each finishes; slots: how many evaluations may run at once (the workers). Each round
+    evaluate_many(list of (bracket index, lam)) takes the new asks and returns one finished
+    ((index, lam), kind), waiting for it if need be; slots: how many evaluations may run at once (the workers). Each round
     hands the free slots out among the brackets still searching, then waits for one result."""
     pending = {}
-    gen_state = {"it": None}
     t0 = time.perf_counter()
-    rounds = 0
-    while any(b.outcome is None for b in brackets) and rounds < 100_000:
+    while any(b.outcome is None for b in brackets):
         active = [i for i, b in enumerate(brackets) if b.outcome is None]
         free = slots - len(pending)
         asks = []
@@ -146,7 +144,6 @@ def search(brackets, evaluate_many, slots, max_rounds=200):
         pending.pop((i, lam), None)
         if brackets[i].outcome is None:
             brackets[i].update(lam, kind)
-        rounds += 1
     for b in brackets:
         if b.outcome is None:
             b.outcome, b.reason = "failed", "the search did not finish"

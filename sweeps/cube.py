@@ -7,14 +7,13 @@ l/L_k = (l/l0)/K0^2 and l/L_a = lam (l/l0)/K0^2 (eq. 3.15), stored as coordinate
 Written atomically: a temporary file in the same directory, then a rename.
 """
 import json
-import os
 import platform
 import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_path
 from .rays import PLUG_CODES, STATE_CODES
 from .store import solver_version
 
@@ -158,27 +157,11 @@ def with_lambda_c(ds, reports):
     return ds
 
 
-def _umask():
-    m = os.umask(0)
-    os.umask(m)
-    return m
-
-
 def write(ds, path):
-    """Write atomically as netCDF4 (temporary file in the same directory, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".nc")
-    os.close(fd)
-    try:
-        enc = {k: {"zlib": True, "complevel": 4} for k in ds.data_vars if ds[k].dtype.kind == "f"}
+    """Write atomically as netCDF4 (sweeps.atomic)."""
+    enc = {k: {"zlib": True, "complevel": 4} for k in ds.data_vars if ds[k].dtype.kind == "f"}
+    with atomic_path(path, suffix=".nc") as tmp:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def read(path):

@@ -23,9 +23,8 @@ def _worker_setup():
     """On each worker: one numba thread, and the kernels loaded (from numba's cache) once."""
     import numba
     numba.set_num_threads(1)
-    from solver.params import Dimensionless
-    from solver.simulate import Options, simulate
-    simulate(Dimensionless(K0=5.0, A0=10.0, Phi=0.2), Options(n=8, l_end=1.05))
+    from solver.simulate import load_kernels
+    load_kernels()
     return os.getpid()
 
 

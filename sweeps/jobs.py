@@ -6,6 +6,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from . import cube as _cube
+from .atomic import atomic_text
 from .bisect import Bracket, search
 from .driver import DaskEvaluator, cluster, run_specs
 from .plan import Plan
@@ -22,10 +23,8 @@ def store_for(out):
 def write_plan(plan, out):
     """The fully resolved plan, next to the output (CUBE.plan.json)."""
     p = Path(out).with_suffix(".plan.json")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(".tmp")
-    tmp.write_text(json.dumps(plan.resolved(), indent=2, sort_keys=True) + "\n")
-    tmp.replace(p)
+    with atomic_text(p) as f:
+        f.write(json.dumps(plan.resolved(), indent=2, sort_keys=True) + "\n")
     return p
 
 
@@ -39,7 +38,7 @@ def coarser(plan):
     return replace(plan, n=max(4, plan.n // 2), n_tip=plan.n_tip // 2, tip_cell=2.0 * plan.tip_cell)
 
 
-def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True, quiet=False):
+def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True):
     """lam_c for each Phi (all advanced concurrently); each report has lambda_c, lo, hi,
     n_runs, err (the same search at the next coarser resolution) and wall_s."""
     tol = plan.bisect_tol if tol is None else tol
@@ -81,8 +80,7 @@ def sweep(plan, out, workers=2, scheduler=None, quiet=False, bisect=True):
         records, computed = run_specs(client, specs, store, quiet=quiet)
         reports = []
         if bisect and plan.bisect_Phi:
-            reports = bisect_with(client, store, plan, list(plan.bisect_Phi), slots=n_workers,
-                                  quiet=quiet)
+            reports = bisect_with(client, store, plan, list(plan.bisect_Phi), slots=n_workers)
     ds = _cube.build(plan, records, reports)
     _cube.write(ds, out)
     failed = sum(r["plug"] == "failed" for r in records)

@@ -8,12 +8,12 @@ Only the driver writes; workers return records to it.
 """
 import hashlib
 import json
-import os
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 
 import solver
+
+from .atomic import atomic_text
 
 
 @lru_cache(maxsize=1)
@@ -55,19 +55,8 @@ class RunStore:
 
     def put(self, spec, record, failed=False):
         """Write a record atomically (a failure record does not count as finished)."""
-        p = self._path(run_key(spec), failed)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=".tmp-", suffix=".json")
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(record, f, sort_keys=True)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, p)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_text(self._path(run_key(spec), failed)) as f:
+            json.dump(record, f, sort_keys=True)
 
     def failures(self):
         d = self.root / "failed"
