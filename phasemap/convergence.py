@@ -10,6 +10,9 @@ the finest run with a Richardson estimate where the observed order is clear):
   exponential  growth rate c of l ~ exp(c t/T*) at K = 0 vs solver.reference (c = 3.579107);
   table4       l(t) from l0 to 10 l0, bounded and fixed meshes, vs a Richardson reference;
   table5       t_entry (and t_plug / l_plug when a plug forms) vs the finest run;
+  fig6         the paper's mesh study (table 3, Pw = 2 MPa, a = 0.01 mm, Griffith start):
+               l and w(0) at t = 70.1 s on its fixed elements 0.02 / 0.01 / 0.005 m and on the
+               bounded mesh, vs the finest bounded run;
   plug_phib    the plug's kind and time against its jamming threshold (0.95, 0.99, 0.999);
   lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions.
 Writes outputs/convergence.csv and outputs/work_precision.png; figures are printed, never
@@ -92,7 +95,7 @@ def exponential_rows(configs=((12, 0.002), (24, 0.004), (24, 0.002), (24, 0.001)
 
 
 def table4_rows(l_end=10.0, bounded=((12, 0.005), (24, 0.005), (24, 0.002), (48, 0.002), (48, 0.001)),
-                dxs=(0.02, 0.01)):
+                dxs=(0.02, 0.01, 0.005)):
     from .bench import l_error, l_reference
     prm = Physical(**TABLE4)
     start = "griffith"
@@ -107,6 +110,34 @@ def table4_rows(l_end=10.0, bounded=((12, 0.005), (24, 0.005), (24, 0.002), (48,
                                                 l_end=l_end, start=start))
         rows.append(("table4 l(t)", "fixed", f"dx={dx} m", np.nan, np.nan,
                      l_error(r.t, r.l, t_ref, l_ref), wall))
+    return rows
+
+
+def fig6_rows(dxs=(0.02, 0.01, 0.005), ladder=((12, 4), (24, 8), (48, 16)), t_s=70.1):
+    """Fig. 6's mesh study: l and w(0) at t = 70.1 s, the paper's fixed elements and the bounded
+    mesh, against the finest bounded run (the fixed mesh is first order in dx, so its own
+    ladder converges onto that value only slowly; the rows show it)."""
+    from .cases import CASES
+    p = dict(CASES["fig6-mesh"]["params"])
+    for k in ("t_end", "dx"):
+        p.pop(k)
+    ph = Physical(**p)
+    t_end = t_s / ph.T_star
+    configs = [("fixed", f"dx={dx} m", Options(mesh="fixed", dx=dx / ph.l0, start="griffith",
+                                                t_end=1.05 * t_end)) for dx in dxs]
+    configs += [("bounded", f"n={n}, n_tip={nt}", Options(n=n, n_tip=nt, start="griffith",
+                                                          t_end=t_end)) for n, nt in ladder]
+    runs = []
+    for mesh, res, opt in configs:
+        r, wall = _timed(simulate, ph, opt)
+        # the fixed scheme's last step overshoots t_end (dt is its unknown): read l(t) there
+        runs.append((mesh, res, np.interp(t_end, r.t, r.l) * ph.l0,
+                     np.interp(t_end, r.t, r.w0) * ph.W_scale, wall))
+    l_fin, w_fin = runs[-1][2], runs[-1][3]
+    rows = []
+    for mesh, res, l70, w70, wall in runs:
+        rows.append(("fig6 l(70.1 s) [m]", mesh, res, l70, l_fin, abs(l70 / l_fin - 1), wall))
+        rows.append(("fig6 w(0, 70.1 s) [m]", mesh, res, w70, w_fin, abs(w70 / w_fin - 1), wall))
     return rows
 
 
@@ -193,12 +224,13 @@ def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
 def run(quick=False, out="outputs"):
     """All ladders; writes the CSV and the plot; returns the rows."""
     load_kernels()
-    parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows, table5_rows,
+    parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows, fig6_rows, table5_rows,
              plug_threshold_rows, lambda_c_rows]
     if quick:
         parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
                  lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)), dxs=(0.02, 0.01)),
+                 lambda: fig6_rows(dxs=(0.02, 0.01), ladder=((24, 8), (48, 16))),
                  lambda: table5_rows(ladder=((12, 4), (24, 8)), l_end=200.0),
                  plug_threshold_rows,
                  lambda: lambda_c_rows(ladder=((8, 2), (12, 4)))]

@@ -175,29 +175,52 @@ def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, in
     if mode == FROZEN:
         return R[:n], J[:n, :n]
     dxi_t = xi_f[n] - xi_f[n - 1]
+    if mode == PROPAGATE_DT:
+        # the advance l - l_old is given, so the speed (l - l_old)/dt > 0 is known and the tip
+        # cell's volume must be the asymptote's at that speed. Written as a volume balance this
+        # stays smooth when a Newton iterate dips below the LEFM opening, where front_speed is
+        # clamped to 0 and the speed form of the condition loses its Jacobian row.
+        h = l * dxi_t
+        vol, _dvol_dh, dvol_dV = tip_volume(h, (l - l_old) / dt, K)
+        R[n] = vol - h * tip_scale * w[n - 1]
+        J[n, n - 1] = -h * tip_scale
+        J[n, n] = -dvol_dV * (l - l_old) / (dt * dt)
+        return R, J
     V, dV_dh, dV_dw = front_speed(l * dxi_t, tip_scale * w[n - 1], K)
     R[n] = (l - l_old) - dt * V
     J[n, n - 1] = -dt * dV_dw * tip_scale
-    if mode == PROPAGATE_L:
-        J[n, n] = 1.0 - dt * dV_dh * dxi_t
-    else:
-        J[n, n] = -V
+    J[n, n] = 1.0 - dt * dV_dh * dxi_t
     return R, J
 
 
 @njit(cache=True, nogil=True)
-def _scaled_norm(R, n, l, xi_f, wscale, inlet):
+def _scaled_norm(R, n, l, xi_f, wscale, inlet, mode):
     """Max norm: volume residuals relative to the cell volume scale, pressure relative to P_w,
-    front residual relative to l. Any non-finite entry makes the norm infinite."""
+    front residual relative to l (PROPAGATE_DT: tip volume relative to the tip cell's volume
+    scale). Any non-finite entry makes the norm infinite."""
     s = abs(R[0]) if inlet == INLET_PRESSURE else 0.0
     for i in range(1 if inlet == INLET_PRESSURE else 0, n):
         s = max(s, abs(R[i]) / (l * (xi_f[i + 1] - xi_f[i]) * wscale))
     if R.size > n:
-        s = max(s, abs(R[n]) / l)
+        s = max(s, abs(R[n]) / (l * (xi_f[n] - xi_f[n - 1]) * wscale if mode == PROPAGATE_DT
+                                else l))
     for i in range(R.size):
         if not np.isfinite(R[i]):
             return np.inf
     return s if np.isfinite(s) else np.inf
+
+
+@njit(cache=True, nogil=True)
+def _step_size(dX, n, w, l, dt, wscale, mode):
+    """Relative size of a Newton update: openings against their scale, l or dt against itself."""
+    step = 0.0
+    for i in range(n):
+        step = max(step, abs(dX[i]) / wscale)
+    if mode == PROPAGATE_L:
+        step = max(step, abs(dX[n]) / l)
+    elif mode == PROPAGATE_DT:
+        step = max(step, abs(dX[n]) / dt)
+    return step
 
 
 @njit(cache=True, nogil=True)
@@ -216,7 +239,7 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     R, J = residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
                              tip_scale, row0, phib, A)
     wscale = max(np.max(np.abs(w)), 1e-300)
-    norm = _scaled_norm(R, n, l, xi_f, wscale, inlet)
+    norm = _scaled_norm(R, n, l, xi_f, wscale, inlet, mode)
     for it in range(1, max_iter + 1):
         if not (np.all(np.isfinite(J)) and np.all(np.isfinite(R))):
             return w, l, dt, it, DIVERGED
@@ -226,6 +249,10 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
             return w, l, dt, it, DIVERGED
         if not np.all(np.isfinite(dX)):
             return w, l, dt, it, DIVERGED
+        if norm < 1e3 * tol and _step_size(dX, n, w, l, dt, wscale, mode) < 1e-13:
+            # the residual sits at its round-off floor (fine fixed meshes, where C has entries
+            # ~ 1/dx): a full Newton step no longer moves the solution, so it is converged
+            return w, l, dt, it, CONVERGED
         alpha = 1.0
         for i in range(n):
             if dX[i] < 0.0 and w[i] + alpha * dX[i] < 0.1 * w[i]:
@@ -242,20 +269,14 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
             R_try, J_try = residual_jacobian(w_try, l_try, dt_try, mode, C, xi_f, x_old, V_old,
                                              l_old, K, inlet, inlet_value, tip_scale,
                                              row0, phib, A)
-            norm_try = _scaled_norm(R_try, n, l_try, xi_f, wscale, inlet)
+            norm_try = _scaled_norm(R_try, n, l_try, xi_f, wscale, inlet, mode)
             if np.isfinite(norm_try) and (norm_try < norm or norm_try < tol):
                 accepted = True
                 break
             alpha *= 0.5
         if not accepted:
             return w, l, dt, it, DIVERGED
-        step = 0.0
-        for i in range(n):
-            step = max(step, abs(alpha * dX[i]) / wscale)
-        if mode == PROPAGATE_L:
-            step = max(step, abs(alpha * dX[n]) / l)
-        elif mode == PROPAGATE_DT:
-            step = max(step, abs(alpha * dX[n]) / dt)
+        step = alpha * _step_size(dX, n, w, l, dt, wscale, mode)
         w, l, dt, R, J, norm = w_try, l_try, dt_try, R_try, J_try, norm_try
         if norm < tol and step < 1e3 * tol:
             return w, l, dt, it, CONVERGED

@@ -16,7 +16,7 @@ from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
 from .transport import DQP_MAX, PHIB_STAR, face_coefficients, transport_step
-from .tip import tip_volume, viscous_fraction
+from .tip import viscous_fraction
 
 SUCCESS = 0          # reached the requested end (t_end or l_end)
 STATIC = 1           # O-regime: K0 >= 4 sqrt 2, Griffith solution returned without stepping
@@ -429,6 +429,7 @@ def simulate(params, options=None):
             dt = min(dt, max(pending[0] - t, 1e-12 * max(t, 1.0)))
         mesh.blend(l, V_front, prm.K0)
         advance = fixed and flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0] > 0.0
+        front_free = advance            # K_I > K_Ic at the fixed mesh's tip: not an arrest
         for _ in range(30):
             if advance:
                 w_new, l_new, dt_new, iters, code, x_old, V_old, new_mesh = _fixed_advance(
@@ -458,7 +459,8 @@ def simulate(params, options=None):
         w, l, t = w_new, l_new, t + dt_new
         injected += dt_new * 2.0 * q_in
         steps += 1
-        was, propagating = propagating, growth > 0.0
+        # a frozen fallback after a failed one-element advance is not an arrest
+        was, propagating = propagating, growth > 0.0 or front_free
         if f_in > 0.0 and part.event_entry is None:
             part.event_entry = dict(kind="entry", t=t, l=l)
             events.append(part.event_entry)
@@ -498,9 +500,15 @@ def _fixed_advance(mesh, w, l, dt, prm, opt, inlet, inlet_value, part):
     x_old = l_new * new.xi_f                   # old faces do not move; the new cell was empty
     V_old = np.zeros(n_old + 1)
     V_old[:n_old] = w * opt.dx
-    w_tip = tip_volume(opt.dx, opt.dx / dt, prm.K0)[0] / opt.dx / new.tip_scale
+    # Newton starts from the old profile stretched onto the longer crack (w / w_Griffith kept
+    # at the same x/l): appending an empty tip cell to the old widths leaves the former tip
+    # cell far too narrow for an interior cell, and the damped Newton stalls on that guess
+    ratio = np.interp(new.xi_c, mesh.xi_c, w / _griffith_means(mesh.xi_f, 1.0))
+    w_guess = ratio * _griffith_means(new.xi_f, 1.0) * (l_new / l)
+    V = flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0]
+    dt_guess = opt.dx / V if V > 0.0 else dt
     w_new, l_out, dt_new, it, code = flow.newton_solve(
-        np.append(w, w_tip), l_new, dt, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
+        w_guess, l_new, dt_guess, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
         prm.K0, inlet, inlet_value, new.tip_scale, new.row0, np.append(part.phib, 0.0),
         part.A, opt.newton_tol, opt.max_newton)
     return w_new, l_new, dt_new, it, code, x_old, V_old, new

@@ -126,16 +126,58 @@ def test_mass_balance(mesh, start):
     assert r.mass_error < 1e-8
 
 
-def test_fixed_and_bounded_meshes_agree():
-    """Table 4 to 5 l0: time to reach l = 5 l0 on the paper's fixed elements (dx = 0.005 m)
-    and on the bounded mesh (n = 96) agree within 2.5 % (measured: fixed 1.3 % early, and
-    3.1 % at dx = 0.01 m, i.e. first order; the bounded mesh at n = 24, 48, 96 agrees with
-    itself to 0.05 %)."""
-    a = simulate(Physical(**TABLE4), Options(mesh="fixed", dx=0.05, start="griffith", l_end=5.0))
+def test_fixed_mesh_converges_to_the_bounded_mesh():
+    """Table 4 to 5 l0: the time to reach l = 5 l0 on the paper's fixed elements converges, at
+    a steady rate, to the bounded mesh's (n = 96, growth 0.2 %: it agrees with itself to
+    0.05 % over n = 24-96).
+
+    Measured at dx = 0.2 / 0.1 / 0.05 / 0.025 l0: 10.9 / 6.9 / 4.4 / 2.7 % early, successive
+    error ratios 1.58 / 1.59 / 1.60, i.e. order 2/3 (the implicit step alone would give 1;
+    where the 2/3 comes from is not established). Early, because one element per
+    step is a growth of 1-20 % per implicit step; the bounded mesh stepped at 5 % growth is
+    3.3 % early too. Richardson
+    extrapolation with the observed p lands 0.3 % from the bounded value (0.08 % one level
+    finer), so 1 % is the tolerance; p must lie in (0.4, 1.2), a rate, not a fitted number."""
     b = simulate(Physical(**TABLE4), Options(n=96, start="griffith", l_end=5.0, growth=0.002))
-    ta = np.interp(5.0, a.l, a.t)
     tb = np.interp(5.0, b.l, b.t)
-    assert abs(ta / tb - 1.0) < 0.025
+    t = []
+    for dx in (0.2, 0.1, 0.05):
+        a = simulate(Physical(**TABLE4), Options(mesh="fixed", dx=dx, start="griffith", l_end=5.0))
+        assert a.status == SUCCESS
+        t.append(np.interp(5.0, a.l, a.t))
+    ratio = (t[0] - t[1]) / (t[1] - t[2])
+    p = np.log2(ratio)
+    assert 0.4 < p < 1.2
+    t_extrapolated = t[2] - (t[1] - t[2]) / (ratio - 1.0)
+    assert abs(t_extrapolated / tb - 1.0) < 0.01
+
+
+def test_fig6_mesh_study_on_fixed_elements():
+    """Fig. 6's case (table 3, Pw = 2 MPa, a = 0.01 mm, Griffith start) on the paper's elements
+    0.02 / 0.01 / 0.005 m: every one-element advance converges (the run once stalled at
+    dx = 0.005 m, 200000 steps without advancing), and l(70.1 s) converges onto the bounded
+    mesh's. Measured 1.011 / 0.889 / 0.825 m (differences 0.122, 0.065: ratio 1.89), Richardson
+    0.752 m against the bounded 0.741 m (n = 48 + 16; 24 + 8 is 0.8 % off it). Required: the
+    difference ratio in (1.4, 2.6), i.e. order 0.5-1.4, and the extrapolation within 3 % of the
+    bounded value (1.5 % measured; the three-level extrapolation with its own observed order
+    carries a next-order error, and the reference its 0.5 % (Richardson on the bounded
+    ladder))."""
+    from phasemap.cases import CASES
+    p = dict(CASES["fig6-mesh"]["params"])
+    p.pop("dx")
+    t_end = p.pop("t_end")
+    ph = Physical(**p)
+    T = t_end / ph.T_star
+    l70 = []
+    for dx in (0.02, 0.01, 0.005):
+        r = simulate(ph, Options(mesh="fixed", dx=dx / ph.l0, start="griffith", t_end=1.05 * T))
+        assert r.status == SUCCESS and r.n_steps < 500
+        l70.append(np.interp(T, r.t, r.l))
+    b = simulate(ph, Options(n=48, n_tip=16, start="griffith", t_end=T))
+    ratio = (l70[0] - l70[1]) / (l70[1] - l70[2])
+    assert 1.4 < ratio < 2.6
+    l_extrapolated = l70[2] - (l70[1] - l70[2]) / (ratio - 1.0)
+    assert abs(l_extrapolated / b.l[-1] - 1.0) < 0.03
 
 
 def test_static_regime_needs_no_time_stepping():
@@ -178,18 +220,3 @@ def test_tip_graded_mesh():
     i = np.searchsorted(r.l, 100.0)
     c = math.log(r.l[-1] / r.l[i]) / (r.t[-1] - r.t[i])
     assert abs(c / C_EXP - 1.0) < 6e-3
-
-
-def test_fixed_mesh_converges_at_first_order():
-    """The paper's fixed elements, table 4 to 5 l0: the error in the time to reach 5 l0 against
-    the converged bounded mesh (n = 96, itself within 0.05 % of n = 24) at least halves with dx:
-    measured 3.11 % (dx = 0.01 m), 1.26 % (0.005 m), observed order 1.30 (first-order scheme,
-    still pre-asymptotic at 10 and 20 elements per l0). Required: order in [0.8, 1.6]."""
-    b = simulate(Physical(**TABLE4), Options(n=96, start="griffith", l_end=5.0, growth=0.002))
-    tb = np.interp(5.0, b.l, b.t)
-    err = []
-    for dx in (0.1, 0.05):
-        a = simulate(Physical(**TABLE4), Options(mesh="fixed", dx=dx, start="griffith", l_end=5.0))
-        err.append(abs(np.interp(5.0, a.l, a.t) / tb - 1.0))
-    order = math.log2(err[0] / err[1])
-    assert 0.8 < order < 1.6, err

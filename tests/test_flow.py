@@ -1,0 +1,85 @@
+"""The implicit step's Jacobian against central finite differences of its residual.
+
+Newton converges quadratically only with the exact Jacobian, and a wrong entry shows up not as
+a wrong answer but as stalls and fallbacks (the fixed mode's advance once failed that way), so
+every mode, both inlets and a slurry state are checked entry by entry. Tolerance 1e-6 relative
+to each column's largest entry: central differences with a relative step of 1e-6 carry a
+truncation error ~1e-12 and round-off ~1e-10 here; a wrong term is O(1) of its column.
+"""
+import numpy as np
+import pytest
+
+from solver import flow
+from solver.simulate import _griffith_means, _Mesh, tip_graded_faces
+
+K0 = 1.5          # a propagating front: the speed is positive and smooth in the tip opening
+
+
+def _state(mode, inlet, slurry):
+    rng = np.random.default_rng(3)
+    if mode == flow.PROPAGATE_DT:          # the paper's fixed mesh just after a one-cell advance
+        n_old, dx = 10, 0.1
+        new = _Mesh(np.linspace(0.0, 1.0, n_old + 2))
+        l_old, l = 1.0, 1.0 + dx
+        w_old = 4.0 * _griffith_means(np.linspace(0.0, 1.0, n_old + 1), l_old)
+        x_old = l * new.xi_f
+        V_old = np.append(w_old * dx, 0.0)
+        mesh, dt = new, 0.02
+        w = 4.2 * _griffith_means(new.xi_f, l)
+    else:
+        mesh = _Mesh(tip_graded_faces(12, 4, 1.5), blend_tip=True)
+        mesh.blend(1.0, 2.0, K0)           # a partly viscous tip: the blended shapes are used
+        l_old = 1.0
+        w_old = 4.0 * _griffith_means(mesh.xi_f, l_old)
+        x_old = l_old * mesh.xi_f
+        V_old = w_old * l_old * mesh.dxi
+        l = 1.01 if mode == flow.PROPAGATE_L else l_old
+        dt = 0.005
+        w = w_old * (1.0 + 0.05 * rng.random(w_old.size))
+    phib = 0.3 + 0.3 * rng.random(w.size) if slurry else np.zeros(w.size)
+    A = 0.2 if slurry else 0.0
+    iv = 1.0 if inlet == flow.INLET_PRESSURE else 3.0
+    args = (mesh.C, mesh.xi_f, x_old, V_old, l_old, K0, inlet, iv, mesh.tip_scale, mesh.row0,
+            phib, A)
+    return w, l, dt, args
+
+
+@pytest.mark.parametrize("mode", [flow.PROPAGATE_L, flow.PROPAGATE_DT, flow.FROZEN])
+@pytest.mark.parametrize("inlet", [flow.INLET_PRESSURE, flow.INLET_RATE])
+@pytest.mark.parametrize("slurry", [False, True])
+def test_jacobian_matches_finite_differences(mode, inlet, slurry):
+    w, l, dt, args = _state(mode, inlet, slurry)
+    n = w.size
+    extra = {flow.PROPAGATE_L: l, flow.PROPAGATE_DT: dt}.get(mode)
+    X = np.append(w, extra) if extra is not None else w.copy()
+
+    def residual(X):
+        ll = X[n] if mode == flow.PROPAGATE_L else l
+        tt = X[n] if mode == flow.PROPAGATE_DT else dt
+        return flow.residual_jacobian(X[:n], ll, tt, mode, *args)[0]
+
+    R, J = flow.residual_jacobian(w, l, dt, mode, *args)
+    assert np.all(np.isfinite(R)) and np.all(np.isfinite(J))
+    if mode != flow.FROZEN:
+        # the front is moving in this state, so the tip row is not the clamped V = 0 branch
+        assert flow.front_speed(l * (args[1][-1] - args[1][-2]), args[8] * w[-1], K0)[0] > 0.0
+    J_fd = np.empty_like(J)
+    for k in range(X.size):
+        h = 1e-6 * abs(X[k])
+        Xp, Xm = X.copy(), X.copy()
+        Xp[k] += h
+        Xm[k] -= h
+        J_fd[:, k] = (residual(Xp) - residual(Xm)) / (2.0 * h)
+    scale = np.maximum(np.max(np.abs(J_fd), axis=0), 1e-300)
+    assert np.max(np.abs(J - J_fd) / scale) < 1e-6
+
+
+def test_tip_row_stays_regular_below_the_lefm_opening():
+    """The fixed mesh's advance: an iterate whose tip cell is narrower than the LEFM opening
+    (front_speed clamps to 0 there) still has a non-singular Jacobian, so Newton can recover."""
+    w, l, dt, args = _state(flow.PROPAGATE_DT, flow.INLET_PRESSURE, False)
+    w = w.copy()
+    w[-1] *= 0.01
+    assert flow.front_speed(l * (args[1][-1] - args[1][-2]), args[8] * w[-1], K0)[0] == 0.0
+    _, J = flow.residual_jacobian(w, l, dt, flow.PROPAGATE_DT, *args)
+    assert np.linalg.cond(J) < 1e12
