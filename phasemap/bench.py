@@ -1,4 +1,5 @@
-"""`phasemap bench`: the table 4 fracture from l0 to 100 l0, fixed-element against bounded mesh.
+"""`phasemap bench`: the table 4 fracture from l0 to 100 l0, fixed-element against bounded mesh,
+and table 5's entry case to its plug (or its ray's end when none forms).
 
 Each configuration is timed after compilation (a warm-up run first; best of three for the
 bounded ones) and its error in l(t) is measured against a reference: bounded n = 64 runs at
@@ -100,4 +101,42 @@ def _bench(quick, paper, out):
         r, wall = _timed(prm, Options(mesh="fixed", dx=dx / TABLE4["l0"], l_end=l_end, start=start), 1)
         row("fixed", f"dx={dx} m (to {l_end:g} l0)", r.n_steps, r.w.size,
             l_error(r.t, r.l, t_ref, l_ref), wall, r.mass_error)
+    rows += _bench_table5(quick, out)
+    return rows
+
+
+def _bench_table5(quick, out):
+    """The issue's speed case: table 5's entry case (lam = 2.5, Phi = 0.2, Griffith start) on
+    the bounded mesh, run to its plug or, when none forms, to the end of its ray (l = 200 m, as
+    in the cube), stopping at the plug as a bisection does. The error of the event times is
+    against the finest run of the ladder."""
+    from .convergence import TABLE5
+    ph = Physical(**TABLE5)
+    ladder = ((12, 4), (24, 8)) if quick else ((12, 4), (24, 8), (48, 16))
+    runs = []
+    for n, nt in ladder:
+        opt = Options(n=n, n_tip=nt, start="griffith", l_end=2000.0, stop_at_plug=True)
+        r, wall = _timed(ph, opt, 1)
+        runs.append((n, nt, r, wall))
+    out("")
+    out("# table 5 entry case (lam = 2.5, Phi = 0.2, Griffith start) to its plug or to l = 200 m; "
+        "errors against the finest run")
+    out(f"| {'resolution':14s} | {'steps':>6s} | {'substeps':>8s} | {'t_entry s':>9s} | "
+        f"{'err':>6s} | {'plug':5s} | {'t_plug s':>8s} | {'end l m':>7s} | {'wall s':>6s} |")
+    out("|---|---:|---:|---:|---:|---|---:|---:|---:|")
+    fin = runs[-1][2]
+
+    def event_t(r, kind):
+        e = r.event(kind)
+        return np.nan if e is None else e["t"] * ph.T_star
+
+    rows = []
+    for n, nt, r, wall in runs:
+        te, tp = event_t(r, "entry"), event_t(r, "plug")
+        err = abs(te / event_t(fin, "entry") - 1.0)
+        rows.append(dict(mesh="bounded", resolution=f"table5 n={n}+{nt}", steps=r.n_steps,
+                         t_entry=te, err_t_entry=err, plug=r.plug, t_plug=tp, wall_s=wall))
+        tp_s = "-" if not np.isfinite(tp) else f"{tp:8.2f}"
+        out(f"| {f'n={n}+{nt}':14s} | {r.n_steps:6d} | {r.substeps:8d} | {te:9.2f} | "
+            f"{100 * err:5.2f}% | {r.plug:5s} | {tp_s:>8s} | {r.l[-1] * ph.l0:7.1f} | {wall:6.2f} |")
     return rows

@@ -393,3 +393,18 @@ def test_csv_from_a_real_run(tmp_path):
     assert data.shape[1] == 6 and np.all(np.isfinite(data))
     assert np.all(np.diff(data[:, 0]) > 0) and data[-1, 1] >= 0.12
     assert sorted(x.name for x in tmp_path.iterdir()) == ["out.csv"]
+
+
+def test_bench_quick_measures_both_cases():
+    """`phasemap bench --quick` prints measured figures (never asserted as timings): the table 4
+    ladder with finite l(t) errors below 5 % on the bounded mesh (measured 0.2-1.5 %), and
+    table 5's entry case with its entry time and plug kind at two resolutions."""
+    from phasemap.bench import run_bench
+    lines = []
+    rows = run_bench(quick=True, out=lines.append)
+    t4 = [r for r in rows if "err_l" in r]
+    t5 = [r for r in rows if r["resolution"].startswith("table5")]
+    assert len(t4) == 6 and all(0.0 <= r["err_l"] < 0.05 for r in t4)
+    assert len(t5) == 2 and all(r["plug"] in ("none", "entry", "tip") for r in t5)
+    assert all(np.isfinite(r["t_entry"]) and r["wall_s"] > 0.0 for r in t5)
+    assert any(line.startswith("# table 5 entry case") for line in lines)
