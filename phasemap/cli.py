@@ -41,12 +41,13 @@ VALID = {
     "t-end": "> 0 [s]",
     "l-end": "> l0 [m]",
     "n": "an integer >= 4",
+    "n-tip": "an integer in [0, 200]",
     "dx": "> 0 [m], with l0/dx an integer",
 }
 REQUIRED = ("E", "nu", "KIc", "mu", "Pw", "l0")
 FLOATS = ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi", "Q0", "t_end", "l_end", "dx")
 # solver parameter names (InputError.param) -> the CLI flag (without dashes)
-FLAG_OF = {"t_end": "t-end", "l_end": "l-end", "K": "KIc", "K0": "KIc", "A": "a", "A0": "a",
+FLAG_OF = {"t_end": "t-end", "l_end": "l-end", "n_tip": "n-tip", "K": "KIc", "K0": "KIc", "A": "a", "A0": "a",
            "Q": "Q0"}
 SERIES_HEADER = "t_s,l_m,w0_m,p0_Pa,q0_m2_s,lp_m"
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
@@ -101,6 +102,11 @@ def build_parser():
     m = g.add_mutually_exclusive_group()
     m.add_argument("--n", metavar="N", help="cells on the bounded (moving) mesh, >= 4")
     m.add_argument("--dx", metavar="M", help="cell size [m] of the fixed mesh; l0/dx an integer")
+    g.add_argument("--n-tip", dest="n_tip", metavar="K",
+                   help="tip-graded cells added to the bounded mesh, in [0, 200]. Default: 0 for "
+                   "clean fluid (with n = 48); with particles the sweeps' resolution (n = 24 and "
+                   "at least 8 tip cells, as many as make the smallest <= 0.1 l0 at --l-end), "
+                   "which resolves the blocked zone behind the tip")
     g.add_argument("--mesh", choices=("bounded", "fixed"),
                    help="bounded: N cells on x/l (default); fixed: the paper's cells of size dx")
     g.add_argument("--start", choices=("closed", "griffith"),
@@ -204,21 +210,21 @@ def resolve_inputs(args):
                              + ", ".join(_cases.names()))
         values = _cases.get(case)
     explicit = {k: getattr(args, k) for k in ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi",
-                                              "Q0", "t_end", "l_end", "n", "dx", "inlet",
-                                              "mesh", "start")
+                                              "Q0", "t_end", "l_end", "n", "n_tip", "dx",
+                                              "inlet", "mesh", "start")
                 if getattr(args, k) is not None}
     if "t_end" in explicit or "l_end" in explicit:       # a given end replaces the case's
         values.pop("t_end", None)
         values.pop("l_end", None)
     if "n" in explicit or "dx" in explicit or "mesh" in explicit:
-        for k in ("n", "dx", "mesh"):
+        for k in ("n", "n_tip", "dx", "mesh"):
             values.pop(k, None)
     # numbers: text from the command line, numbers from a case; both are checked here
     for k, raw in explicit.items():
         if k in FLOATS:
             values[k] = _parse_float(flag_name(k), raw)
-        elif k == "n":
-            values[k] = _parse_int("n", raw)
+        elif k in ("n", "n_tip"):
+            values[k] = _parse_int(flag_name(k), raw)
         else:
             values[k] = raw
     for k in FLOATS:
@@ -262,6 +268,25 @@ def _input_error_text(e):
     return text
 
 
+def _tip_cells(values, kw, phys):
+    """The bounded mesh's resolution beyond --n: with particles, the sweeps' (sweeps.plan.Plan:
+    n uniform cells and at least n_tip tip cells, the smallest no larger than tip_cell l0 at the
+    run's end), so that a single run and the cube agree; --n and --n-tip override it."""
+    n_tip = values.get("n_tip")
+    if n_tip is not None and not 0 <= n_tip <= 200:
+        raise UsageError(f"invalid n-tip={n_tip!r}: n-tip must be {VALID['n-tip']}")
+    if phys.a is None or not phys.Phi > 0.0:
+        return {} if n_tip is None else dict(n_tip=n_tip)
+    from sweeps.plan import Plan
+    from sweeps.rays import tip_cells
+    plan = Plan()
+    n = kw.get("n", plan.n)
+    if n_tip is None:
+        l_end = kw["l_end"]
+        n_tip = plan.n_tip if math.isinf(l_end) else tip_cells(n, plan.n_tip, l_end, plan.tip_cell)
+    return dict(n=n, n_tip=n_tip)
+
+
 def make_options(values, phys):
     """SI ends and mesh -> dimensionless Options (lengths in l0, times in T*)."""
     from solver.params import InputError
@@ -288,7 +313,11 @@ def make_options(values, phys):
             if n < 4:
                 raise UsageError(f"invalid n={n!r}: n must be {VALID['n']}")
             kw["n"] = n
+        kw.update(_tip_cells(values, kw, phys))
     else:
+        if values.get("n_tip") is not None:
+            raise UsageError(f"invalid n-tip: n-tip grades the bounded mesh; with --mesh fixed "
+                             f"give --dx ({VALID['dx']})")
         if n is not None:
             raise UsageError(f"invalid n: n sets the bounded mesh; with --mesh fixed give --dx "
                              f"({VALID['dx']})")
@@ -446,6 +475,7 @@ def build_report(phys, opt, res, values, case, error=None):
                                     l0=phys.l0, a=phys.a, Phi=phys.Phi, inlet=phys.inlet,
                                     Q0=phys.Q0).items()},
         "options": {"mesh": opt.mesh, "n": int(opt.n) if opt.mesh == "bounded" else None,
+                    "n_tip": int(opt.n_tip) if opt.mesh == "bounded" else None,
                     "dx": opt.dx * phys.l0 if opt.mesh == "fixed" else None,
                     "start": opt.start},
         "series": series,

@@ -148,6 +148,10 @@ BAD = [
     ("dx", BASE + ["--dx", "0.03"]),                  # l0/dx not an integer
     ("dx", BASE + ["--dx", "-0.01"]),
     ("dx", BASE + ["--mesh", "bounded", "--dx", "0.01"]),
+    ("n-tip", BASE + ["--n-tip", "-1"]),
+    ("n-tip", BASE + ["--n-tip", "many"]),
+    ("n-tip", BASE + ["--n-tip", "201"]),
+    ("n-tip", BASE + ["--dx", "0.01", "--n-tip", "4"]),     # the fixed mesh has no tip grading
     ("mesh", BASE + ["--mesh", "adaptive"]),
     ("start", BASE + ["--start", "open"]),
 ]
@@ -408,3 +412,29 @@ def test_bench_quick_measures_both_cases():
     assert len(t5) == 2 and all(r["plug"] in ("none", "entry", "tip") for r in t5)
     assert all(np.isfinite(r["t_entry"]) and r["wall_s"] > 0.0 for r in t5)
     assert any(line.startswith("# table 5 entry case") for line in lines)
+
+
+def test_particle_runs_default_to_the_sweeps_resolution():
+    """`phasemap run` with particles uses the cube's resolution (n = 24 and tip cells graded so
+    that the smallest is <= 0.1 l0 at --l-end), so a single run and the sweep agree; clean fluid
+    keeps n = 48 without grading; --n and --n-tip override."""
+    from sweeps.plan import Plan
+    from sweeps.rays import tip_cells
+    plan = Plan()
+    args = cli.build_parser().parse_args(["run", "--case", "table5-entry", "--l-end", "20"])
+    values, _ = cli.resolve_inputs(args)
+    phys = cli.make_physical(values)
+    opt = cli.make_options(values, phys)
+    assert opt.n == plan.n and opt.n_tip == tip_cells(plan.n, plan.n_tip, 20.0 / phys.l0,
+                                                      plan.tip_cell)
+    assert opt.n_tip > plan.n_tip          # 200 l0 needs more than the minimum of 8
+    for extra, n, n_tip in ((["--n-tip", "0"], plan.n, 0), (["--n", "32", "--n-tip", "5"], 32, 5)):
+        args = cli.build_parser().parse_args(["run", "--case", "table5-entry", "--l-end", "20",
+                                              *extra])
+        values, _ = cli.resolve_inputs(args)
+        opt = cli.make_options(values, cli.make_physical(values))
+        assert (opt.n, opt.n_tip) == (n, n_tip)
+    args = cli.build_parser().parse_args(["run", *BASE])
+    values, _ = cli.resolve_inputs(args)
+    opt = cli.make_options(values, cli.make_physical(values))
+    assert (opt.n, opt.n_tip) == (48, 0)
