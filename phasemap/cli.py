@@ -520,6 +520,12 @@ def human_summary(rep):
         lines.append(f"final: t = {_fmt(rep['t_end'], 's')}, l = {_fmt(rep['l_end'], 'm')}, "
                      f"w0 = {_fmt(s['w0'][-1], 'm')}, p0 = {_fmt(s['p0'][-1], 'Pa')}, "
                      f"q0 = {_fmt(s['q0'][-1], 'm^2/s')}")
+    if rep["Phi"] and rep["A0"] is not None:
+        plug = ("none" if rep["plug"] == "none" else
+                f"{rep['plug']} at t = {_fmt(rep['t_plug'], 's')}, l = {_fmt(rep['l_plug'], 'm')}, "
+                f"x = {_fmt(rep['x_plug'], 'm')}")
+        lines.append(f"particles: plug {plug}; peak phibar {_fmt(rep['phib_max'])}; "
+                     f"particle mass error {_fmt(rep['particle_mass_error'])}")
     lines.append(f"steps: {rep['n_steps']} ({rep['n_newton']} Newton iterations), "
                  f"mass error {_fmt(rep['mass_error'])}, wall {_fmt(rep['wall_s'], 's')}")
     return "\n".join(lines)

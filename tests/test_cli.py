@@ -99,6 +99,12 @@ def test_human_summary_and_negative_value_joined():
     assert p.returncode == 0, p.stderr
     out = p.stdout
     assert "K0" in out and "static" in out and "wall" in out and "l = 5 m" in out
+    assert "particles:" not in out                    # clean fluid: no particle line
+    rep = dict(json.loads(phasemap("run", "--case", "table5-entry", "--t-end", "2",
+                                   "--json").stdout))
+    assert "particles: plug none; peak phibar" in cli.human_summary(rep)
+    rep.update(plug="tip", t_plug=60.0, l_plug=19.2, x_plug=18.9)
+    assert "particles: plug tip at t = 60 s, l = 19.2 m, x = 18.9 m" in cli.human_summary(rep)
     # `--E -1e9` must reach the range check (argparse alone says "expected one argument")
     p = phasemap("run", *with_value(BASE, "--E", "-1e9"))
     assert p.returncode == 2 and "E" in p.stderr and "> 0" in p.stderr
