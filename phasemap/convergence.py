@@ -15,8 +15,8 @@ the finest run with a Richardson estimate where the observed order is clear):
                bounded mesh, vs the finest bounded run;
   plug_phib    the plug's kind and time against its jamming threshold (0.95, 0.99, 0.999);
   lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions.
-Writes outputs/convergence.csv and outputs/work_precision.png; figures are printed, never
-asserted.
+Writes outputs/convergence.csv, outputs/work_precision.png and outputs/fig6_mesh.png (the
+paper's fig. 6 panels from the fig6 runs); figures are printed, never asserted.
 """
 import csv
 import math
@@ -113,10 +113,12 @@ def table4_rows(l_end=10.0, bounded=((12, 0.005), (24, 0.005), (24, 0.002), (48,
     return rows
 
 
-def fig6_rows(dxs=(0.02, 0.01, 0.005), ladder=((12, 4), (24, 8), (48, 16)), t_s=70.1):
+def fig6_rows(dxs=(0.02, 0.01, 0.005), ladder=((12, 4), (24, 8), (48, 16)), t_s=70.1,
+              plot_path=None):
     """Fig. 6's mesh study: l and w(0) at t = 70.1 s, the paper's fixed elements and the bounded
     mesh, against the finest bounded run (the fixed mesh is first order in dx, so its own
-    ladder converges onto that value only slowly; the rows show it)."""
+    ladder converges onto that value only slowly; the rows show it). With plot_path, also the
+    paper's two panels: w(0) against t, and phibar along the crack at 70.1 s."""
     from .cases import CASES
     p = dict(CASES["fig6-mesh"]["params"])
     for k in ("t_end", "dx"):
@@ -124,21 +126,53 @@ def fig6_rows(dxs=(0.02, 0.01, 0.005), ladder=((12, 4), (24, 8), (48, 16)), t_s=
     ph = Physical(**p)
     t_end = t_s / ph.T_star
     configs = [("fixed", f"dx={dx} m", Options(mesh="fixed", dx=dx / ph.l0, start="griffith",
-                                                t_end=1.05 * t_end)) for dx in dxs]
+                                                t_end=1.05 * t_end, profile_times=(t_end,)))
+               for dx in dxs]
     configs += [("bounded", f"n={n}, n_tip={nt}", Options(n=n, n_tip=nt, start="griffith",
-                                                          t_end=t_end)) for n, nt in ladder]
+                                                          t_end=t_end, profile_times=(t_end,)))
+                for n, nt in ladder]
     runs = []
     for mesh, res, opt in configs:
         r, wall = _timed(simulate, ph, opt)
         # the fixed scheme's last step overshoots t_end (dt is its unknown): read l(t) there
         runs.append((mesh, res, np.interp(t_end, r.t, r.l) * ph.l0,
-                     np.interp(t_end, r.t, r.w0) * ph.W_scale, wall))
+                     np.interp(t_end, r.t, r.w0) * ph.W_scale, wall, r))
     l_fin, w_fin = runs[-1][2], runs[-1][3]
     rows = []
-    for mesh, res, l70, w70, wall in runs:
+    for mesh, res, l70, w70, wall, _ in runs:
         rows.append(("fig6 l(70.1 s) [m]", mesh, res, l70, l_fin, abs(l70 / l_fin - 1), wall))
         rows.append(("fig6 w(0, 70.1 s) [m]", mesh, res, w70, w_fin, abs(w70 / w_fin - 1), wall))
+    if plot_path is not None:
+        _plot_fig6([(mesh, res, r) for mesh, res, _, _, _, r in runs], ph, t_s, plot_path)
     return rows
+
+
+def _plot_fig6(runs, ph, t_s, path):
+    """The paper's fig. 6 panels from our runs: (a) w(0, t), (b) phibar(x) at t = t_s."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    with plt.rc_context({"font.size": 8}):
+        fig, (a, b) = plt.subplots(1, 2, figsize=(8, 3.2))
+        for k, (mesh, res, r) in enumerate(runs):
+            style = dict(ls="--" if mesh == "fixed" else "-", lw=1.0,
+                         color=plt.get_cmap("tab10").colors[k % 10], label=f"{mesh} {res}")
+            keep = r.t <= t_s / ph.T_star * (1 + 1e-9)
+            a.plot(r.t[keep] * ph.T_star, r.w0[keep] * ph.W_scale * 1e3, **style)
+            pr = r.profiles[0]
+            b.plot(pr["x"] * ph.l0, pr["phib"], **style)
+        a.set_xlabel("t [s]")
+        a.set_ylabel("w(0) [mm]")
+        a.set_title("(a) opening at the inlet")
+        b.set_xlabel("x [m]")
+        b.set_ylabel(r"$\bar\phi$")
+        b.set_title(f"(b) concentration at t = {t_s:g} s")
+        a.legend(fontsize=6)
+        fig.suptitle("fig. 6 mesh study (table 3, Pw = 2 MPa, a = 0.01 mm, Griffith start)",
+                     fontsize=8)
+        fig.tight_layout()
+        fig.savefig(path, metadata={"Software": None})
+        plt.close(fig)
 
 
 def table5_rows(ladder=((12, 4), (24, 8), (48, 16)), l_end=400.0):
@@ -224,13 +258,16 @@ def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
 def run(quick=False, out="outputs"):
     """All ladders; writes the CSV and the plot; returns the rows."""
     load_kernels()
-    parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows, fig6_rows, table5_rows,
-             plug_threshold_rows, lambda_c_rows]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fig6 = out / "fig6_mesh.png"
+    parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows,
+             lambda: fig6_rows(plot_path=fig6), table5_rows, plug_threshold_rows, lambda_c_rows]
     if quick:
         parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
                  lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)), dxs=(0.02, 0.01)),
-                 lambda: fig6_rows(dxs=(0.02, 0.01), ladder=((24, 8), (48, 16))),
+                 lambda: fig6_rows(dxs=(0.02, 0.01), ladder=((24, 8), (48, 16)), plot_path=fig6),
                  lambda: table5_rows(ladder=((12, 4), (24, 8)), l_end=200.0),
                  plug_threshold_rows,
                  lambda: lambda_c_rows(ladder=((8, 2), (12, 4)))]
@@ -240,11 +277,9 @@ def run(quick=False, out="outputs"):
         for r in new:
             print(_fmt(r), flush=True)
         rows += new
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     _write_csv(rows, out / "convergence.csv")
     plot(rows, out / "work_precision.png")
-    print(f"# written {out / 'convergence.csv'} and {out / 'work_precision.png'}")
+    print(f"# written {out / 'convergence.csv'}, {out / 'work_precision.png'} and {fig6}")
     return rows
 
 

@@ -220,3 +220,13 @@ def test_tip_graded_mesh():
     i = np.searchsorted(r.l, 100.0)
     c = math.log(r.l[-1] / r.l[i]) / (r.t[-1] - r.t[i])
     assert abs(c / C_EXP - 1.0) < 6e-3
+
+
+def test_fig6_panels_are_drawn(tmp_path):
+    """`phasemap convergence` draws the paper's fig. 6 panels from its fig6 runs (plumbing: one
+    fixed and one bounded run, a PNG written, finite rows against the finest run)."""
+    from phasemap.convergence import fig6_rows
+    png = tmp_path / "fig6.png"
+    rows = fig6_rows(dxs=(0.02,), ladder=((12, 4),), plot_path=png)
+    assert png.stat().st_size > 10_000
+    assert len(rows) == 4 and all(np.isfinite(r[3]) and r[3] > 0 for r in rows)
