@@ -41,7 +41,7 @@ VALID = {
     "t-end": "> 0 [s]",
     "l-end": "> l0 [m]",
     "n": "an integer >= 4",
-    "n-tip": "an integer in [0, 200]",
+    "n-tip": "an integer >= 0 (at most about 40: the smallest tip cell must stay >= 1e-9 of l)",
     "dx": "> 0 [m], with l0/dx an integer",
 }
 REQUIRED = ("E", "nu", "KIc", "mu", "Pw", "l0")
@@ -103,7 +103,7 @@ def build_parser():
     m.add_argument("--n", metavar="N", help="cells on the bounded (moving) mesh, >= 4")
     m.add_argument("--dx", metavar="M", help="cell size [m] of the fixed mesh; l0/dx an integer")
     g.add_argument("--n-tip", dest="n_tip", metavar="K",
-                   help="tip-graded cells added to the bounded mesh, in [0, 200]. Default: 0 for "
+                   help="tip-graded cells added to the bounded mesh, >= 0 (at most about 40). Default: 0 for "
                    "clean fluid (with n = 48); with particles the sweeps' resolution (n = 24 and "
                    "at least 8 tip cells, as many as make the smallest <= 0.1 l0 at --l-end), "
                    "which resolves the blocked zone behind the tip")
@@ -273,7 +273,7 @@ def _tip_cells(values, kw, phys):
     n uniform cells and at least n_tip tip cells, the smallest no larger than tip_cell l0 at the
     run's end), so that a single run and the cube agree; --n and --n-tip override it."""
     n_tip = values.get("n_tip")
-    if n_tip is not None and not 0 <= n_tip <= 200:
+    if n_tip is not None and n_tip < 0:      # the upper bound depends on n: Options checks it
         raise UsageError(f"invalid n-tip={n_tip!r}: n-tip must be {VALID['n-tip']}")
     if phys.a is None or not phys.Phi > 0.0:
         return {} if n_tip is None else dict(n_tip=n_tip)
@@ -419,7 +419,7 @@ def build_report(phys, opt, res, values, case, error=None):
     if res is None:
         status, message = "failed", f"the solver raised {type(error).__name__}: {error}"
         series = {k: [] for k in ("t", "l", "w0", "p0", "q0", "lp")}
-        n_steps = n_newton = 0
+        n_steps = n_newton = fallbacks = 0
         wall = mass_error = None
         events, regime = [], None
     else:
@@ -435,6 +435,7 @@ def build_report(phys, opt, res, values, case, error=None):
                 status = "failed"
                 notes.append("status set to failed")
         n_steps, n_newton, wall = int(res.n_steps), int(res.n_newton), float(res.wall_s)
+        fallbacks = int(res.fallbacks)
         mass_error = _finite_or_none(res.mass_error)
         if mass_error is None and res.status not in (1,):
             notes.append("mass_error not finite (null)")
@@ -465,6 +466,7 @@ def build_report(phys, opt, res, values, case, error=None):
         "l_end_requested": _finite_or_none(opt.l_end * phys.l0),
         "n_steps": n_steps,
         "n_newton": n_newton,
+        "fallbacks": fallbacks,
         "wall_s": wall,
         "mass_error": mass_error,
         "events": events,
@@ -521,12 +523,15 @@ def human_summary(rep):
                      f"w0 = {_fmt(s['w0'][-1], 'm')}, p0 = {_fmt(s['p0'][-1], 'Pa')}, "
                      f"q0 = {_fmt(s['q0'][-1], 'm^2/s')}")
     if rep["Phi"] and rep["A0"] is not None:
-        plug = ("none" if rep["plug"] == "none" else
+        plug = ("none" if rep["plug"] == "none" and rep["status"] != "failed" else
+                "none before the failure" if rep["plug"] == "none" else
                 f"{rep['plug']} at t = {_fmt(rep['t_plug'], 's')}, l = {_fmt(rep['l_plug'], 'm')}, "
                 f"x = {_fmt(rep['x_plug'], 'm')}")
         lines.append(f"particles: plug {plug}; peak phibar {_fmt(rep['phib_max'])}; "
                      f"particle mass error {_fmt(rep['particle_mass_error'])}")
-    lines.append(f"steps: {rep['n_steps']} ({rep['n_newton']} Newton iterations), "
+    held = (f", {rep['fallbacks']} held by a failed one-element advance"
+            if rep.get("fallbacks") else "")
+    lines.append(f"steps: {rep['n_steps']} ({rep['n_newton']} Newton iterations{held}), "
                  f"mass error {_fmt(rep['mass_error'])}, wall {_fmt(rep['wall_s'], 's')}")
     return "\n".join(lines)
 

@@ -81,10 +81,12 @@ class Options:
             raise InputError("start", "one of " + ", ".join(STARTS), self.start)
         if not (isinstance(self.n, (int, np.integer)) and self.n >= 4):
             raise InputError("n", "an integer >= 4", self.n)
-        if not (isinstance(self.n_tip, (int, np.integer)) and 0 <= self.n_tip <= 200):
-            raise InputError("n_tip", "an integer in [0, 200]", self.n_tip)
         if not (math.isfinite(self.tip_ratio) and 1.0 <= self.tip_ratio <= 3.0):
             raise InputError("tip_ratio", "in [1, 3]", self.tip_ratio)
+        k_max = n_tip_max(self.n, self.tip_ratio)
+        if not (isinstance(self.n_tip, (int, np.integer)) and 0 <= self.n_tip <= k_max):
+            raise InputError("n_tip", f"an integer in [0, {k_max}] for n = {self.n} (the "
+                             f"smallest tip cell must stay >= {SMALLEST_CELL:g} of l)", self.n_tip)
         positive("dx", self.dx)
         if self.mesh == "fixed" and abs(round(1.0 / self.dx) * self.dx - 1.0) > 1e-9:
             raise InputError("dx", "a divisor of l0 (l0/dx an integer)", self.dx)
@@ -147,6 +149,8 @@ class Result:
     phib_max: float = 0.0
     substeps: int = 0
     profiles: list = field(default_factory=list)
+    fallbacks: int = 0      # fixed mesh: steps in which the one-element advance failed and the
+                            # front was held for one frozen step (counted, not an arrest)
 
     def event(self, kind):
         """The first event of a kind ("entry", "plug", "arrest", "propagation"), or None."""
@@ -212,6 +216,24 @@ def _static_result(prm, opt, t0):
                   volume=2.0 * np.pi, injected=2.0 * np.pi, n_steps=0, n_newton=0,
                   wall_s=time.perf_counter() - t0,
                   events=[dict(kind="static", t=0.0, l=1.0)])
+
+
+SMALLEST_CELL = 1e-9      # of l: below it the influence matrix degenerates (cond ~1e10, then 1/0)
+
+
+def n_tip_max(n, ratio=1.5):
+    """The most tip-graded cells whose smallest stays >= SMALLEST_CELL of l (about 40 at the
+    default ratio 1.5)."""
+    if ratio <= 1.0:
+        return 200
+    # smallest = ratio^-k / (n + sum_j ratio^-j) >= SMALLEST_CELL
+    k = 0
+    while k < 200:
+        q = ratio ** -(k + 1.0)
+        if q / (n + (1.0 - q) / (ratio - 1.0)) < SMALLEST_CELL:
+            break
+        k += 1
+    return k
 
 
 def tip_graded_faces(n, n_tip=0, ratio=1.5):
@@ -392,6 +414,7 @@ def simulate(params, options=None):
     status, message = MAX_STEPS, "step budget exhausted"
     propagating = False
     steps = 0
+    fallbacks = 0
     V_front = 0.0
 
     def record(q_in, propagating):
@@ -460,6 +483,7 @@ def simulate(params, options=None):
         injected += dt_new * 2.0 * q_in
         steps += 1
         # a frozen fallback after a failed one-element advance is not an arrest
+        fallbacks += front_free and growth == 0.0
         was, propagating = propagating, growth > 0.0 or front_free
         if f_in > 0.0 and part.event_entry is None:
             part.event_entry = dict(kind="entry", t=t, l=l)
@@ -489,7 +513,7 @@ def simulate(params, options=None):
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
-                  substeps=part.substeps, profiles=profiles)
+                  substeps=part.substeps, profiles=profiles, fallbacks=int(fallbacks))
 
 
 def _fixed_advance(mesh, w, l, dt, prm, opt, inlet, inlet_value, part):

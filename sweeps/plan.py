@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from solver.params import InputError
+from solver.simulate import n_tip_max
 
 DEFAULT_START_LK = 1.04 / 32.0
 
@@ -141,8 +142,10 @@ def _check(p):
     object.__setattr__(p, "start_Lk", float(p.start_Lk))
     if p.l_max <= 1.0:
         raise InputError("l_max", "> 1 (l/l0 at the end of a ray)", p.l_max)
-    for name, lo, hi in (("lam_num", 1, 10_000), ("n", 4, 2000), ("n_tip", 0, 200),
+    for name, lo, hi in (("lam_num", 1, 10_000), ("n", 4, 2000), ("n_tip", 0, None),
                          ("positions", 2, 100_000)):
+        if name == "n_tip":              # n is valid by now; the bound depends on it
+            hi = n_tip_max(p.n)
         v = getattr(p, name)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise InputError(name, f"an integer in [{lo}, {hi}]", v)

@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from solver.params import Dimensionless
-from solver.simulate import FAILED, Options, simulate, tip_graded_faces
+from solver.simulate import FAILED, Options, n_tip_max, simulate, tip_graded_faces
 
 # state along a ray (cube variable `state`): integer codes with a not-run code 0
 STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5}
@@ -18,10 +18,10 @@ PLUG_CODES = {"not-run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4}
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 
 
-def tip_cells(n, n_tip, l_end, tip_cell, ratio=1.5, most=60):
+def tip_cells(n, n_tip, l_end, tip_cell, ratio=1.5):
     """The number of tip-graded cells (at least n_tip) that makes the smallest cell no larger
     than tip_cell (in l0) when the fracture reaches l_end."""
-    k = n_tip
+    k, most = n_tip, n_tip_max(n, ratio)
     while k < most and l_end * (1.0 - tip_graded_faces(n, k, ratio)[-2]) > tip_cell:
         k += 1
     return k

@@ -19,7 +19,8 @@ from phasemap import cases, cli
 ROOT = Path(__file__).resolve().parents[1]
 SERIES_KEYS = ["t", "l", "w0", "p0", "q0", "lp"]
 RUN_KEYS = ["status", "message", "regime", "K0", "A0", "lam", "Phi", "T_star", "L_k", "L_a",
-            "t_end", "l_end", "n_steps", "n_newton", "wall_s", "mass_error", "events", "series"]
+            "t_end", "l_end", "n_steps", "n_newton", "fallbacks", "wall_s", "mass_error", "events",
+            "series"]
 HEADER = "t_s,l_m,w0_m,p0_Pa,q0_m2_s,lp_m"
 BASE = ["--E", "20e9", "--nu", "0.2", "--KIc", "1e6", "--mu", "0.05", "--Pw", "2e6",
         "--l0", "0.1", "--t-end", "0.5"]
@@ -156,7 +157,7 @@ BAD = [
     ("dx", BASE + ["--mesh", "bounded", "--dx", "0.01"]),
     ("n-tip", BASE + ["--n-tip", "-1"]),
     ("n-tip", BASE + ["--n-tip", "many"]),
-    ("n-tip", BASE + ["--n-tip", "201"]),
+    ("n-tip", BASE + ["--n-tip", "80"]),                   # beyond the ~40 the mesh allows
     ("n-tip", BASE + ["--dx", "0.01", "--n-tip", "4"]),     # the fixed mesh has no tip grading
     ("mesh", BASE + ["--mesh", "adaptive"]),
     ("start", BASE + ["--start", "open"]),

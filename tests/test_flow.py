@@ -1,10 +1,11 @@
 """The implicit step's Jacobian against central finite differences of its residual.
 
-Newton converges quadratically only with the exact Jacobian, and a wrong entry shows up not as
-a wrong answer but as stalls and fallbacks (the fixed mode's advance once failed that way), so
-every mode, both inlets and a slurry state are checked entry by entry. Tolerance 1e-6 relative
-to each column's largest entry: central differences with a relative step of 1e-6 carry a
-truncation error ~1e-12 and round-off ~1e-10 here; a wrong term is O(1) of its column.
+Newton converges quadratically only with the exact Jacobian; an inexact one shows up not as a
+wrong answer but as slow convergence, stalls and fallbacks. So every mode, both inlets and a
+slurry state are checked entry by entry, on states where every face carries a flux: each
+entry within 1e-5 of itself (central differences with a relative step of 1e-4 carry a
+truncation error ~1e-8 and round-off ~1e-12 of the row here), with a floor of 1e-8
+of its row's largest entry for entries that cancel to ~0.
 """
 import numpy as np
 import pytest
@@ -25,7 +26,8 @@ def _state(mode, inlet, slurry):
         x_old = l * new.xi_f
         V_old = np.append(w_old * dx, 0.0)
         mesh, dt = new, 0.02
-        w = 4.2 * _griffith_means(new.xi_f, l)
+        # perturbed off the uniform-pressure Griffith shape, so that every face carries a flux
+        w = 4.2 * _griffith_means(new.xi_f, l) * (1.0 + 0.05 * rng.random(n_old + 1))
     else:
         mesh = _Mesh(tip_graded_faces(12, 4, 1.5), blend_tip=True)
         mesh.blend(1.0, 2.0, K0)           # a partly viscous tip: the blended shapes are used
@@ -65,13 +67,16 @@ def test_jacobian_matches_finite_differences(mode, inlet, slurry):
         assert flow.front_speed(l * (args[1][-1] - args[1][-2]), args[8] * w[-1], K0)[0] > 0.0
     J_fd = np.empty_like(J)
     for k in range(X.size):
-        h = 1e-6 * abs(X[k])
+        h = 1e-4 * abs(X[k])
         Xp, Xm = X.copy(), X.copy()
         Xp[k] += h
         Xm[k] -= h
         J_fd[:, k] = (residual(Xp) - residual(Xm)) / (2.0 * h)
-    scale = np.maximum(np.max(np.abs(J_fd), axis=0), 1e-300)
-    assert np.max(np.abs(J - J_fd) / scale) < 1e-6
+    # entry by entry: relative to the entry itself, with a floor of 1e-8 of its row's largest
+    # entry, the round-off level of central differences on a row of that size (~1e-10)
+    floor = 1e-8 * np.max(np.abs(J_fd), axis=1, keepdims=True)
+    err = np.abs(J - J_fd) / (np.abs(J_fd) + floor)
+    assert np.max(err) < 1e-5, np.unravel_index(np.argmax(err), err.shape)
 
 
 def test_tip_row_stays_regular_below_the_lefm_opening():

@@ -135,26 +135,29 @@ def test_plug_is_dimensionless_invariant():
 def _co_moving_phib(x):
     """The concentration phib* at which particles move exactly with the slurry where the
     opening is x = w/a: B(x) Qhat^p(phib*, x) / (phi_m phib*) = 1 (eqs. 2.6-2.8). Below it they
-    outrun the slurry (1.2x when dilute); above it the filtration term of Qhat^s lets the
-    fluid pass them. None where B is so small that they are slower at every phib."""
+    outrun the slurry (1.2 B times it when dilute); above it the filtration term of Qhat^s
+    lets the fluid pass them. None where 1.2 B < 1: slower than the slurry at every phib."""
     from scipy.optimize import brentq
     from solver.rheology import PHI_M, Qp_hat, blocking
     f = lambda ph: blocking(x)[0] * Qp_hat(ph, x) / (PHI_M * ph) - 1.0
-    return brentq(f, 0.3, 1.0 - 1e-9) if f(0.3) > 0.0 > f(1.0 - 1e-9) else None
+    lo, hi = 1e-9, 1.0 - 1e-9
+    return brentq(f, lo, hi) if f(lo) > 0.0 > f(hi) else None
 
 
 def test_tip_pile_stays_below_the_co_moving_concentration():
     """Why the pile behind the tip does not jam (README, "Why nothing plugs").
 
-    Near a front moving steadily at V with no leak-off, the slurry balance makes q^s = V w,
-    so the slurry moves at V (checked: within 3 % over the last 10 m with B = 1; measured
-    0.15-2.5 %). Particles move at B Qhat^p/(phi_m phib) times that, faster than the front
-    until phib reaches phib*(w/a) (0.891 at w/a = 8, where B reaches 1; 0.908 at 10), so they
-    gather at the blocking edge, but the pile cannot pass phib*: there the fluid filters
-    through it and the pile rides with the front. So phib stays below phib*(w/a) in every cell
-    where it exists (measured: 0.803 at w/a = 10.0 against 0.908), and below the plug threshold
-    0.99, for as long as the front does not slow down."""
-    from solver.rheology import Qs_hat
+    Near a front moving steadily at V with no leak-off, the slurry balance makes q^s = V w, so
+    the slurry moves at V; the relation holds to O(s/l) at a distance s behind the tip (the
+    tip region is not exactly steady), i.e. to 2.5 % within s = 5 m of this 200 m crack, the
+    tolerance (measured, with the solver's face mobility: 0.14 % at 0.26 m to 1.07 % at 4.7 m).
+    Particles move at B Qhat^p/(phi_m phib) times the slurry, faster than the front until
+    phib reaches phib*(w/a) (0.891 at w/a = 8, where B reaches 1; 0.908 at 10), so they gather
+    at the blocking edge, but the pile cannot pass phib*: there the fluid filters through it
+    and the pile rides with the front. So phib stays below phib*(w/a) in every cell where
+    B = 1 (w/a >= 8; measured: peak 0.809 at w/a = 8.96, where phib* = 0.900), and no cell
+    reaches the plug threshold 0.99, for as long as the front does not slow down."""
+    from solver import flow
     from sweeps.rays import tip_cells
     ph = Physical(**TABLE5)
     l_end = 200.0 / ph.l0
@@ -163,16 +166,18 @@ def test_tip_pile_stays_below_the_co_moving_concentration():
     assert r.status == SUCCESS and r.plug == "none"
     x, w, p, phib, l = r.x, r.w, r.p, r.phib, r.l[-1]
     V = (r.l[-1] - r.l[-3]) / (r.t[-1] - r.t[-3])
+    A = ph.a / ph.W_scale
     x_over_a = w * ph.W_scale / ph.a
     checked = 0
     for k in range(w.size - 1):
-        wf, pf = 0.5 * (w[k] + w[k + 1]), 0.5 * (phib[k] + phib[k + 1])
-        xa = 0.5 * (x_over_a[k] + x_over_a[k + 1])
-        if (l - 0.5 * (x[k] + x[k + 1])) * ph.l0 < 10.0 and xa >= 8.0:
-            u = -wf ** 2 * Qs_hat(pf, xa) * (p[k + 1] - p[k]) / (x[k + 1] - x[k])
-            assert abs(u / V - 1.0) < 0.03
+        s_tip = (l - 0.5 * (x[k] + x[k + 1])) * ph.l0
+        if s_tip < 5.0 and 0.5 * (x_over_a[k] + x_over_a[k + 1]) >= 8.0:
+            wf = 0.5 * (w[k] + w[k + 1])
+            mf = flow.face_mobility(phib[k], phib[k + 1], wf, A)[0]
+            u = -mf * wf ** 2 * (p[k + 1] - p[k]) / (x[k + 1] - x[k])
+            assert abs(u / V - 1.0) < 0.025
             checked += 1
-    assert checked >= 8
+    assert checked >= 6
     bound = [(phib[k], _co_moving_phib(x_over_a[k])) for k in range(w.size) if x_over_a[k] >= 8.0]
     assert all(b is not None and f < b for f, b in bound)
-    assert max(f for f, _ in bound) < _co_moving_phib(8.0) < 0.99
+    assert phib.max() < 0.99

@@ -143,7 +143,7 @@ def test_fixed_mesh_converges_to_the_bounded_mesh():
     t = []
     for dx in (0.2, 0.1, 0.05):
         a = simulate(Physical(**TABLE4), Options(mesh="fixed", dx=dx, start="griffith", l_end=5.0))
-        assert a.status == SUCCESS
+        assert a.status == SUCCESS and a.fallbacks == 0     # every one-element advance converged
         t.append(np.interp(5.0, a.l, a.t))
     ratio = (t[0] - t[1]) / (t[1] - t[2])
     p = np.log2(ratio)
@@ -171,7 +171,7 @@ def test_fig6_mesh_study_on_fixed_elements():
     l70 = []
     for dx in (0.02, 0.01, 0.005):
         r = simulate(ph, Options(mesh="fixed", dx=dx / ph.l0, start="griffith", t_end=1.05 * T))
-        assert r.status == SUCCESS and r.n_steps < 500
+        assert r.status == SUCCESS and r.n_steps < 500 and r.fallbacks == 0
         l70.append(np.interp(T, r.t, r.l))
     b = simulate(ph, Options(n=48, n_tip=16, start="griffith", t_end=T))
     ratio = (l70[0] - l70[1]) / (l70[1] - l70[2])
