@@ -110,7 +110,7 @@ def _bench_table5(quick, out):
     the bounded mesh, run to its plug or, when none forms, to the end of its ray (l = 200 m, as
     in the cube), stopping at the plug as a bisection does. The error of the event times is
     against the finest run of the ladder."""
-    from .convergence import TABLE5
+    from .convergence import TABLE5, event_si
     ph = Physical(**TABLE5)
     ladder = ((12, 4), (24, 8)) if quick else ((12, 4), (24, 8), (48, 16))
     runs = []
@@ -124,16 +124,11 @@ def _bench_table5(quick, out):
     out(f"| {'resolution':14s} | {'steps':>6s} | {'substeps':>8s} | {'t_entry s':>9s} | "
         f"{'err':>6s} | {'plug':5s} | {'t_plug s':>8s} | {'end l m':>7s} | {'wall s':>6s} |")
     out("|---|---:|---:|---:|---:|---|---:|---:|---:|")
-    fin = runs[-1][2]
-
-    def event_t(r, kind):
-        e = r.event(kind)
-        return np.nan if e is None else e["t"] * ph.T_star
-
+    te_fin = event_si(runs[-1][2], ph, "entry")
     rows = []
     for n, nt, r, wall in runs:
-        te, tp = event_t(r, "entry"), event_t(r, "plug")
-        err = abs(te / event_t(fin, "entry") - 1.0)
+        te, tp = event_si(r, ph, "entry"), event_si(r, ph, "plug")
+        err = abs(te / te_fin - 1.0)
         rows.append(dict(mesh="bounded", resolution=f"table5 n={n}+{nt}", steps=r.n_steps,
                          t_entry=te, err_t_entry=err, plug=r.plug, t_plug=tp, wall_s=wall))
         tp_s = "-" if not np.isfinite(tp) else f"{tp:8.2f}"

@@ -86,3 +86,12 @@ def names():
 def get(name):
     """The case's params (a copy); KeyError for an unknown name."""
     return dict(CASES[name]["params"])
+
+
+def physical(name):
+    """The case's SI inputs as a solver.params.Physical (its run keys, t_end, dx, ..., dropped)."""
+    from dataclasses import fields
+
+    from solver.params import Physical
+    p = get(name)
+    return Physical(**{f.name: p[f.name] for f in fields(Physical) if f.name in p})

@@ -47,8 +47,8 @@ VALID = {
 REQUIRED = ("E", "nu", "KIc", "mu", "Pw", "l0")
 FLOATS = ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi", "Q0", "t_end", "l_end", "dx")
 # solver parameter names (InputError.param) -> the CLI flag (without dashes)
-FLAG_OF = {"t_end": "t-end", "l_end": "l-end", "n_tip": "n-tip", "K": "KIc", "K0": "KIc", "A": "a", "A0": "a",
-           "Q": "Q0"}
+FLAG_OF = {"t_end": "t-end", "l_end": "l-end", "n_tip": "n-tip", "K": "KIc", "K0": "KIc",
+           "A": "a", "A0": "a", "Q": "Q0"}
 SERIES_HEADER = "t_s,l_m,w0_m,p0_Pa,q0_m2_s,lp_m"
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 
@@ -103,9 +103,10 @@ def build_parser():
     m.add_argument("--n", metavar="N", help="cells on the bounded (moving) mesh, >= 4")
     m.add_argument("--dx", metavar="M", help="cell size [m] of the fixed mesh; l0/dx an integer")
     g.add_argument("--n-tip", dest="n_tip", metavar="K",
-                   help="tip-graded cells added to the bounded mesh, >= 0 (at most about 40). Default: 0 for "
-                   "clean fluid (with n = 48); with particles the sweeps' resolution (n = 24 and "
-                   "at least 8 tip cells, as many as make the smallest <= 0.1 l0 at --l-end), "
+                   help="tip-graded cells added to the bounded mesh, >= 0 (at most about 40). "
+                   "Default: 0 for clean fluid (with n = 48); with particles the sweeps' "
+                   "resolution (n = 24 and at least 8 tip cells, as many as make the smallest "
+                   "<= 0.1 l0 at --l-end), "
                    "which resolves the blocked zone behind the tip")
     g.add_argument("--mesh", choices=("bounded", "fixed"),
                    help="bounded: N cells on x/l (default); fixed: the paper's cells of size dx")

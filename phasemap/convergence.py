@@ -43,6 +43,12 @@ def _timed(fn, *a, **k):
     return out, time.perf_counter() - t0
 
 
+def event_si(r, ph, kind, key="t"):
+    """An event's time [s] or length [m] (key "t" or "l") in SI; NaN when it did not happen."""
+    e = r.event(kind)
+    return np.nan if e is None else e[key] * (ph.T_star if key == "t" else ph.l0)
+
+
 def griffith_rows(ns=(5, 10, 20, 40, 80)):
     rows = []
     for n in ns:
@@ -119,11 +125,8 @@ def fig6_rows(dxs=(0.02, 0.01, 0.005), ladder=((12, 4), (24, 8), (48, 16)), t_s=
     mesh, against the finest bounded run (the fixed mesh is first order in dx, so its own
     ladder converges onto that value only slowly; the rows show it). With plot_path, also the
     paper's two panels: w(0) against t, and phibar along the crack at 70.1 s."""
-    from .cases import CASES
-    p = dict(CASES["fig6-mesh"]["params"])
-    for k in ("t_end", "dx"):
-        p.pop(k)
-    ph = Physical(**p)
+    from .cases import physical
+    ph = physical("fig6-mesh")
     t_end = t_s / ph.T_star
     configs = [("fixed", f"dx={dx} m", Options(mesh="fixed", dx=dx / ph.l0, start="griffith",
                                                 t_end=1.05 * t_end, profile_times=(t_end,)))
@@ -185,13 +188,9 @@ def table5_rows(ladder=((12, 4), (24, 8), (48, 16)), l_end=400.0):
     fin = runs[-1][1]
     rows = []
 
-    def ev(r, kind, key):
-        e = r.event(kind)
-        return np.nan if e is None else e[key] * (ph.T_star if key == "t" else ph.l0)
-
-    quantities = (("table5 t_entry [s]", lambda r: ev(r, "entry", "t")),
-                  ("table5 t_plug [s]", lambda r: ev(r, "plug", "t")),
-                  ("table5 l_plug [m]", lambda r: ev(r, "plug", "l")),
+    quantities = (("table5 t_entry [s]", lambda r: event_si(r, ph, "entry", "t")),
+                  ("table5 t_plug [s]", lambda r: event_si(r, ph, "plug", "t")),
+                  ("table5 l_plug [m]", lambda r: event_si(r, ph, "plug", "l")),
                   ("table5 tip pile phibar_max", lambda r: r.phib_max))
     for name, f in quantities:
         vals = [f(r) for _, r, _ in runs]

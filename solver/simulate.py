@@ -25,6 +25,8 @@ FAILED = -1          # the implicit step could not be converged (dt collapsed)
 
 MESHES = ("bounded", "fixed")
 STARTS = ("closed", "griffith")
+TRANSPORTS = ("godunov", "donor")
+BLOCKING_AT = ("face", "upwind")
 
 
 @dataclass(frozen=True)
@@ -96,10 +98,10 @@ class Options:
         positive("dw_max", self.dw_max)
         if any(not (math.isfinite(float(t)) and t >= 0) for t in self.profile_times):
             raise InputError("profile_times", "finite times >= 0", self.profile_times)
-        if self.transport not in ("godunov", "donor"):
-            raise InputError("transport", "godunov or donor", self.transport)
-        if self.blocking_at not in ("face", "upwind"):
-            raise InputError("blocking_at", "face or upwind", self.blocking_at)
+        if self.transport not in TRANSPORTS:
+            raise InputError("transport", " or ".join(TRANSPORTS), self.transport)
+        if self.blocking_at not in BLOCKING_AT:
+            raise InputError("blocking_at", " or ".join(BLOCKING_AT), self.blocking_at)
         if not 0.0 < self.cfl <= 1.0:
             raise InputError("cfl", "in (0, 1]", self.cfl)
         if not 0.0 < self.plug_phib <= 1.0:
@@ -451,12 +453,14 @@ def simulate(params, options=None):
         if pending and not fixed:
             dt = min(dt, max(pending[0] - t, 1e-12 * max(t, 1.0)))
         mesh.blend(l, V_front, prm.K0)
-        advance = fixed and flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0] > 0.0
+        V_tip = (flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0]
+                 if fixed else 0.0)
+        advance = V_tip > 0.0
         front_free = advance            # K_I > K_Ic at the fixed mesh's tip: not an arrest
         for _ in range(30):
             if advance:
                 w_new, l_new, dt_new, iters, code, x_old, V_old, new_mesh = _fixed_advance(
-                    mesh, w, l, dt, prm, opt, inlet, inlet_value, part)
+                    mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part)
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code), x_old, V_old = mesh.stepper(
@@ -516,8 +520,9 @@ def simulate(params, options=None):
                   substeps=part.substeps, profiles=profiles, fallbacks=int(fallbacks))
 
 
-def _fixed_advance(mesh, w, l, dt, prm, opt, inlet, inlet_value, part):
-    """The paper's scheme: the front advances by one element of size dx, dt is the unknown."""
+def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part):
+    """The paper's scheme: the front advances by one element of size dx, dt is the unknown
+    (started from dx / V_tip, the speed the tip cell gives now, V_tip > 0)."""
     n_old = w.size
     new = _Mesh(np.linspace(0.0, 1.0, n_old + 2))
     l_new = l + opt.dx
@@ -529,10 +534,8 @@ def _fixed_advance(mesh, w, l, dt, prm, opt, inlet, inlet_value, part):
     # cell far too narrow for an interior cell, and the damped Newton stalls on that guess
     ratio = np.interp(new.xi_c, mesh.xi_c, w / _griffith_means(mesh.xi_f, 1.0))
     w_guess = ratio * _griffith_means(new.xi_f, 1.0) * (l_new / l)
-    V = flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0]
-    dt_guess = opt.dx / V if V > 0.0 else dt
     w_new, l_out, dt_new, it, code = flow.newton_solve(
-        w_guess, l_new, dt_guess, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
+        w_guess, l_new, opt.dx / V_tip, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
         prm.K0, inlet, inlet_value, new.tip_scale, new.row0, np.append(part.phib, 0.0),
         part.A, opt.newton_tol, opt.max_newton)
     return w_new, l_new, dt_new, it, code, x_old, V_old, new

@@ -41,6 +41,13 @@ DQP_MAX = max(abs(Qp_d(x)[1]) for x in np.linspace(0.0, 1.0, 4001))   # max |dQ^
 
 
 @njit(cache=True, nogil=True)
+def donor_flux(kappa, phL, phR):
+    """Donor-cell flux kappa Q^p(phibar upwind): the paper's rule 4.2 read literally (not
+    limited at phibar -> 1; a diagnostic, see transport_step)."""
+    return kappa * Qp(min(phL if kappa >= 0.0 else phR, 1.0))
+
+
+@njit(cache=True, nogil=True)
 def godunov(kappa, phL, phR, phstar):
     """Godunov flux of f = kappa Q^p(phibar) between the states phL (left) and phR (right)."""
     lo = min(phL, phR)
@@ -121,13 +128,13 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
             if ph[i] > phmax:
                 phmax = ph[i]
         if donor:
-            flux[0] = dt * kappa_in * Qp(min(phi_in if kappa_in >= 0.0 else ph[0], 1.0))
+            flux[0] = dt * donor_flux(kappa_in, phi_in, ph[0])
         else:
             flux[0] = dt * godunov(kappa_in, phi_in, ph[0], phstar)
         injected += dth * flux[0]
         for f in range(1, n):
             if donor:
-                flux[f] = dt * kappa[f] * Qp(min(ph[f - 1] if kappa[f] >= 0.0 else ph[f], 1.0))
+                flux[f] = dt * donor_flux(kappa[f], ph[f - 1], ph[f])
             else:
                 flux[f] = dt * godunov(kappa[f], ph[f - 1], ph[f], phstar)
             # ALE: a face moving towards +x hands the content of the cell ahead to the one behind

@@ -122,8 +122,9 @@ def search(brackets, evaluate_many, slots):
     """Advance all brackets concurrently.
 
     evaluate_many(list of (bracket index, lam)) takes the new asks and returns one finished
-    ((index, lam), kind), waiting for it if need be; slots: how many evaluations may run at once (the workers). Each round
-    hands the free slots out among the brackets still searching, then waits for one result."""
+    ((index, lam), kind), waiting for it if need be; slots: how many evaluations may run at
+    once (the workers). Each round hands the free slots out among the brackets still
+    searching, then waits for one result."""
     pending = {}
     t0 = time.perf_counter()
     while any(b.outcome is None for b in brackets):

@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from solver.params import InputError
-from solver.simulate import n_tip_max
+from solver.simulate import BLOCKING_AT, TRANSPORTS, n_tip_max
 
 DEFAULT_START_LK = 1.04 / 32.0
 
@@ -142,19 +142,18 @@ def _check(p):
     object.__setattr__(p, "start_Lk", float(p.start_Lk))
     if p.l_max <= 1.0:
         raise InputError("l_max", "> 1 (l/l0 at the end of a ray)", p.l_max)
-    for name, lo, hi in (("lam_num", 1, 10_000), ("n", 4, 2000), ("n_tip", 0, None),
-                         ("positions", 2, 100_000)):
-        if name == "n_tip":              # n is valid by now; the bound depends on it
-            hi = n_tip_max(p.n)
+    for name, lo, hi in (("lam_num", 1, 10_000), ("n", 4, 2000), ("positions", 2, 100_000),
+                         ("n_tip", 0, None)):
+        hi = n_tip_max(p.n) if hi is None else hi        # n is checked by now
         v = getattr(p, name)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise InputError(name, f"an integer in [{lo}, {hi}]", v)
     if p.inlet not in ("blocked", "printed"):
         raise InputError("inlet", "blocked or printed", p.inlet)
-    if p.transport not in ("godunov", "donor"):
-        raise InputError("transport", "godunov or donor", p.transport)
-    if p.blocking_at not in ("face", "upwind"):
-        raise InputError("blocking_at", "face or upwind", p.blocking_at)
+    if p.transport not in TRANSPORTS:
+        raise InputError("transport", " or ".join(TRANSPORTS), p.transport)
+    if p.blocking_at not in BLOCKING_AT:
+        raise InputError("blocking_at", " or ".join(BLOCKING_AT), p.blocking_at)
 
 
 FIELDS = {f.name: f for f in fields(Plan)}

@@ -1,7 +1,8 @@
 """The run store: every finished run, one JSON file named by a content hash of its inputs.
 
 The key covers the run's spec (inputs and resolution) and the solver's version, taken as a
-hash of the solver's source files and of the reduction in sweeps/rays.py, so that a changed solver never reuses a stale result.
+hash of the solver's source files and of the reduction in sweeps/rays.py, so that a changed
+solver never reuses a stale result.
 Files are written atomically (temporary file, fsync, rename): a sweep killed at any moment
 leaves only whole records, and a resumed sweep recomputes exactly the runs that are missing.
 Only the driver writes; workers return records to it.

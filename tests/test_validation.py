@@ -162,12 +162,9 @@ def test_fig6_mesh_study_on_fixed_elements():
     bounded value (1.5 % measured; the three-level extrapolation with its own observed order
     carries a next-order error, and the reference its 0.5 % (Richardson on the bounded
     ladder))."""
-    from phasemap.cases import CASES
-    p = dict(CASES["fig6-mesh"]["params"])
-    p.pop("dx")
-    t_end = p.pop("t_end")
-    ph = Physical(**p)
-    T = t_end / ph.T_star
+    from phasemap.cases import get, physical
+    ph = physical("fig6-mesh")
+    T = get("fig6-mesh")["t_end"] / ph.T_star
     l70 = []
     for dx in (0.02, 0.01, 0.005):
         r = simulate(ph, Options(mesh="fixed", dx=dx / ph.l0, start="griffith", t_end=1.05 * T))
