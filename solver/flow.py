@@ -12,7 +12,10 @@ Finite volumes on the wing 0 <= x <= l with faces x_f = l xi_f (xi_f fixed durin
   elasticity p = C w / l (solver.elasticity); inlet either p = 1 (P_w, eq. 2.12) or q = Q;
   tip: the tip cell's mean opening equals the mean of the universal toughness-viscosity
   asymptote over the tip cell (solver.tip), with the tip speed V = (l - l_old) / dt; with V = 0
-  this is the LEFM condition K_I = K_Ic (eq. 2.9).
+  this is the LEFM condition K_I = K_Ic (eq. 2.9);
+  leak-off: one named term, R_i += loss_i, the fluid cell i loses through its walls over the
+  step (Carter's law integrated exactly over the step, solver.leakoff), so that
+  sum_i R_i = V^new - V^old - dt q_in + leaked: injected = stored + leaked.
 
 The unknown besides w is l (mode PROPAGATE_L: given dt, the bounded self-similar mesh),
 dt (mode PROPAGATE_DT: given l, the paper's fixed-element scheme that advances one element per
@@ -21,6 +24,7 @@ step) or nothing (mode FROZEN: arrest, l fixed, time goes on).
 import numpy as np
 from numba import njit
 
+from .leakoff import carter_losses_d
 from .rheology import Qs_hat_d
 from .tip import tip_volume
 
@@ -100,11 +104,12 @@ def face_mobility(phL, phR, wf, A):
 
 @njit(cache=True, nogil=True)
 def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                      tip_scale, row0, phib, A):
+                      tip_scale, row0, phib, A, loss, dloss):
     """Residual R (n + 1 or n) and its Jacobian for the unknowns (w, l) / (w, dt) / (w).
 
     phib: cell concentrations, frozen over the step (eq. 4.1); A: particle radius in opening
-    units (<= 0: clean fluid, mobility 1).
+    units (<= 0: clean fluid, mobility 1). loss, dloss: each cell's leak-off over the step and
+    its derivative in the last unknown (l or dt; solver.leakoff), zeros without leak-off.
     tip_scale: maps the tip cell's mean opening onto the pure square-root asymptote's mean
     (elasticity.tip_scale), so that the front is still exactly where K_I = K_Ic for the
     Griffith-weighted tip element.
@@ -116,9 +121,11 @@ def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, in
     # cell volumes and the time derivative
     for i in range(n):
         dxi = xi_f[i + 1] - xi_f[i]
-        R[i] = w[i] * l * dxi - V_old[i]
+        R[i] = w[i] * l * dxi - V_old[i] + loss[i]
         J[i, i] += l * dxi
         J[i, n] += w[i] * dxi if mode == PROPAGATE_L else 0.0
+        if mode != FROZEN:
+            J[i, n] += dloss[i]
     # inlet: a given rate enters cell 0; a given pressure is imposed below instead
     if inlet == INLET_RATE:
         R[0] -= dt * inlet_value
@@ -224,9 +231,23 @@ def _step_size(dX, n, w, l, dt, wscale, mode):
 
 
 @njit(cache=True, nogil=True)
+def step_losses(l, dt, mode, xi_f, leak, cap, l_old):
+    """The leak-off term of every cell at the iterate (l, dt) and its derivative in the step's
+    last unknown; leak = (C0, t_old, X, T0, m) (solver.leakoff), C0 = 0: no leak-off."""
+    C0, t_old, X, T0, m = leak
+    n = xi_f.size - 1
+    if C0 == 0.0:
+        return np.zeros(n), np.zeros(n)
+    return carter_losses_d(xi_f, X, T0, m, l_old, t_old, l, dt, C0, cap, mode == PROPAGATE_L)
+
+
+@njit(cache=True, nogil=True)
 def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                 tip_scale, row0, phib, A, tol, max_iter):
-    """Damped Newton for one implicit step. Returns (w, l, dt, iterations, code).
+                 tip_scale, row0, phib, A, tol, max_iter, leak, cap):
+    """Damped Newton for one implicit step. Returns (w, l, dt, iterations, code, loss).
+
+    leak = (C0, t_old, X, T0, m): Carter leak-off and the front history (solver.leakoff);
+    cap: the most each cell may leak over the step (its free fluid).
 
     Globalisation: the update is first cut so that every opening stays positive (at most a
     90 % decrease per iteration) and the front does not retreat, then halved until the scaled
@@ -236,23 +257,24 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     w = w0.copy()
     l = l0
     dt = dt0
+    loss, dloss = step_losses(l, dt, mode, xi_f, leak, cap, l_old)
     R, J = residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                             tip_scale, row0, phib, A)
+                             tip_scale, row0, phib, A, loss, dloss)
     wscale = max(np.max(np.abs(w)), 1e-300)
     norm = _scaled_norm(R, n, l, xi_f, wscale, inlet, mode)
     for it in range(1, max_iter + 1):
         if not (np.all(np.isfinite(J)) and np.all(np.isfinite(R))):
-            return w, l, dt, it, DIVERGED
+            return w, l, dt, it, DIVERGED, loss
         try:
             dX = np.linalg.solve(J, -R)
         except Exception:                # a singular Jacobian: this Newton solve has failed
-            return w, l, dt, it, DIVERGED
+            return w, l, dt, it, DIVERGED, loss
         if not np.all(np.isfinite(dX)):
-            return w, l, dt, it, DIVERGED
+            return w, l, dt, it, DIVERGED, loss
         if norm < 1e3 * tol and _step_size(dX, n, w, l, dt, wscale, mode) < 1e-13:
             # the residual sits at its round-off floor (fine fixed meshes, where C has entries
             # ~ 1/dx): a full Newton step no longer moves the solution, so it is converged
-            return w, l, dt, it, CONVERGED
+            return w, l, dt, it, CONVERGED, loss
         alpha = 1.0
         for i in range(n):
             if dX[i] < 0.0 and w[i] + alpha * dX[i] < 0.1 * w[i]:
@@ -266,29 +288,31 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
             w_try = w + alpha * dX[:n]
             l_try = l + alpha * dX[n] if mode == PROPAGATE_L else l
             dt_try = dt + alpha * dX[n] if mode == PROPAGATE_DT else dt
+            loss_try, dloss_try = step_losses(l_try, dt_try, mode, xi_f, leak, cap, l_old)
             R_try, J_try = residual_jacobian(w_try, l_try, dt_try, mode, C, xi_f, x_old, V_old,
                                              l_old, K, inlet, inlet_value, tip_scale,
-                                             row0, phib, A)
+                                             row0, phib, A, loss_try, dloss_try)
             norm_try = _scaled_norm(R_try, n, l_try, xi_f, wscale, inlet, mode)
             if np.isfinite(norm_try) and (norm_try < norm or norm_try < tol):
                 accepted = True
                 break
             alpha *= 0.5
         if not accepted:
-            return w, l, dt, it, DIVERGED
+            return w, l, dt, it, DIVERGED, loss
         step = alpha * _step_size(dX, n, w, l, dt, wscale, mode)
-        w, l, dt, R, J, norm = w_try, l_try, dt_try, R_try, J_try, norm_try
+        w, l, dt, R, J, norm, loss = w_try, l_try, dt_try, R_try, J_try, norm_try, loss_try
         if norm < tol and step < 1e3 * tol:
-            return w, l, dt, it, CONVERGED
-    return w, l, dt, max_iter, DIVERGED
+            return w, l, dt, it, CONVERGED, loss
+    return w, l, dt, max_iter, DIVERGED, loss
 
 
 @njit(cache=True, nogil=True)
-def inlet_flux(w, l, dt, C, xi_f, x_old, V_old, phib, A):
-    """Inflow per wing over a converged step: what cell 0's volume balance leaves to the inlet."""
+def inlet_flux(w, l, dt, C, xi_f, x_old, V_old, phib, A, loss0):
+    """Inflow per wing over a converged step: what cell 0's volume balance (its leak-off loss0
+    included) leaves to the inlet."""
     p = C @ w / l
     wf = 0.5 * (w[0] + w[1])
     m1 = face_mobility(phib[0], phib[1], wf, A)[0]
     q1 = -m1 * wf ** 3 * (p[1] - p[0]) / (l * 0.5 * (xi_f[2] - xi_f[0]))
     delta = l * xi_f[1] - x_old[1]
-    return (w[0] * l * (xi_f[1] - xi_f[0]) - V_old[0] + dt * q1 - delta * wf) / dt
+    return (w[0] * l * (xi_f[1] - xi_f[0]) - V_old[0] + dt * q1 - delta * wf + loss0) / dt

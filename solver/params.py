@@ -45,13 +45,24 @@ def in_range(name, value, lo, hi, hi_open=True, lo_open=False):
 INLETS = ("pressure", "rate")
 
 
-def _check_injection(Phi, inlet, Q0):
-    """Phi in [0, 1), a known inlet, and a positive rate when the inlet is a rate."""
+def _check_injection(Phi, inlet, Q0, CL=0.0, Qmax=math.inf, names=("Q0", "CL", "Qmax")):
+    """Phi in [0, 1), a known inlet, a positive rate when the inlet is a rate, a Carter
+    coefficient >= 0, and a pump limit > 0 (inf: none) that only a pressure inlet takes."""
     in_range("Phi", Phi, 0.0, 1.0)
     if inlet not in INLETS:
         raise InputError("inlet", "one of " + ", ".join(INLETS), inlet)
     if inlet == "rate":
-        positive("Q0", Q0)
+        positive(names[0], Q0)
+    c = _finite(names[1], CL)
+    if c < 0.0:
+        raise InputError(names[1], ">= 0", CL)
+    if Qmax is None or (isinstance(Qmax, float) and math.isnan(Qmax)):
+        raise InputError(names[2], "> 0 (inf: no pump limit)", Qmax)
+    if Qmax != math.inf:
+        positive(names[2], Qmax)
+        if inlet != "pressure":
+            raise InputError(names[2], "given only with the pressure inlet (a rate inlet "
+                             "already fixes the inflow)", Qmax)
 
 
 @dataclass(frozen=True)
@@ -61,12 +72,21 @@ class Dimensionless:
     K0 = K'/(P_w l0^{1/2}) and A0 = E' a/(P_w l0) at the initial length (eq. 3.13), Phi the
     injected normalised concentration phibar_0; A0 = inf means no particles (clean fluid).
     With inlet="rate", Q is the injection rate per wing in units of P_w^4 l0^2 / (E'^3 mu').
+    C0 = C' E' T*^{1/2} / (P_w l0), C' = 2 C_L: Carter leak-off through both walls, so that a
+    point exposed since t0 loses opening at the rate C0 / (t - t0)^{1/2} (solver.leakoff).
+    Qmax: the pump limit on the inflow per wing (pressure inlet only; inf: none), in Q's units.
+    Along a ray K = K0 l^{-1/2}, A = A0/l, C = C0/l and Qmax/l^2 all change with the length,
+    so the invariants that label a ray are lam = K0^2/A0 (eq. 3.15), the leak-off number
+    Cn = C0/K0^2 = C' E' T*^{1/2}/(P_w L_k) and the pump number Qn = Qmax/K0^4 (L_k = K'^2/P_w^2,
+    eq. 3.14), so that (K0, lam, Phi, Cn, Qn) is one dimensionless run (`from_ray`).
     """
     K0: float
     A0: float = math.inf
     Phi: float = 0.0
     inlet: str = "pressure"
     Q: float = 0.0
+    C0: float = 0.0
+    Qmax: float = math.inf
 
     def __post_init__(self):
         k = _finite("K", self.K0)
@@ -74,7 +94,30 @@ class Dimensionless:
             raise InputError("K", ">= 0", self.K0)
         if not (self.A0 == math.inf or positive("A", self.A0) > 0):
             raise InputError("A", "> 0", self.A0)
-        _check_injection(self.Phi, self.inlet, self.Q)
+        _check_injection(self.Phi, self.inlet, self.Q, self.C0, self.Qmax,
+                         names=("Q", "C", "Qmax"))
+
+    @classmethod
+    def from_ray(cls, K0, lam=math.inf, Phi=0.0, Cn=0.0, Qn=math.inf, inlet="pressure", Q=0.0):
+        """The run that starts at K0 on the ray (lam, Phi, Cn, Qn): A0 = K0^2/lam,
+        C0 = Cn K0^2, Qmax = Qn K0^4 (lam = inf: clean fluid)."""
+        A0 = math.inf if lam == math.inf else K0 ** 2 / lam
+        Qmax = math.inf if Qn == math.inf else Qn * K0 ** 4
+        return cls(K0=K0, A0=A0, Phi=Phi, inlet=inlet, Q=Q, C0=Cn * K0 ** 2, Qmax=Qmax)
+
+    @property
+    def Cn(self):
+        """The leak-off number C0/K0^2 = C' E' T*^{1/2}/(P_w L_k), constant along a ray."""
+        if self.C0 == 0.0:
+            return 0.0
+        return math.inf if self.K0 == 0.0 else self.C0 / self.K0 ** 2
+
+    @property
+    def Qn(self):
+        """The pump-limit number Qmax/K0^4 = Qmax mu' E'^3/(P_w^4 L_k^2), constant along a ray."""
+        if self.Qmax == math.inf:
+            return math.inf
+        return math.inf if self.K0 == 0.0 else self.Qmax / self.K0 ** 4
 
     @property
     def lam(self):
@@ -90,7 +133,8 @@ class Dimensionless:
 class Physical:
     """SI inputs (paper §2): E [Pa], nu [-], KIc [Pa m^0.5], mu [Pa s], Pw [Pa], l0 [m],
     a [m] particle radius (None: clean fluid), Phi = phibar_0 [-], Q0 [m^2/s] total rate into
-    both wings (inlet="rate")."""
+    both wings (inlet="rate"), CL [m/s^0.5] Carter leak-off coefficient of each wall (0: none),
+    Qmax [m^2/s] pump limit on the total inflow into both wings (pressure inlet; inf: none)."""
     E: float
     nu: float
     KIc: float
@@ -101,6 +145,8 @@ class Physical:
     Phi: float = 0.0
     inlet: str = "pressure"
     Q0: float = None
+    CL: float = 0.0
+    Qmax: float = math.inf
     derived: dict = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
@@ -114,7 +160,7 @@ class Physical:
         positive("l0", self.l0)
         if self.a is not None:
             positive("a", self.a)
-        _check_injection(self.Phi, self.inlet, self.Q0)
+        _check_injection(self.Phi, self.inlet, self.Q0, self.CL, self.Qmax)
 
     # material groups, eq. 3.2
     @property
@@ -155,12 +201,25 @@ class Physical:
         K0 = self.Kp / (self.Pw * math.sqrt(self.l0))
         A0 = math.inf if self.a is None else self.Ep * self.a / (self.Pw * self.l0)
         Q = 0.0 if self.inlet == "pressure" else 0.5 * self.Q0 / self.Q_scale
-        return Dimensionless(K0=K0, A0=A0, Phi=self.Phi, inlet=self.inlet, Q=Q)
+        Qmax = math.inf if self.Qmax == math.inf else 0.5 * self.Qmax / self.Q_scale
+        return Dimensionless(K0=K0, A0=A0, Phi=self.Phi, inlet=self.inlet, Q=Q,
+                             C0=self.C0, Qmax=Qmax)
+
+    @property
+    def Cp(self):
+        """C' = 2 C_L, the leak-off coefficient of both walls together."""
+        return 2.0 * self.CL
+
+    @property
+    def C0(self):
+        """C' E' T*^{1/2} / (P_w l0): the leak-off coefficient in the solver's units."""
+        return self.Cp * self.Ep * math.sqrt(self.T_star) / (self.Pw * self.l0)
 
     def groups(self):
         d = self.dimensionless()
         return dict(K0=d.K0, A0=d.A0, lam=d.lam, Phi=self.Phi, L_k=self.L_k, L_a=self.L_a,
-                    T_star=self.T_star, Ep=self.Ep, mup=self.mup, Kp=self.Kp)
+                    T_star=self.T_star, Ep=self.Ep, mup=self.mup, Kp=self.Kp, C0=d.C0,
+                    Cn=d.Cn, Qn=d.Qn)
 
 
 def kgd_toughness(p: Physical):

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import flow
+from .leakoff import FrontHistory
 from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
@@ -53,6 +54,10 @@ class Options:
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).
+    plug_entry_max, plug_tip_min: a plug at x_plug/l below plug_entry_max is an entry plug,
+    above plug_tip_min a tip plug, in between a mid plug (`Result.plug`).
+    stop_at_arrest: end the run at the first arrest that follows a plug or that leak-off
+    causes (a caller that needs the outcome, not the relaxation after it).
     """
     mesh: str = "bounded"
     n: int = 48
@@ -75,6 +80,9 @@ class Options:
     transport: str = "godunov"
     cfl: float = 0.5
     plug_phib: float = 0.99
+    plug_entry_max: float = 1.0 / 3.0
+    plug_tip_min: float = 2.0 / 3.0
+    stop_at_arrest: bool = False
 
     def __post_init__(self):
         if self.mesh not in MESHES:
@@ -106,6 +114,11 @@ class Options:
             raise InputError("cfl", "in (0, 1]", self.cfl)
         if not 0.0 < self.plug_phib <= 1.0:
             raise InputError("plug_phib", "in (0, 1]", self.plug_phib)
+        if not 0.0 <= self.plug_entry_max <= 1.0:
+            raise InputError("plug_entry_max", "in [0, 1]", self.plug_entry_max)
+        if not self.plug_entry_max <= self.plug_tip_min <= 1.0:
+            raise InputError("plug_tip_min", f"in [plug_entry_max = {self.plug_entry_max:g}, 1]",
+                             self.plug_tip_min)
         for name in ("t_end", "l_end"):
             v = getattr(self, name)
             if not (v > 0):
@@ -153,6 +166,7 @@ class Result:
     profiles: list = field(default_factory=list)
     fallbacks: int = 0      # fixed mesh: steps in which the one-element advance failed and the
                             # front was held for one frozen step (counted, not an arrest)
+    leaked: float = 0.0     # fluid lost to leak-off, both wings (solver.leakoff)
 
     def event(self, kind):
         """The first event of a kind ("entry", "plug", "arrest", "propagation"), or None."""
@@ -160,13 +174,27 @@ class Result:
 
     @property
     def plug(self):
-        """'entry', 'tip' or 'none'. The plug forms when, after particles entered, either a cell
-        jams (phibar >= plug_phib; the paper's plug is phibar = 1, §2.2) or the fracture
-        arrests (K_I < K_Ic, which under a constant inlet pressure only a plug can cause, §6.2);
-        its place is the most concentrated cell: entry if that lies in the inner half of the
-        wing, tip otherwise."""
+        """'entry', 'mid', 'tip' or 'none'. The plug forms when, after particles entered, either
+        a cell jams (phibar >= plug_phib; the paper's plug is phibar = 1, §2.2) or, without
+        leak-off, the fracture arrests (K_I < K_Ic, which under a constant inlet pressure and no
+        leak-off only a plug can cause, §6.2); its place x is the most concentrated cell: entry
+        if x/l < plug_entry_max, tip if x/l > plug_tip_min, mid in between."""
         e = self.event("plug")
         return e["where"] if e else "none"
+
+    @property
+    def outcome(self):
+        """'plug' (a plug formed), 'leakoff_arrest' (the front stopped with no jammed cell
+        because leak-off took the fluid: not a plug) or 'none'."""
+        if self.event("plug"):
+            return "plug"
+        a = self.event("arrest")
+        return "leakoff_arrest" if a is not None and a.get("cause") == "leakoff" else "none"
+
+    @property
+    def efficiency(self):
+        """Fluid stored / fluid injected (1 without leak-off)."""
+        return self.volume / self.injected if self.injected > 0.0 else 1.0
 
     @property
     def particle_mass_error(self):
@@ -191,8 +219,8 @@ class Result:
 
     @property
     def mass_error(self):
-        """|fracture volume - injected volume| / injected volume (both wings)."""
-        return abs(self.volume - self.injected) / max(abs(self.injected), 1e-300)
+        """|stored + leaked - injected| / injected (both wings)."""
+        return abs(self.volume + self.leaked - self.injected) / max(abs(self.injected), 1e-300)
 
 
 def load_kernels():
@@ -303,21 +331,26 @@ class _Mesh:
             return
         self._apply(viscous_fraction(l * (1.0 - self.xi_c), V, K))
 
-    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A):
+    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak):
         """Newton solve of one step from (w, l) on this mesh; faces scale with l."""
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
         out = flow.newton_solve(w.copy(), l, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0,
                                 inlet, inlet_value, self.tip_scale, self.row0, phib, A,
-                                opt.newton_tol, opt.max_newton)
+                                opt.newton_tol, opt.max_newton, leak, leak_cap(phib))
         return out, x_old, V_old
 
 
-def _inflow(mesh, w, l, dt, x_old, V_old, inlet, inlet_value, phib, A):
+def leak_cap(phib):
+    """The most a cell may leak over a step (solver.leakoff's rule): nothing once packed."""
+    return np.where(phib >= 1.0 - 1e-12, 0.0, 1e300)
+
+
+def _inflow(mesh, w, l, dt, x_old, V_old, inlet, inlet_value, phib, A, loss0):
     """Inflow per wing over a converged step (given, or what cell 0's balance leaves to it)."""
     if inlet == flow.INLET_RATE:
         return inlet_value
-    return flow.inlet_flux(w, l, dt, mesh.C, mesh.xi_f, x_old, V_old, phib, A)
+    return flow.inlet_flux(w, l, dt, mesh.C, mesh.xi_f, x_old, V_old, phib, A, loss0)
 
 
 class _Particles:
@@ -337,14 +370,17 @@ class _Particles:
         self.event_plug = None
 
     def plug_event(self, t, l, mesh, arrested):
-        """The plug (Result.plug): a jammed cell, or an arrest once particles are inside."""
+        """The plug (Result.plug): a jammed cell, or (arrested) an arrest once particles are
+        inside, which the caller passes only where no leak-off could have caused it."""
         if self.event_entry is None or self.event_plug is not None:
             return None
         i = int(np.argmax(self.phib))
         if self.phib[i] < self.opt.plug_phib and not arrested:
             return None
         x = l * 0.5 * (mesh.xi_f[i] + mesh.xi_f[i + 1])
-        self.event_plug = dict(kind="plug", t=t, l=l, x=x, where="entry" if x < 0.5 * l else "tip",
+        where = ("entry" if x < self.opt.plug_entry_max * l else
+                 "tip" if x > self.opt.plug_tip_min * l else "mid")
+        self.event_plug = dict(kind="plug", t=t, l=l, x=x, where=where,
                                phib=float(self.phib[i]), by="arrest" if arrested else "jam")
         return self.event_plug
 
@@ -396,6 +432,7 @@ def simulate(params, options=None):
         return _static_result(prm, opt, t0)
     inlet = flow.INLET_PRESSURE if prm.inlet == "pressure" else flow.INLET_RATE
     inlet_value = 1.0 if inlet == flow.INLET_PRESSURE else prm.Q
+    pump = _PumpLimit(prm.Qmax) if inlet == flow.INLET_PRESSURE else None
     fixed = opt.mesh == "fixed"
     if fixed:
         mesh = _Mesh(np.linspace(0.0, 1.0, int(round(1.0 / opt.dx)) + 1))
@@ -418,6 +455,8 @@ def simulate(params, options=None):
     steps = 0
     fallbacks = 0
     V_front = 0.0
+    history = FrontHistory()
+    leaked = 0.0
 
     def record(q_in, propagating):
         rec["t"].append(t)
@@ -457,17 +496,30 @@ def simulate(params, options=None):
                  if fixed else 0.0)
         advance = V_tip > 0.0
         front_free = advance            # K_I > K_Ic at the fixed mesh's tip: not an arrest
+        leak = (prm.C0, t) + history.arrays()
+        switched = False
         for _ in range(30):
+            inlet, inlet_value = pump.inlet() if pump is not None else (inlet, inlet_value)
             if advance:
-                w_new, l_new, dt_new, iters, code, x_old, V_old, new_mesh = _fixed_advance(
-                    mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part)
+                w_new, l_new, dt_new, iters, code, loss, x_old, V_old, new_mesh = _fixed_advance(
+                    mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part, leak)
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
-                (w_new, l_new, dt_new, iters, code), x_old, V_old = mesh.stepper(
-                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A)
+                (w_new, l_new, dt_new, iters, code, loss), x_old, V_old = mesh.stepper(
+                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A, leak)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
+                q_in = _inflow(new_mesh, w_new, l_new, dt_new, x_old, V_old, inlet, inlet_value,
+                               np.append(part.phib, 0.0) if new_mesh is not mesh else part.phib,
+                               part.A, loss[0])
+                # the pump limit switches the inlet (either way) at most once per step, and the
+                # step is solved again under the inlet it switched to
+                if pump is not None and not switched and pump.switch(
+                        q_in, np.dot(new_mesh.row0, w_new) / l_new):
+                    switched = True
+                    events.append(dict(kind="pump_limit", t=t, l=l, on=pump.on))
+                    continue
                 break
             advance = False             # could not advance one element: step in time instead
             dt *= 0.5
@@ -476,14 +528,14 @@ def simulate(params, options=None):
             break
         if new_mesh is not mesh:
             part.grow(new_mesh.n)
-        q_in = _inflow(new_mesh, w_new, l_new, dt_new, x_old, V_old, inlet, inlet_value,
-                       part.phib, part.A)
+        leaked += 2.0 * float(np.sum(loss))
         dw = np.max(np.abs(w_new[: w.size] - w) / w)
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0)
         w, l, t = w_new, l_new, t + dt_new
+        history.advance(l, t)
         injected += dt_new * 2.0 * q_in
         steps += 1
         # a frozen fallback after a failed one-element advance is not an arrest
@@ -492,16 +544,26 @@ def simulate(params, options=None):
         if f_in > 0.0 and part.event_entry is None:
             part.event_entry = dict(kind="entry", t=t, l=l)
             events.append(part.event_entry)
+        arrested = was and not propagating
+        # without leak-off only a plug can arrest a fracture under a constant inlet (§6.2);
+        # with it, an arrest without a jammed cell is leak-off's, not a plug
+        plug = part.plug_event(t, l, mesh, arrested=arrested and prm.C0 == 0.0)
+        cause = None
+        if arrested:
+            cause = ("plug" if part.event_plug is not None else
+                     "leakoff" if prm.C0 > 0.0 else None)
         if propagating != was:
-            kind = "propagation" if propagating else "arrest"
-            events.append(dict(kind=kind, t=t, l=l))
-        plug = part.plug_event(t, l, mesh, arrested=was and not propagating)
+            events.append(dict(kind="propagation" if propagating else "arrest", t=t, l=l,
+                               cause=cause))
         if plug is not None:
             events.append(plug)
         record(q_in, propagating)
         keep_profiles()
         if opt.stop_at_plug and part.event_plug is not None:
             status, message = SUCCESS, "stopped at the plug"
+            break
+        if opt.stop_at_arrest and cause is not None:
+            status, message = SUCCESS, f"stopped at the arrest ({cause})"
             break
         factor = min(2.0, opt.dw_max / dw) if dw > 0 else 2.0
         if growth > 0 and not fixed:
@@ -517,10 +579,33 @@ def simulate(params, options=None):
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
-                  substeps=part.substeps, profiles=profiles, fallbacks=int(fallbacks))
+                  substeps=part.substeps, profiles=profiles, fallbacks=int(fallbacks),
+                  leaked=leaked)
 
 
-def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part):
+class _PumpLimit:
+    """The pressure inlet with a pump limit Qmax (per wing): p(0) = P_w while the inflow that
+    draws stays at or below Qmax; above it the inflow is Qmax and p(0) falls below P_w; back to
+    the pressure once p(0) would exceed P_w at Qmax. Qmax = inf: the paper's inlet (2.12)."""
+
+    def __init__(self, Qmax):
+        self.Qmax = Qmax
+        self.on = False
+
+    def inlet(self):
+        return (flow.INLET_RATE, self.Qmax) if self.on else (flow.INLET_PRESSURE, 1.0)
+
+    def switch(self, q_in, p0):
+        """Whether the converged step asks for the other inlet (and switch to it)."""
+        if self.Qmax == math.inf:
+            return False
+        if (not self.on and q_in > self.Qmax) or (self.on and p0 > 1.0):
+            self.on = not self.on
+            return True
+        return False
+
+
+def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part, leak):
     """The paper's scheme: the front advances by one element of size dx, dt is the unknown
     (started from dx / V_tip, the speed the tip cell gives now, V_tip > 0)."""
     n_old = w.size
@@ -534,8 +619,9 @@ def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part):
     # cell far too narrow for an interior cell, and the damped Newton stalls on that guess
     ratio = np.interp(new.xi_c, mesh.xi_c, w / _griffith_means(mesh.xi_f, 1.0))
     w_guess = ratio * _griffith_means(new.xi_f, 1.0) * (l_new / l)
-    w_new, l_out, dt_new, it, code = flow.newton_solve(
+    phib = np.append(part.phib, 0.0)
+    w_new, l_out, dt_new, it, code, loss = flow.newton_solve(
         w_guess, l_new, opt.dx / V_tip, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
-        prm.K0, inlet, inlet_value, new.tip_scale, new.row0, np.append(part.phib, 0.0),
-        part.A, opt.newton_tol, opt.max_newton)
-    return w_new, l_new, dt_new, it, code, x_old, V_old, new
+        prm.K0, inlet, inlet_value, new.tip_scale, new.row0, phib, part.A, opt.newton_tol,
+        opt.max_newton, leak, leak_cap(phib))
+    return w_new, l_new, dt_new, it, code, loss, x_old, V_old, new

@@ -16,6 +16,21 @@ from solver.simulate import _griffith_means, _Mesh, tip_graded_faces
 K0 = 1.5          # a propagating front: the speed is positive and smooth in the tip opening
 
 
+def _leak(on):
+    """Carter leak-off with a front history (the initial crack, then a front at 1.0 l0 since
+    t = 0.3); C0 = 0: the term is off."""
+    X = np.array([0.0, 1.0, 0.0, 0.0])
+    T0 = np.zeros(4)
+    return (0.3 if on else 0.0, 0.5, X, T0, 2)
+
+
+def _residual_jacobian(w, l, dt, mode, args, leak):
+    """flow.residual_jacobian with the leak-off term evaluated at (l, dt), as Newton does."""
+    xi_f, l_old, phib = args[1], args[4], args[10]
+    loss, dloss = flow.step_losses(l, dt, mode, xi_f, leak, np.full(w.size, 1e300), l_old)
+    return flow.residual_jacobian(w, l, dt, mode, *args, loss, dloss)
+
+
 def _state(mode, inlet, slurry):
     rng = np.random.default_rng(3)
     if mode == flow.PROPAGATE_DT:          # the paper's fixed mesh just after a one-cell advance
@@ -49,8 +64,10 @@ def _state(mode, inlet, slurry):
 @pytest.mark.parametrize("mode", [flow.PROPAGATE_L, flow.PROPAGATE_DT, flow.FROZEN])
 @pytest.mark.parametrize("inlet", [flow.INLET_PRESSURE, flow.INLET_RATE])
 @pytest.mark.parametrize("slurry", [False, True])
-def test_jacobian_matches_finite_differences(mode, inlet, slurry):
+@pytest.mark.parametrize("leakoff", [False, True])
+def test_jacobian_matches_finite_differences(mode, inlet, slurry, leakoff):
     w, l, dt, args = _state(mode, inlet, slurry)
+    leak = _leak(leakoff)
     n = w.size
     extra = {flow.PROPAGATE_L: l, flow.PROPAGATE_DT: dt}.get(mode)
     X = np.append(w, extra) if extra is not None else w.copy()
@@ -58,9 +75,9 @@ def test_jacobian_matches_finite_differences(mode, inlet, slurry):
     def residual(X):
         ll = X[n] if mode == flow.PROPAGATE_L else l
         tt = X[n] if mode == flow.PROPAGATE_DT else dt
-        return flow.residual_jacobian(X[:n], ll, tt, mode, *args)[0]
+        return _residual_jacobian(X[:n], ll, tt, mode, args, leak)[0]
 
-    R, J = flow.residual_jacobian(w, l, dt, mode, *args)
+    R, J = _residual_jacobian(w, l, dt, mode, args, leak)
     assert np.all(np.isfinite(R)) and np.all(np.isfinite(J))
     if mode != flow.FROZEN:
         # the front is moving in this state, so the tip row is not the clamped V = 0 branch
@@ -86,5 +103,5 @@ def test_tip_row_stays_regular_below_the_lefm_opening():
     w = w.copy()
     w[-1] *= 0.01
     assert flow.front_speed(l * (args[1][-1] - args[1][-2]), args[8] * w[-1], K0)[0] == 0.0
-    _, J = flow.residual_jacobian(w, l, dt, flow.PROPAGATE_DT, *args)
+    _, J = _residual_jacobian(w, l, dt, flow.PROPAGATE_DT, args, _leak(False))
     assert np.linalg.cond(J) < 1e12

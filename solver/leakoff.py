@@ -1,0 +1,152 @@
+"""Carter leak-off (paper §7; Carter 1957): the one sink term of the fluid balance.
+
+Each wall of a point exposed since t0(x) loses fluid at C_L / (t - t0)^{1/2}; both walls of a
+wing together lose opening at C' / (t - t0)^{1/2}, C' = 2 C_L, i.e. at C0 / (t - t0)^{1/2} in
+the solver's units (solver.params.Dimensionless.C0). Particles do not leak: the slurry loses
+fluid only, so its concentration phibar = N / V rises where it leaks (solver.transport sees
+the smaller V and nothing else).
+
+Exposure times come from the front's own history l(t): t0(x) = 0 on the initial crack
+(x <= l0 = 1, exposed from the moment the wellbore is pressurised) and t0(x) = the time the front
+passed x beyond it, piecewise linear between recorded front positions; over the step being
+solved the front runs from l_old (at t_old) to l (at t_old + dt), with t0 linear in between.
+
+The loss over a step is integrated exactly in time, not a rate times dt:
+    loss_i = C0 int_cell 2 [ (t_new - t0)^{1/2}_+ - (t_old - t0)^{1/2}_+ ] dx,
+and exactly in x on each linear piece of t0 (`_sqrt_piece`), so a cell the front crossed in
+the step loses what Carter's law says, including the singular rate at the front.
+
+The rule for a dehydrated cell: a cell whose slurry has lost all its free fluid is packed
+(phibar = 1); its pack holds its pore fluid (a filter cake), so a cell never loses more than
+the free fluid (1 - phibar) V it holds at the start of the step, and a packed cell does not
+leak at all. Clean fluid (phibar = 0) is capped only by its own volume.
+"""
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _g(ua, ub):
+    """(2/3) (ua + sqrt(ua ub) + ub) / (sqrt ua + sqrt ub): the mean of sqrt(u) over an interval
+    on which u runs linearly from ua to ub, written without the cancellation of
+    (ua^{3/2} - ub^{3/2}) / (ua - ub) when the two are close."""
+    ra = np.sqrt(ua)
+    rb = np.sqrt(ub)
+    if ra + rb == 0.0:
+        return 0.0
+    return (2.0 / 3.0) * (ua + ra * rb + ub) / (ra + rb)
+
+
+@njit(cache=True, nogil=True)
+def _sqrt_piece(a, b, xa, ta, xb, tb, T):
+    """int_a^b (T - t0(x))^{1/2}_+ dx for t0 linear from (xa, ta) to (xb, tb), xa <= a < b <= xb."""
+    if b <= a:
+        return 0.0
+    s = (tb - ta) / (xb - xa) if xb > xa else 0.0
+    ua = T - (ta + s * (a - xa))
+    ub = T - (ta + s * (b - xa))
+    if ua <= 0.0:
+        return 0.0                                    # t0 >= T over the whole piece (s >= 0)
+    if ub < 0.0:                                      # not yet exposed beyond x* where t0 = T
+        b = a + ua / s
+        ub = 0.0
+    return (b - a) * _g(ua, ub)
+
+
+@njit(cache=True, nogil=True)
+def exposure_integrals(x_f, X, T0, m, T):
+    """I_i = int over cell i = [x_f[i], x_f[i+1]] of (T - t0(x))^{1/2}_+ dx, with t0 piecewise
+    linear through the m points (X[k], T0[k]) (X non-decreasing, X[0] = 0), t0 = inf beyond
+    X[m-1]. One merged sweep over cells and pieces: O(cells + pieces)."""
+    n = x_f.size - 1
+    out = np.zeros(n)
+    k = 0
+    for i in range(n):
+        a = x_f[i]
+        b = x_f[i + 1]
+        while k < m - 2 and X[k + 1] <= a:
+            k += 1
+        j = k
+        lo = a
+        while lo < b and j < m - 1:
+            hi = min(b, X[j + 1])
+            if hi > lo:
+                out[i] += _sqrt_piece(lo, hi, X[j], T0[j], X[j + 1], T0[j + 1], T)
+            lo = max(lo, hi)
+            if lo >= X[j + 1]:
+                j += 1
+    return out
+
+
+@njit(cache=True, nogil=True)
+def carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0, cap):
+    """Fluid volume (per wing) each cell of faces x_f loses over the step from t_old to
+    t_old + dt while the front runs from l_old to l: X, T0 hold the front history up to
+    (l_old, t_old) in their first m entries (room for one more). cap: the most each cell may
+    lose (its free fluid; the dehydration rule above). Returns (loss, uncapped flags)."""
+    n = x_f.size - 1
+    mm = m
+    if l > l_old:
+        X[m] = l
+        T0[m] = t_old + dt
+        mm = m + 1
+    new = exposure_integrals(x_f, X, T0, mm, t_old + dt)
+    old = exposure_integrals(x_f, X, T0, m, t_old)
+    loss = np.empty(n)
+    free = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        v = 2.0 * C0 * (new[i] - old[i])
+        if v < 0.0:
+            v = 0.0
+        free[i] = v < cap[i]
+        loss[i] = v if free[i] else cap[i]
+    return loss, free
+
+
+@njit(cache=True, nogil=True)
+def carter_losses_d(xi_f, X, T0, m, l_old, t_old, l, dt, C0, cap, wrt_l):
+    """carter_losses on the faces l xi_f and its derivative in the step's last unknown (l when
+    wrt_l, else dt), by a central difference: the loss is smooth in both except where a cap
+    starts to bind, where the derivative is that of the capped branch (zero)."""
+    loss, free = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt, C0, cap)
+    n = xi_f.size - 1
+    d = np.zeros(n)
+    if wrt_l:
+        h = 1e-7 * max(l - l_old, 1e-6 * l)
+        lp, _f = carter_losses((l + h) * xi_f, X, T0, m, l_old, t_old, l + h, dt, C0, cap)
+        lo = max(l - h, l_old)
+        lm, _f = carter_losses(lo * xi_f, X, T0, m, l_old, t_old, lo, dt, C0, cap)
+        for i in range(n):
+            d[i] = (lp[i] - lm[i]) / (l + h - lo) if free[i] else 0.0
+    else:
+        h = 1e-7 * dt
+        lp, _f = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt + h, C0, cap)
+        lm, _f = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt - h, C0, cap)
+        for i in range(n):
+            d[i] = (lp[i] - lm[i]) / (2.0 * h) if free[i] else 0.0
+    return loss, d
+
+
+class FrontHistory:
+    """The front's history l(t) as the piecewise-linear exposure map t0(x) of carter_losses
+    (arrays grown by doubling; only advances of the front add a point)."""
+
+    def __init__(self, l0=1.0):
+        self.X = np.zeros(64)
+        self.T0 = np.zeros(64)
+        self.X[1] = l0                 # the initial crack: exposed from t = 0
+        self.m = 2
+
+    def arrays(self):
+        """(X, T0, m) with room for the step's own point at index m."""
+        if self.m + 1 >= self.X.size:
+            self.X = np.concatenate([self.X, np.zeros(self.X.size)])
+            self.T0 = np.concatenate([self.T0, np.zeros(self.T0.size)])
+        return self.X, self.T0, self.m
+
+    def advance(self, l, t):
+        if l > self.X[self.m - 1]:
+            self.arrays()
+            self.X[self.m] = l
+            self.T0[self.m] = t
+            self.m += 1
