@@ -1,6 +1,7 @@
 """phasemap's command line: a thin layer over solver.simulate.simulate(params, Options).
 
     phasemap run   --E --nu --KIc --mu --Pw --l0 [--a --Phi] [--inlet pressure|rate --Q0]
+                   [--CL m/s^0.5] [--Qmax m^2/s]
                    [--t-end s] [--l-end m] [--n N | --dx m] [--mesh bounded|fixed]
                    [--start closed|griffith] [--case NAME] [--json] [--series FILE.csv]
     phasemap cases [--json]          the named parameter sets of phasemap/cases.py
@@ -38,6 +39,8 @@ VALID = {
     "a": "> 0 [m]",
     "Phi": "in [0, 1)",
     "Q0": "> 0 [m^2/s, total into both wings]",
+    "CL": ">= 0 [m/s^0.5, Carter coefficient of each wall]",
+    "Qmax": "> 0 [m^2/s, pump limit on the total inflow; pressure inlet only]",
     "t-end": "> 0 [s]",
     "l-end": "> l0 [m]",
     "n": "an integer >= 4",
@@ -45,10 +48,11 @@ VALID = {
     "dx": "> 0 [m], with l0/dx an integer",
 }
 REQUIRED = ("E", "nu", "KIc", "mu", "Pw", "l0")
-FLOATS = ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi", "Q0", "t_end", "l_end", "dx")
+FLOATS = ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi", "Q0", "CL", "Qmax", "t_end", "l_end",
+          "dx")
 # solver parameter names (InputError.param) -> the CLI flag (without dashes)
 FLAG_OF = {"t_end": "t-end", "l_end": "l-end", "n_tip": "n-tip", "K": "KIc", "K0": "KIc",
-           "A": "a", "A0": "a", "Q": "Q0"}
+           "A": "a", "A0": "a", "Q": "Q0", "C": "CL", "C0": "CL"}
 SERIES_HEADER = "t_s,l_m,w0_m,p0_Pa,q0_m2_s,lp_m"
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 
@@ -96,6 +100,10 @@ def build_parser():
                    help="inlet condition (default: rate if --Q0 is given, else pressure)")
     g.add_argument("--Q0", metavar="M2_S", help="injection rate [m^2/s], total into both wings "
                    "(--inlet rate)")
+    g.add_argument("--CL", metavar="M_S05", help="Carter leak-off coefficient of each wall "
+                   "[m/s^0.5], >= 0 (default 0: no leak-off)")
+    g.add_argument("--Qmax", metavar="M2_S", help="pump limit on the total inflow into both "
+                   "wings [m^2/s], > 0 (pressure inlet only; default: none)")
     g = run.add_argument_group("end of the run and numerics")
     g.add_argument("--t-end", dest="t_end", metavar="S", help="end time [s]")
     g.add_argument("--l-end", dest="l_end", metavar="M", help="end half-length [m], > l0")
@@ -118,6 +126,8 @@ def build_parser():
                    "is printed")
     g.add_argument("--stop-at-plug", dest="stop_at_plug", action="store_true",
                    help="end the run at the plug (only the plug kind is needed)")
+    g.add_argument("--stop-at-arrest", dest="stop_at_arrest", action="store_true",
+                   help="end the run at the first arrest after a plug or caused by leak-off")
     g = run.add_argument_group("output")
     g.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     g.add_argument("--series", metavar="FILE.csv",
@@ -211,8 +221,8 @@ def resolve_inputs(args):
                              + ", ".join(_cases.names()))
         values = _cases.get(case)
     explicit = {k: getattr(args, k) for k in ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi",
-                                              "Q0", "t_end", "l_end", "n", "n_tip", "dx",
-                                              "inlet", "mesh", "start")
+                                              "Q0", "CL", "Qmax", "t_end", "l_end", "n",
+                                              "n_tip", "dx", "inlet", "mesh", "start")
                 if getattr(args, k) is not None}
     if "t_end" in explicit or "l_end" in explicit:       # a given end replaces the case's
         values.pop("t_end", None)
@@ -231,6 +241,13 @@ def resolve_inputs(args):
     for k in FLOATS:
         if k in values and k not in explicit:
             values[k] = _parse_float(flag_name(k), values[k])
+    # the switches (argparse already checked them); before this, --particle-inlet and
+    # --stop-at-plug were parsed but never reached the Options
+    if getattr(args, "particle_inlet", None) is not None:
+        values["particle_inlet"] = args.particle_inlet
+    for k in ("stop_at_plug", "stop_at_arrest"):
+        if getattr(args, k, False):
+            values[k] = True
     for k in REQUIRED:
         if k not in values:
             raise UsageError(f"missing {k}: give --{k} ({VALID[k]}) or a --case")
@@ -243,6 +260,9 @@ def resolve_inputs(args):
     if inlet == "rate":
         if values.get("Q0") is None:
             raise UsageError(f"missing Q0: --inlet rate needs --Q0 {VALID['Q0']}")
+        if "Qmax" in explicit:
+            raise UsageError("invalid Qmax: Qmax is a pump limit of the pressure inlet "
+                             f"(Qmax {VALID['Qmax']}); with --inlet rate the rate is Q0")
     else:
         if "Q0" in explicit:
             raise UsageError("invalid Q0: Q0 is used only with --inlet rate "
@@ -256,7 +276,8 @@ def make_physical(values):
     try:
         return Physical(E=values["E"], nu=values["nu"], KIc=values["KIc"], mu=values["mu"],
                         Pw=values["Pw"], l0=values["l0"], a=values.get("a"),
-                        Phi=values.get("Phi", 0.0), inlet=values["inlet"], Q0=values.get("Q0"))
+                        Phi=values.get("Phi", 0.0), inlet=values["inlet"], Q0=values.get("Q0"),
+                        CL=values.get("CL", 0.0), Qmax=values.get("Qmax", math.inf))
     except InputError as e:
         raise UsageError(_input_error_text(e)) from None
 
@@ -337,6 +358,8 @@ def make_options(values, phys):
         kw["inlet_blocking"] = values["particle_inlet"] == "blocked"
     if values.get("stop_at_plug"):
         kw["stop_at_plug"] = True
+    if values.get("stop_at_arrest"):
+        kw["stop_at_arrest"] = True
     try:
         return Options(**kw)
     except InputError as e:
@@ -412,6 +435,18 @@ def _plug_report(res, phys):
     return out
 
 
+def _leakoff_report(res, phys):
+    """outcome, arrest_cause, efficiency, leaked (SI, m^2 both wings), pump switches."""
+    if res is None or res.status == 1:
+        return dict(outcome="none", arrest_cause=None, efficiency=None, leaked=None,
+                    pump_switches=0)
+    a = res.event("arrest")
+    return dict(outcome=res.outcome, arrest_cause=a.get("cause") if a else None,
+                efficiency=_finite_or_none(res.efficiency),
+                leaked=_finite_or_none(res.leaked * phys.W_scale * phys.l0),
+                pump_switches=sum(e["kind"] == "pump_limit" for e in res.events))
+
+
 def build_report(phys, opt, res, values, case, error=None):
     """The JSON-able record of one run (SI). `res` None when the solver raised `error`."""
     import numpy as np
@@ -455,6 +490,11 @@ def build_report(phys, opt, res, values, case, error=None):
         "A0": _finite_or_none(g["A0"]),
         "lam": _finite_or_none(g["lam"]),
         "Phi": _finite_or_none(g["Phi"]),
+        "CL": _finite_or_none(phys.CL),
+        "C": _finite_or_none(g["Cn"]) if g["C0"] > 0 else 0.0,
+        "C0": _finite_or_none(g["C0"]),
+        "Qmax": _finite_or_none(phys.Qmax),
+        "Qn": _finite_or_none(g["Qn"]),
         "T_star": _finite_or_none(g["T_star"]),
         "L_k": _finite_or_none(g["L_k"]),
         "L_a": _finite_or_none(g["L_a"]),
@@ -472,11 +512,12 @@ def build_report(phys, opt, res, values, case, error=None):
         "mass_error": mass_error,
         "events": events,
         **_plug_report(res, phys),
+        **_leakoff_report(res, phys),
         "inputs": {k: (_finite_or_none(v) if isinstance(v, (int, float)) and
                        not isinstance(v, bool) else v)
                    for k, v in dict(E=phys.E, nu=phys.nu, KIc=phys.KIc, mu=phys.mu, Pw=phys.Pw,
                                     l0=phys.l0, a=phys.a, Phi=phys.Phi, inlet=phys.inlet,
-                                    Q0=phys.Q0).items()},
+                                    Q0=phys.Q0, CL=phys.CL, Qmax=phys.Qmax).items()},
         "options": {"mesh": opt.mesh, "n": int(opt.n) if opt.mesh == "bounded" else None,
                     "n_tip": int(opt.n_tip) if opt.mesh == "bounded" else None,
                     "dx": opt.dx * phys.l0 if opt.mesh == "fixed" else None,
@@ -513,6 +554,13 @@ def human_summary(rep):
                  f"T* = {_fmt(rep['T_star'], 's')}, L_k = {_fmt(rep['L_k'], 'm')}, "
                  f"L_a = {_fmt(rep['L_a'], 'm', none='inf')}")
     lines.append(f"status: {rep['status']} ({rep['message']}); regime {rep['regime']}")
+    if rep["CL"]:
+        pump = (f", pump limit {_fmt(rep['Qmax'], 'm^2/s')} (switched {rep['pump_switches']}x)"
+                if rep["Qmax"] is not None else "")
+        lines.append(f"leak-off: CL = {_fmt(rep['CL'], 'm/s^0.5')}, C = {_fmt(rep['C'])}; "
+                     f"efficiency {_fmt(rep['efficiency'])}; outcome {rep['outcome']}"
+                     + (f" (arrest: {rep['arrest_cause']})" if rep["arrest_cause"] else "")
+                     + pump)
     if rep["events"]:
         ev = ", ".join(f"{e.get('kind')} at t = {_fmt(e.get('t'), 's')}, "
                        f"l = {_fmt(e.get('l'), 'm')}" for e in rep["events"][:5])

@@ -81,15 +81,19 @@ def exposure_integrals(x_f, X, T0, m, T):
 @njit(cache=True, nogil=True)
 def carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0, cap):
     """Fluid volume (per wing) each cell of faces x_f loses over the step from t_old to
-    t_old + dt while the front runs from l_old to l: X, T0 hold the front history up to
-    (l_old, t_old) in their first m entries (room for one more). cap: the most each cell may
+    t_old + dt while the front runs from l_old to l: X, T0 hold the front history up to l_old
+    in their first m entries (room for two more). cap: the most each cell may
     lose (its free fluid; the dehydration rule above). Returns (loss, uncapped flags)."""
     n = x_f.size - 1
     mm = m
     if l > l_old:
-        X[m] = l
-        T0[m] = t_old + dt
-        mm = m + 1
+        # the front leaves l_old at t_old (after an arrest this is later than the time it got
+        # there: a zero-width step of t0 at l_old) and reaches l at t_old + dt
+        X[m] = l_old
+        T0[m] = t_old
+        X[m + 1] = l
+        T0[m + 1] = t_old + dt
+        mm = m + 2
     new = exposure_integrals(x_f, X, T0, mm, t_old + dt)
     old = exposure_integrals(x_f, X, T0, m, t_old)
     loss = np.empty(n)
@@ -138,15 +142,20 @@ class FrontHistory:
         self.m = 2
 
     def arrays(self):
-        """(X, T0, m) with room for the step's own point at index m."""
-        if self.m + 1 >= self.X.size:
+        """(X, T0, m) with room for the step's own two points at indices m, m + 1."""
+        if self.m + 2 >= self.X.size:
             self.X = np.concatenate([self.X, np.zeros(self.X.size)])
             self.T0 = np.concatenate([self.T0, np.zeros(self.T0.size)])
         return self.X, self.T0, self.m
 
-    def advance(self, l, t):
-        if l > self.X[self.m - 1]:
+    def advance(self, l_old, t_old, l, t):
+        """The step from t_old to t took the front from l_old to l."""
+        if l > l_old:
             self.arrays()
+            if self.T0[self.m - 1] < t_old:       # it stood at l_old until t_old
+                self.X[self.m] = l_old
+                self.T0[self.m] = t_old
+                self.m += 1
             self.X[self.m] = l
             self.T0[self.m] = t
             self.m += 1

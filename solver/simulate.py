@@ -534,8 +534,8 @@ def simulate(params, options=None):
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0)
+        history.advance(l, t, l_new, t + dt_new)
         w, l, t = w_new, l_new, t + dt_new
-        history.advance(l, t)
         injected += dt_new * 2.0 * q_in
         steps += 1
         # a frozen fallback after a failed one-element advance is not an arrest

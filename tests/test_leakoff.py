@@ -1,0 +1,138 @@
+"""Carter leak-off (solver/leakoff.py) and the pump-limited inlet: exactness of the Carter
+integral, the volume balance injected = stored + leaked, particle mass, dimensionless invariance
+of a ray (K0, lam, Phi, Cn, Qn), and the pump limit's switch events."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from solver.leakoff import FrontHistory, carter_losses, exposure_integrals
+from solver.params import Dimensionless, InputError, Physical
+from solver.simulate import Options, simulate
+
+TABLE5 = dict(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1)
+
+
+def _t0(x, X, T0):
+    """The exposure time of a point, straight from its definition (inf ahead of the front)."""
+    if x <= X[1]:
+        return 0.0
+    if x > X[-1]:
+        return math.inf
+    return float(np.interp(x, X, T0))
+
+
+def test_exposure_integral_matches_quadrature():
+    """int (T - t0(x))^{1/2}_+ over cells, against adaptive quadrature of the definition on a
+    random front history (quad's tolerance 1e-12, far below the 1e-9 asked here)."""
+    rng = np.random.default_rng(7)
+    xs = 1.0 + np.cumsum(rng.uniform(0.05, 0.4, 12))
+    ts = np.cumsum(rng.uniform(0.01, 0.3, 12))
+    X = np.concatenate([[0.0, 1.0], xs])
+    T0 = np.concatenate([[0.0, 0.0], ts])
+    x_f = np.sort(np.concatenate([[0.0, X[-1]], rng.uniform(0.0, X[-1], 9)]))
+    for T in (0.5 * ts[-1], ts[-1], 1.3 * ts[-1]):
+        got = exposure_integrals(x_f, X, T0, X.size, T)
+        ref = [quad(lambda x: math.sqrt(max(T - _t0(x, X, T0), 0.0)), a, b,
+                    points=[p for p in X if a < p < b], epsabs=1e-13, epsrel=1e-12, limit=200)[0]
+               for a, b in zip(x_f[:-1], x_f[1:])]
+        assert np.allclose(got, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_step_loss_is_the_exact_carter_integral_at_the_front():
+    """A front moving steadily at V from l_old: the newly exposed stretch [l_old, l] loses
+    2 C0 int sqrt((l - x)/V) dx = (4/3) C0 (l - l_old) dt^{1/2} over the step (t0 linear), the
+    singular rate integrated exactly; the old crack loses 2 C0 (sqrt(t+dt) - sqrt(t)) l_old."""
+    h = FrontHistory()
+    X, T0, m = h.arrays()
+    l_old, t_old, dt, l, C0 = 1.0, 0.4, 0.1, 1.3, 0.7
+    x_f = np.array([0.0, 1.0, 1.3])
+    loss, free = carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0, np.full(2, 1e300))
+    assert free.all()
+    assert loss[0] == pytest.approx(2 * C0 * (math.sqrt(t_old + dt) - math.sqrt(t_old)), rel=1e-13)
+    assert loss[1] == pytest.approx(4.0 / 3.0 * C0 * (l - l_old) * math.sqrt(dt), rel=1e-13)
+
+
+def test_packed_cell_does_not_leak():
+    h = FrontHistory()
+    X, T0, m = h.arrays()
+    loss, free = carter_losses(np.array([0.0, 0.5, 1.0]), X, T0, m, 1.0, 0.2, 1.0, 0.1, 1.0,
+                               np.array([1e300, 0.0]))
+    assert loss[0] > 0.0 and loss[1] == 0.0 and not free[1]
+
+
+@pytest.mark.parametrize("mesh", ["bounded", "fixed"])
+@pytest.mark.parametrize("inlet", ["pressure", "rate"])
+def test_volume_balance_with_leakoff(mesh, inlet):
+    """injected = stored + leaked to 1e-10 of the injected volume (the balance telescopes, so
+    only the Newton tolerance 1e-11 is left), and the loss is a real part of it."""
+    prm = Dimensionless(K0=1.5, inlet=inlet, Q=0.5 if inlet == "rate" else 0.0, C0=0.05)
+    kw = dict(n=24) if mesh == "bounded" else dict(mesh="fixed", dx=0.1)
+    r = simulate(prm, Options(start="griffith", l_end=3.0, t_end=50.0, **kw))
+    assert r.success, r.message
+    assert r.leaked > 1e-3 * r.injected
+    assert r.mass_error < 1e-10
+    assert 0.0 < r.efficiency < 1.0
+
+
+def test_particle_mass_with_leakoff():
+    """Particles do not leak: what entered is in the fracture, to round-off (1e-12)."""
+    prm = Dimensionless(K0=5.55, A0=12.32, Phi=0.2, C0=0.03)
+    r = simulate(prm, Options(n=16, n_tip=4, start="griffith", l_end=40.0))   # entry at ~22 l0
+    assert r.success, r.message
+    assert r.particles_injected > 0.0
+    assert r.particle_mass_error < 1e-12
+    assert r.mass_error < 1e-10
+
+
+def test_ray_is_one_dimensionless_run():
+    """Two physical sets with the same (K0, lam, Phi, Cn, Qn): the same dimensionless inputs
+    and the same run, bit for bit."""
+    a = Physical(**TABLE5, a=1.183e-4, Phi=0.2, CL=2e-7, Qmax=1e-3)
+    # the same groups from other rock, fluid and wellbore values: scale E', mu' and P_w, then
+    # pick KIc, a, CL, Qmax and l0 that restore K0, A0, C0 and Qmax in solver units
+    s = 1.7
+    b0 = Physical(E=a.E * s, nu=a.nu, KIc=a.KIc, mu=a.mu * 3.0, Pw=a.Pw * s, l0=a.l0 * 2.0)
+    K = a.dimensionless().K0 * b0.Pw * math.sqrt(b0.l0) / (4 * math.sqrt(2 / math.pi))
+    ab = a.dimensionless().A0 * b0.Pw * b0.l0 / b0.Ep
+    CL = a.C0 * b0.Pw * b0.l0 / (2 * b0.Ep * math.sqrt(b0.T_star))
+    Qmax = 2 * a.dimensionless().Qmax * b0.Q_scale
+    b = Physical(E=b0.E, nu=b0.nu, KIc=K, mu=b0.mu, Pw=b0.Pw, l0=b0.l0, a=ab, Phi=0.2, CL=CL,
+                 Qmax=Qmax)
+    da, db = a.dimensionless(), b.dimensionless()
+    for k in ("K0", "A0", "C0", "Qmax"):
+        assert getattr(db, k) == pytest.approx(getattr(da, k), rel=1e-12)
+    assert (a.groups()["Cn"], a.groups()["Qn"]) == pytest.approx((b.groups()["Cn"],
+                                                                  b.groups()["Qn"]), rel=1e-12)
+    opt = Options(n=12, n_tip=2, start="griffith", l_end=4.0)
+    ra = simulate(Dimensionless.from_ray(da.K0, da.lam, 0.2, da.Cn, da.Qn), opt)
+    rb = simulate(Dimensionless.from_ray(db.K0, db.lam, 0.2, db.Cn, db.Qn), opt)
+    assert ra.n_steps == rb.n_steps
+    np.testing.assert_allclose(rb.l, ra.l, rtol=1e-9)
+    np.testing.assert_allclose(rb.w0, ra.w0, rtol=1e-9)
+
+
+def test_pump_limit_switches_and_holds_the_inflow():
+    """Under a pump limit the inflow never exceeds Qmax (to the Newton tolerance), the switch is
+    an event, and with the inflow capped p(0) < P_w."""
+    free = simulate(Dimensionless(K0=1.5), Options(n=16, start="griffith", l_end=3.0))
+    Qmax = 0.5 * float(np.max(free.q0[1:])) / 2.0          # per wing, half the free peak
+    r = simulate(Dimensionless(K0=1.5, Qmax=Qmax), Options(n=16, start="griffith", l_end=3.0,
+                                                           t_end=20.0))
+    assert r.success, r.message
+    on = [e for e in r.events if e["kind"] == "pump_limit"]
+    assert on and on[0]["on"] is True
+    assert np.max(r.q0[1:]) <= 2.0 * Qmax * (1 + 1e-9)
+    capped = np.isclose(r.q0, 2.0 * Qmax, rtol=1e-12)
+    assert capped.any() and np.all(r.p0[capped] <= 1.0 + 1e-9)
+    assert r.mass_error < 1e-10
+
+
+@pytest.mark.parametrize("kw, name", [(dict(CL=-1e-6), "CL"), (dict(CL=float("nan")), "CL"),
+                                      (dict(Qmax=0.0), "Qmax"), (dict(Qmax=float("nan")), "Qmax"),
+                                      (dict(Qmax=1e-3, inlet="rate", Q0=1e-4), "Qmax")])
+def test_bad_leakoff_inputs_name_the_parameter(kw, name):
+    with pytest.raises(InputError) as e:
+        Physical(**TABLE5, **kw)
+    assert e.value.param == name
