@@ -8,6 +8,11 @@
   O-regime, STATIC), particles far smaller and far larger than the opening (A0 from 1e-4 to 1e4),
   and clean fluid (A0 = inf); all under the pressure inlet P_w = 1, on short bounded-mesh runs
   (n = 8..24 cells, n_tip = 0..4, l_end <= 5 and a small t_end, at most 20000 steps).
+  Leak-off and the pump limit on top of every kind: 40 % of the cases leak, C0 log-uniform
+  over C0_RANGE (from negligible to the largest meaningful value: at C0 = 1e2 the initial
+  crack, opening ~4, loses it within ~1e-3 T*, leak-off dominated from the first step), and
+  30 % have a pump limit Qmax log-uniform over QMAX_RANGE per wing (from a trickle far below
+  the free inflow to far above it).
 `check(result)` says which invariant a Result violates (True = violated), see INVARIANTS;
 `run_stress(n, seed, workers)` runs them all (in worker processes when workers > 1) and sums up.
 A pressure above P_w at a record whose inlet flux is negative is backflow out of the fracture
@@ -54,6 +59,9 @@ A0_RANGE = (1e-4, 1e4)
 K0_MIN = 0.01             # the smallest non-zero K0 (far past the threshold)
 THRESHOLD_GAPS = (1e-6, 1e-2)   # relative distance from 4 sqrt 2 of the threshold cases
 KINDS = ("lam", "viscous", "threshold", "size", "violent", "clean")
+C0_RANGE = (1e-3, 1e2)    # Carter leak-off in solver units (Dimensionless.C0)
+QMAX_RANGE = (1e-3, 1e2)  # pump limit per wing in solver units (Dimensionless.Qmax)
+LEAK_SHARE, PUMP_SHARE = 0.4, 0.3
 
 
 # ---------------------------------------------------------------------------------- cases
@@ -80,11 +88,19 @@ def _k0_for_lam(rng, lam):
     return _log_uniform(rng, lo, hi)
 
 
-def make_case(K0, A0, Phi, options, kind="given", index=0):
+def make_case(K0, A0, Phi, options, kind="given", index=0, C0=0.0, Qmax=math.inf):
     """One case: the solver's inputs (pressure inlet) and Options keywords, all plain numbers."""
     K0, A0, Phi = float(K0), float(A0), float(Phi)
     lam = 0.0 if math.isinf(A0) else K0 * K0 / A0
-    return dict(index=int(index), kind=kind, K0=K0, A0=A0, Phi=Phi, lam=lam, options=dict(options))
+    return dict(index=int(index), kind=kind, K0=K0, A0=A0, Phi=Phi, lam=lam, options=dict(options),
+                C0=float(C0), Qmax=float(Qmax))
+
+
+def _leak_pump(rng):
+    """(C0, Qmax) of one case: leak-off and a pump limit, each on a share of the cases."""
+    C0 = _log_uniform(rng, *C0_RANGE) if rng.random() < LEAK_SHARE else 0.0
+    Qmax = _log_uniform(rng, *QMAX_RANGE) if rng.random() < PUMP_SHARE else math.inf
+    return C0, Qmax
 
 
 def _phi(rng):
@@ -151,6 +167,17 @@ def _anchors():
     ]
 
 
+def _leak_anchors():
+    """(kind, K0, A0, Phi, C0, Qmax): the leak-off and pump-limit corners."""
+    return [
+        ("lam", 2.0, 2.0, 0.3, C0_RANGE[1], math.inf),          # the strongest leak-off
+        ("lam", 2.0, 2.0, 0.3, C0_RANGE[0], QMAX_RANGE[0]),      # a trickle of a pump
+        ("lam", 2.0, 2.0, 0.9, C0_RANGE[1], QMAX_RANGE[0]),      # both, dense slurry
+        ("viscous", 0.0, 1.0, 0.3, 1.0, 1.0),
+        ("clean", 1.0, math.inf, 0.0, C0_RANGE[1], QMAX_RANGE[1]),
+    ]
+
+
 def cases(n, seed=0):
     """n cases (dicts: index, kind, K0, A0, Phi, lam, options) spanning the stated ranges; the
     same n and seed always give the same list. The anchors come first, then random cases
@@ -160,10 +187,13 @@ def cases(n, seed=0):
     out = []
     for kind, K0, A0, Phi in _anchors()[:n]:
         out.append(make_case(K0, A0, Phi, _options(rng), kind, len(out)))
+    for kind, K0, A0, Phi, C0, Qmax in _leak_anchors()[:max(0, n - len(out))]:
+        out.append(make_case(K0, A0, Phi, _options(rng), kind, len(out), C0, Qmax))
     while len(out) < n:
         kind = KINDS[len(out) % len(KINDS)]
         K0, A0, Phi = _draw(rng, kind)
-        out.append(make_case(K0, A0, Phi, _options(rng), kind, len(out)))
+        opts = _options(rng)
+        out.append(make_case(K0, A0, Phi, opts, kind, len(out), *_leak_pump(rng)))
     return out
 
 
@@ -299,7 +329,8 @@ def _alarm_ok():
 
 def params_of(case):
     from solver.params import Dimensionless
-    return Dimensionless(K0=case["K0"], A0=case["A0"], Phi=case["Phi"], inlet="pressure")
+    return Dimensionless(K0=case["K0"], A0=case["A0"], Phi=case["Phi"], inlet="pressure",
+                         C0=case.get("C0", 0.0), Qmax=case.get("Qmax", math.inf))
 
 
 def options_of(case):
@@ -470,7 +501,8 @@ def _fmt_case(c):
     A0 = "inf" if math.isinf(c["A0"]) else repr(c["A0"])
     opts = ", ".join(f"{k}={o[k]!r}" for k in o)
     return (f"#{c['index']} [{c['kind']}] K0={c['K0']!r} A0={A0} Phi={c['Phi']!r} "
-            f"lam={c['lam']:.4g}; Options({opts})")
+            f"lam={c['lam']:.4g} C0={c.get('C0', 0.0)!r} Qmax={c.get('Qmax', math.inf)!r}; "
+            f"Options({opts})")
 
 
 def format_summary(s):

@@ -219,8 +219,11 @@ class Result:
 
     @property
     def mass_error(self):
-        """|stored + leaked - injected| / injected (both wings)."""
-        return abs(self.volume + self.leaked - self.injected) / max(abs(self.injected), 1e-300)
+        """|stored + leaked - injected| relative to the largest of the three (both wings;
+        stored counts from the start, so it is negative where leak-off drains the initial
+        crack faster than the inlet feeds it)."""
+        scale = max(abs(self.injected), abs(self.leaked), abs(self.volume), 1e-300)
+        return abs(self.volume + self.leaked - self.injected) / scale
 
 
 def load_kernels():
@@ -528,6 +531,8 @@ def simulate(params, options=None):
             break
         if new_mesh is not mesh:
             part.grow(new_mesh.n)
+        if l - 1e-12 * l < l_new < l:    # a front at rest, converged to round-off below l
+            l_new = l
         leaked += 2.0 * float(np.sum(loss))
         dw = np.max(np.abs(w_new[: w.size] - w) / w)
         growth = (l_new - l) / l
