@@ -149,6 +149,19 @@ def _tail_near(v1, a):
     return out
 
 
+def hat_matrix(x):
+    """(du, M): M[i, j] = int G(t / x_i) hat_j(ln t) d ln t over the grid of the log-uniform
+    nodes x (Toeplitz in j - i; the end nodes carry half hats).  Shared with solver.tip_leakoff."""
+    n = x.size
+    du = np.log(x[1] / x[0])
+    m, p0, p1 = _hat_moments(du, n)
+    off = np.arange(n)[None, :] - np.arange(n)[:, None]      # j - i
+    aR, aL = p0[off + n], p1[off - 1 + n]                    # hat halves right/left of node j
+    M = aR + aL
+    M[:, 0], M[:, -1] = aR[:, 0], aL[:, -1]
+    return du, M
+
+
 def _system(x):
     """Linear part of (U) on the log-uniform nodes x: w = x^1/2 - A_op @ h(w) - b.
 
@@ -157,12 +170,7 @@ def _system(x):
     Returns (A_op, b) with the 4/pi factor and the tail couplings folded in.
     """
     n = x.size
-    du = np.log(x[1] / x[0])
-    m, p0, p1 = _hat_moments(du, n)
-    off = np.arange(n)[None, :] - np.arange(n)[:, None]      # j - i
-    aR, aL = p0[off + n], p1[off - 1 + n]                    # hat halves right/left of node j
-    M = aR + aL
-    M[:, 0], M[:, -1] = aR[:, 0], aL[:, -1]
+    du, M = hat_matrix(x)
     i = np.arange(n)
     l0, lh = _tail_near(-i * du, 0.0), _tail_near(-i * du, 0.5)
     t1, t2 = _tail_far((n - 1 - i) * du, -1.0 / 3.0), _tail_far((n - 1 - i) * du, LAM_M - 1.0)
@@ -203,17 +211,24 @@ def solve_universal(lo=-10.0, hi=12.0, per_decade=24):
     lw = np.log(wc)
     guess = np.exp(np.interp(np.log(x), np.log(xc), lw))
     wf = _chord(x, guess)
-    rel = (wf[::2] - wc) / (3.0 * wf[::2])                   # Richardson correction (relative)
+    return x, wf * (1.0 + richardson_rel(wf, wc))
+
+
+def richardson_rel(wf, wc):
+    """Relative Richardson correction (w_f - w_c) / (3 w_f) of an O(du^2) solution w_f on the
+    fine nodes from w_c on every other node (4-point interpolation at the odd nodes)."""
+    rel = (wf[::2] - wc) / (3.0 * wf[::2])
     relf = np.empty_like(wf)
     relf[::2] = rel
     ri = np.concatenate(([3 * rel[0] - 3 * rel[1] + rel[2]], rel, [3 * rel[-1] - 3 * rel[-2] + rel[-3]]))
     relf[1::2] = (-ri[:-3] + 9.0 * ri[1:-2] + 9.0 * ri[2:-1] - ri[3:]) / 16.0   # 4-pt midpoint
-    return x, wf * (1.0 + relf)
+    return relf
 
 
-def _cumulative(x, e):
+def _cumulative(x, e, de=None):
     """E_i = int_{x_0}^{x_i} e dx on log-uniform nodes: 4-point Gauss per interval in u = ln x,
-    ln e at the Gauss points by 6-point Lagrange interpolation (errors ~du^6, i.e. < 1e-12)."""
+    ln e at the Gauss points by 6-point Lagrange interpolation (errors ~du^6, i.e. < 1e-12).
+    With de (a derivative of e in some parameter) also returns the same rule's derivative."""
     n, du = x.size, np.log(x[1] / x[0])
     le = np.log(e)
     gx, gw = np.polynomial.legendre.leggauss(4)
@@ -221,15 +236,21 @@ def _cumulative(x, e):
     start = np.clip(i - 2, 0, n - 6)
     pos = (i - start)[:, None] + 0.5 * (gx + 1.0)[None, :]      # Gauss points in stencil units
     vals = np.zeros_like(pos)
+    dvals = np.zeros_like(pos)
     for k in range(6):                                           # Lagrange basis on 0..5
         lk = np.ones_like(pos)
         for j in range(6):
             if j != k:
                 lk *= (pos - j) / (k - j)
         vals += lk * le[start + k][:, None]
+        if de is not None:
+            dvals += lk * (de / e)[start + k][:, None]
     u = np.log(x[start])[:, None] + pos * du
-    inc = 0.5 * du * np.sum(np.exp(vals + u) * gw[None, :], axis=1)
-    return np.concatenate(([0.0], np.cumsum(inc)))
+    f = np.exp(vals + u) * gw[None, :]
+    E = np.concatenate(([0.0], np.cumsum(0.5 * du * np.sum(f, axis=1))))
+    if de is None:
+        return E
+    return E, np.concatenate(([0.0], np.cumsum(0.5 * du * np.sum(f * dvals, axis=1))))
 
 
 def _build_table(lo=-8.0, hi=10.0):

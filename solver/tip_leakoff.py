@@ -1,0 +1,590 @@
+"""Universal toughness-viscosity-leak-off (k-m-mtilde) tip asymptote, plane strain, zero lag.
+
+A semi-infinite crack moving steadily at speed V > 0 with Carter leak-off (Garagash, Detournay
+& Adachi 2011, J. Fluid Mech. 669:260; Dontsov & Peirce 2015, J. Fluid Mech. 781:R1).  Units
+E' = 1, mu' = 1 (solver/__init__.py); s >= 0 is the distance from the tip; C' = 2 C_L (both
+walls), K' = 4 sqrt(2/pi) K_Ic.
+
+Governing equations (solver.tip without leak-off, eqs. L and E there)
+    fluid balance in the tip frame, t - t0 = s / V:   q = V w + 2 C' (V s)^{1/2}
+    lubrication                                       dp/ds = V / w^2 + 2 C' (V s)^{1/2} / w^3   (L')
+    elasticity, non-singular form                     w = K' s^{1/2} - (4/pi) int F(s, t) dp/dt dt (E)
+
+Scaling (k-m, as solver.tip): l_mk = (K'^3/V)^2, w_mk = K'^4/V, x = s/l_mk, w = w_mk w_hat(x; chi),
+    w_hat = x^{1/2} - (4/pi) int_0^inf F(x, t) [1/w_hat^2 + chi t^{1/2}/w_hat^3] dt,
+    chi = 2 C' / (K' V^{1/2})                                                            (U')
+(F(s, t) scales like s, so int F dp/dt dt ~ l^2 dp/ds; V l^2 / w_mk^2 = w_mk, and the leak term is
+2 C' V^{1/2} l^{5/2} / w_mk^3 = chi w_mk.)
+
+Vertices and the structure of the solution (derived here from (U'), checked by the tests)
+    k (x -> 0):      w_hat = x^{1/2} + 4 pi (1 + chi) x + (64/3)(1 + chi)(2 + 3 chi) x^{3/2} ln x + ...
+                     (storage and leak-off fluxes are both ~ s^{1/2} at the k vertex: h -> 1 + chi)
+    mtilde:          w = beta_mt (4 C'^2 V)^{1/8} s^{5/8}, i.e. w_hat = beta_mt chi^{1/4} x^{5/8},
+                     beta_mt^4 = 1 / c(5/8) = 256 / (15 (2^{1/2} - 1)),  c(mu) = mu (mu-1) cot(pi mu)/4
+                     (Mellin multiplier of solver.tip); beta_mt = 2.5336 (Lenoach 1995, GDA 2011)
+    m (x -> inf):    w_hat = beta_m x^{2/3} [1 + a1 x^{-1/6} + a2 x^{-1/3} + a3 x^{-1/2}] + A x^{lam},
+                     a1 = chi / (2 beta_m), a2 = -3 a1^2, a3 = 64 a1^3 (forced by the leak term; the
+                     a1 term is w = (chi/2) x^{1/2}, i.e. w = C' (s/V)^{1/2}, in the null space of the
+                     pressure operator), lam = solver.tip.LAM_M the free m-vertex correction.
+    The far field is ALWAYS the m vertex: with w ~ s^{5/8} the storage flux V w outgrows the leak
+    flux 2 C' (V s)^{1/2}.  For chi >> 1 the mtilde vertex is an intermediate asymptote on
+    chi^{-2} << x << chi^6 (k-mtilde transition at s ~ l_kmt = K'^8/(4 C'^2 V), mtilde-m at
+    s ~ l_mmt = (2 C')^6 / V^5); for chi << 1 leak-off is a small correction everywhere.
+    K' = 0: the m-mtilde family w = W omega(xi), xi = s / l_mmt, W = V^{1/3} l_mmt^{2/3}, with
+    omega = beta_mt xi^{5/8} [1 + b1 xi^{1/8} + b2 xi^{1/4} + b3 xi^{3/8} + ...] as xi -> 0.
+
+Numerical solution (solver.tip's method): collocation at log-uniform nodes, h = t dp/dt piecewise
+linear in ln t with Toeplitz product-integration weights (solver.tip.hat_matrix), tails from the
+vertex forms above (near: h = 1 + chi + c (t/x_0)^{1/2}; far: the series plus the free lam term
+matched at the last node), unknown e = w_hat - x^{1/2} (no cancellation as x -> 0), chord Newton,
+Richardson on two grids (du, 2 du).  One row per chi on the common grid 1e-24 <= x <= 1e47
+(12 nodes/decade), chi_j = e^{zeta_j} - 1 with zeta uniform on [0, ln(1 + CHI_MAX)], and d/dchi
+of every row from the linearised system (same Richardson), so that the table carries exact
+partial derivatives for a C1 bicubic Hermite interpolation.
+
+Table: G = ln E(x; chi), E = Phi - (2/3) x^{3/2} the excess volume over LEFM, Phi = int_0^x w_hat,
+with G_u, G_zeta, G_uzeta (u = ln x); bicubic Hermite in (u, zeta) (C1); the opening is the exact
+x-derivative of the interpolated volume.  Outside the x range: near, E = 2 pi (1 + chi) x^2
+(1 + q1 r + q2 r^2), r = (x/x_lo)^{1/2}; far, E = E_series (1 + q1 rho + q2 rho^2),
+rho = (x/x_hi)^{-kappa}; q1, q2 make the joins C1.  chi > CHI_MAX (near arrest, or K' -> 0): the
+k-mtilde and mtilde-m layers are separated by chi^8 > 1e48 and the solution factorises: the
+excess E = E_row(x_a) O(xi)/O(xi_a), where E_row is the CHI_MAX row at the same position relative
+to the k-mtilde transition (x_a = x chi^2/CHI_MAX^2) and O is the toughness-free m-mtilde factor
+Phi/Phi_mt (from the CHI_MAX row where its toughness layer is > 1e24 away, from the series b_n
+closer to the tip), xi_a = x_a / CHI_MAX^6.  Error O(1/CHI_MAX) (the viscous part of the
+k-layer is that of CHI_MAX); exact at chi = CHI_MAX and at K' = 0.
+"""
+import functools
+
+import numpy as np
+from numba import njit
+from scipy.linalg import lu_factor, lu_solve
+
+from . import flow as _flow
+from . import tip as _tip
+from .tip import BETA_M, KAP_M, LAM_M, _tail_far, _tail_near, hat_matrix, richardson_rel
+
+BETA_MT = 4.0 / (15.0 * (np.sqrt(2.0) - 1.0)) ** 0.25
+CHI_MAX = 1.0e6
+LO, HI, PER_DECADE = -24.0, 47.0, 12
+DZETA = 0.25
+N_FAR, N_NEAR = 3, 3              # forced terms of the m-vertex / mtilde-vertex series
+Y_M = CHI_MAX ** -4.0             # below xi = Y_M the m-mtilde factor is taken from its series
+
+
+def c_mellin(mu):
+    """dp/ds = c(mu) s^{mu-2} for w = s^mu (solver.tip docstring), continued to all mu."""
+    if abs(mu) < 1e-14:
+        return -1.0 / (4.0 * np.pi)
+    if abs(mu - 1.0) < 1e-14:
+        return 1.0 / (4.0 * np.pi)
+    return mu * (mu - 1.0) / np.tan(np.pi * mu) / 4.0
+
+
+def _series_power(S, alpha):
+    """Coefficients of S(y)^alpha, S_0 = 1, truncated to len(S) (J. C. P. Miller's recurrence)."""
+    T = np.zeros_like(S)
+    T[0] = 1.0
+    for m in range(1, S.size):
+        T[m] = sum(((alpha + 1.0) * k - m) * S[k] * T[m - k] for k in range(1, m + 1)) / m
+    return T
+
+
+def vertex_series(mu0, B, delta, av, sv, al, sl, N):
+    """Forced corrections of a power-law vertex w = B x^mu0 S(y), y = x^delta, S = 1 + sum c_n y^n.
+
+    Lubrication dp/dx = av x^0 / w^2 + al x^{1/2} / w^3 written as B^-2 x^{-2 mu0} S^-2 (shifted
+    by sv orders of y) + B^-3 x^{1/2 - 3 mu0} S^-3 (shifted by sl); elasticity of the term
+    c_n y^n is B c_n c(mu0 + n delta) x^{mu0 + n delta - 2}.  Order n is linear in c_n.
+    Works for complex al (complex-step derivative)."""
+    c = np.zeros(N + 1, dtype=complex)
+    c[0] = 1.0
+
+    def bal(cc, n):
+        r = B * c_mellin(mu0 + n * delta) * cc[n]
+        if n - sv >= 0:
+            r -= av * B ** -2 * _series_power(cc, -2.0)[n - sv]
+        if n - sl >= 0:
+            r -= al * B ** -3 * _series_power(cc, -3.0)[n - sl]
+        return r
+
+    for n in range(1, N + 1):
+        c0 = c.copy()
+        c1 = c.copy()
+        c1[n] = 1.0
+        f0, f1 = bal(c0, n), bal(c1, n)
+        c[n] = -f0 / (f1 - f0)
+    return c
+
+
+def far_coefficients(chi):
+    """(a_n, H_k): m-vertex series w_hat = beta x^{2/3} sum a_n x^{-n/6} and h = t dp/dt =
+    beta^-2 t^{-1/3} sum H_k t^{-k/6} (k <= N_FAR), for leak-off parameter chi (may be complex).
+    Each order carries one factor chi: a_n = alpha_n chi^n with alpha from chi = 1."""
+    a = _ALPHA * chi ** np.arange(N_FAR + 1)
+    sh = np.zeros(N_FAR + 1, dtype=complex)
+    sh[1:] = (chi / BETA_M) * _series_power(a, -3.0)[:-1]
+    return a, _series_power(a, -2.0) + sh
+
+
+_ALPHA = vertex_series(2.0 / 3.0, BETA_M, -1.0 / 6.0, 1.0, 0, 1.0, 1, N_FAR)
+
+
+def near_mt_coefficients():
+    """b_n of the toughness-free m-mtilde solution near its mtilde vertex (xi -> 0), units
+    2 C' = V = 1: omega = beta_mt xi^{5/8} (1 + sum b_n xi^{n/8})."""
+    return vertex_series(5.0 / 8.0, BETA_MT, 1.0 / 8.0, 1.0, 1, 1.0, 0, N_NEAR).real
+
+
+def near_c3(chi):
+    """Coefficient of x^{3/2} ln x in w_hat at the k vertex: h = (1+b x^1/2)^-2 + chi (1+b x^1/2)^-3
+    with b = 4 pi (1+chi) gives dp/dx = -(2+3chi) b x^{-1/2}, and w = x^{3/2} ln x has
+    dp/dx = -(3 pi/16) x^{-1/2} (solver.tip)."""
+    return 64.0 / 3.0 * (1.0 + chi) * (2.0 + 3.0 * chi)
+
+
+# ---------------------------------------------------------------------------------------
+# the collocation solve for one chi on one grid
+# ---------------------------------------------------------------------------------------
+class _Grid:
+    """chi-independent parts of the discrete (U') on the log-uniform nodes x."""
+
+    def __init__(self, x):
+        n = x.size
+        self.x, self.sx = x, np.sqrt(x)
+        du, M = hat_matrix(x)
+        i = np.arange(n)
+        l0, lh = _tail_near(-i * du, 0.0), _tail_near(-i * du, 0.5)
+        vN = (n - 1 - i) * du
+        self.cn = lh * np.sqrt(x / x[0])
+        self.near = l0 - self.cn                                   # times (1 + chi)
+        tk = _tail_far(vN, LAM_M - 1.0)
+        self.cf = BETA_M ** -2 * x ** (-1.0 / 3.0) * tk * (x / x[-1]) ** (-KAP_M)
+        self.far = np.array([BETA_M ** -2 * x ** (-1.0 / 3.0 - k / 6.0) * _tail_far(vN, -1.0 / 3.0 - k / 6.0)
+                             for k in range(N_FAR + 1)])          # times H_k
+        self.farN = x[-1] ** (-np.arange(N_FAR + 1) / 6.0)        # S_H(x_N) = sum H_k farN_k
+        M[:, 0] += self.cn
+        M[:, -1] += self.cf * BETA_M ** 2 * x[-1] ** (1.0 / 3.0)
+        self.A = (4.0 / np.pi) * x[:, None] * M
+
+    def b(self, chi):
+        """Constant part of the discrete (U') and its chi-derivative (complex step in H_k)."""
+        H = far_coefficients(chi + 1e-30j)[1]
+        tail = self.far.T @ H - self.cf * (self.farN @ H)
+        b = (4.0 / np.pi) * self.x * ((1.0 + chi) * self.near + tail.real)
+        db = (4.0 / np.pi) * self.x * (self.near + tail.imag * 1e30)
+        return b, db
+
+    def h(self, e, chi):
+        """h = t dp/dt at the nodes, dh/de, dh/dchi."""
+        w = self.sx + e
+        x = self.x
+        h = x / w ** 2 + chi * x * self.sx / w ** 3
+        return h, -2.0 * x / w ** 3 - 3.0 * chi * x * self.sx / w ** 4, x * self.sx / w ** 3
+
+    def solve(self, chi, e, lu=None, d=None, tol=1e-13, max_chord=12):
+        """e = w_hat - x^{1/2} from the guess e and de/dchi, by chord iterations with the
+        factorised Jacobian `lu` of a nearby state (refactorised here only when the chord
+        iteration is slow).  Returns (e, de, lu).  The Jacobian is used in relative form
+        diag(w)^-1 J diag(w): J itself spans x_i/x_j ~ 1e70 and would defeat the pivoting."""
+        b, db = self.b(chi)
+        if lu is None:
+            lu = self._jac(e, chi)
+
+        def chord(rhs_of, d, tol):
+            for it in range(max_chord):
+                ws = lu[2]
+                dd = ws * lu_solve(lu[:2], rhs_of(d) / ws, check_finite=False)
+                d = d + dd
+                if np.max(np.abs(dd / d)) < tol:
+                    return d, True
+            return d, False
+
+        for attempt in range(4):
+            e, ok = chord(lambda e: -(e + self.A @ self.h(e, chi)[0] + b), e, tol)
+            if ok:
+                break
+            lu = self._jac(e, chi)
+        else:
+            raise RuntimeError("tip_leakoff: chord iteration did not converge at chi = %g" % chi)
+        # de/dchi: J de = -(A dh/dchi + db), J de = de + A (dh/de de) at the solution
+        h, dh, dhc = self.h(e, chi)
+        rhs = -(self.A @ dhc + db)
+        d0 = e * 1e-3 if d is None else d          # any nonzero start
+        for attempt in range(2):
+            d, ok = chord(lambda d: rhs - d - self.A @ (dh * d), d0, 1e3 * tol)
+            if ok:
+                break
+            lu = self._jac(e, chi)
+        else:
+            raise RuntimeError("tip_leakoff: de/dchi did not converge at chi = %g" % chi)
+        return e, d, lu
+
+    def _jac(self, e, chi):
+        w = self.sx + e
+        J = self.A * (self.h(e, chi)[1] * w)[None, :] / w[:, None]
+        J[np.diag_indices_from(J)] += 1.0
+        return lu_factor(J, overwrite_a=True, check_finite=False) + (w,)
+
+
+def solve_rows(chis, lo=LO, hi=HI, per_decade=PER_DECADE):
+    """Rows e(x; chi), de/dchi for the increasing chis, Richardson-extrapolated (du, 2 du).
+
+    Returns (x, e, de) with e, de of shape (len(chis), n)."""
+    n2 = int(round((hi - lo) * per_decade / 2))
+    x = np.logspace(lo, hi, 2 * n2 + 1)
+    grids = (_Grid(x[::2]), _Grid(x))
+    out_e, out_d = [], []
+    state = [None, None]
+    for j, chi in enumerate(chis):
+        res = []
+        for g, gr in enumerate(grids):
+            if state[g] is None:
+                xx = gr.x
+                w0 = np.sqrt(xx) * np.cbrt(1.0 + BETA_M ** 3 * np.sqrt(xx))
+                guess, lu = w0 - np.sqrt(xx), None
+            else:
+                ep, dp, lu, chip = state[g]
+                guess = np.maximum(ep + (chi - chip) * dp, 0.5 * ep)
+                dguess = dp * (1.0 + chip) / (1.0 + chi)     # de/dchi ~ 1/(1 + chi) roughly
+            e, d, lu = gr.solve(chi, guess, lu, None if state[g] is None else dguess)
+            state[g] = (e, d, lu, chi)
+            res.append((e, d))
+        (ec, dc), (ef, df) = res
+        wf, wc = np.sqrt(x) + ef, np.sqrt(x[::2]) + ec
+        rel = richardson_rel(wf, wc)
+        out_e.append(ef + wf * rel)
+        out_d.append(df * (1.0 + richardson_rel(df, dc)))
+    return x, np.array(out_e), np.array(out_d)
+
+
+# ---------------------------------------------------------------------------------------
+# the table (built lazily, once)
+# ---------------------------------------------------------------------------------------
+def zeta_nodes(chi_max=CHI_MAX, dzeta=DZETA):
+    """Uniform zeta = ln(1 + chi) nodes on [0, ln(1 + chi_max)], spacing <= dzeta."""
+    zmax = np.log1p(chi_max)
+    nz = int(np.ceil(zmax / dzeta)) + 1
+    return np.linspace(0.0, zmax, nz)
+
+
+def _row_table(x, e, de, chi):
+    """(G, G_u, G_zeta, G_uzeta) of one row: G = ln E, E = int_0^x e, u = ln x, zeta = ln(1+chi).
+
+    int_0^{x_0} e from the k expansion e = 4 pi (1+chi) x + C3 x^{3/2} ln x (its next term is
+    O(chi^2 x^{1/2}) relative, < 1e-7 at x_0 = 1e-24 for chi <= 1e6)."""
+    x0, lx0 = x[0], np.log(x[0])
+    c3, dc3 = near_c3(chi), 64.0 / 3.0 * (5.0 + 6.0 * chi)
+    E0 = 2.0 * np.pi * (1.0 + chi) * x0 ** 2 + c3 * x0 ** 2.5 * (0.4 * lx0 - 0.16)
+    dE0 = 2.0 * np.pi * x0 ** 2 + dc3 * x0 ** 2.5 * (0.4 * lx0 - 0.16)
+    E, dE = _tip._cumulative(x, e, de)
+    E, dE = E + E0, dE + dE0
+    G, Gu = np.log(E), x * e / E
+    Gc = dE / E
+    Guc = x * de / E - Gu * Gc
+    return G, Gu, (1.0 + chi) * Gc, (1.0 + chi) * Guc
+
+
+def _tip_row(x):
+    """(G, G_u) of solver.tip's own k-m table at the nodes x (chi = 0), so that C' -> 0+ meets
+    solver.tip.tip_volume continuously.  G_u = (D/E + 3)/2 with D = 2 x w_hat - 3 Phi."""
+    G, Gu = np.empty_like(x), np.empty_like(x)
+    for i, xx in enumerate(x):
+        lx = np.log(xx)
+        if lx <= 0.0:
+            a, b, c = _tip._kform(lx)               # w/x^1/2, E/x^3/2, D/x^2
+            E, D = b * xx ** 1.5, c * xx ** 2
+        else:
+            a, b, c = _tip._mform(lx)               # w/x^2/3, Phi/x^5/3, D/x^5/3
+            E, D = b * xx ** (5.0 / 3.0) - 2.0 / 3.0 * xx ** 1.5, c * xx ** (5.0 / 3.0)
+        G[i], Gu[i] = np.log(E), 0.5 * (D / E + 3.0)
+    return G, Gu
+
+
+def build(chi_max=CHI_MAX, dzeta=DZETA, lo=LO, hi=HI, per_decade=PER_DECADE):
+    """Solve all rows and assemble the arrays the kernels take (see `tables`)."""
+    zeta = zeta_nodes(chi_max, dzeta)
+    chis = np.expm1(zeta)
+    x, e, de = solve_rows(chis, lo, hi, per_decade)
+    rows = [_row_table(x, e[j], de[j], chis[j]) for j in range(chis.size)]
+    G, GU, GZ, GUZ = (np.ascontiguousarray(np.array([r[k] for r in rows])) for k in range(4))
+    solved0 = (G[0].copy(), GU[0].copy())
+    G[0], GU[0] = _tip_row(x)
+    alpha = _ALPHA.real                                     # a_n = alpha_n chi^n
+    b = near_mt_coefficients()
+    P = np.array([np.log(x[0]), np.log(x[1] / x[0]), x.size, zeta[1] - zeta[0], zeta.size,
+                  np.log(chis[-1]), np.log(Y_M), alpha[1], alpha[2], alpha[3],
+                  b[1], b[2], b[3]])
+    return dict(x=x, e=e, de=de, chis=chis, zeta=zeta, G=G, GU=GU, GZ=GZ, GUZ=GUZ,
+                solved0=solved0, P=P)
+
+
+@functools.lru_cache(maxsize=1)
+def tables():
+    """The tuple (G, G_u, G_zeta, G_uzeta, P) every kernel takes, built on first use (~1 s)."""
+    t = build()
+    return (t["G"], t["GU"], t["GZ"], t["GUZ"], t["P"])
+
+
+# ---------------------------------------------------------------------------------------
+# numba kernels.  T = tables() = (G, GU, GZ, GUZ, P); P = [u0, du, nu, dz, nz, ln chi_max,
+# ln Y_M, alpha_1..3, b_1..3]
+# ---------------------------------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def _h4(t):
+    """Cubic Hermite bases (value at 0, value at 1, slope at 0, slope at 1) and t-derivatives."""
+    t2, t3 = t * t, t * t * t
+    return ((2 * t3 - 3 * t2 + 1, 3 * t2 - 2 * t3, t3 - 2 * t2 + t, t3 - t2),
+            (6 * t2 - 6 * t, 6 * t - 6 * t2, 3 * t2 - 4 * t + 1, 3 * t2 - 2 * t))
+
+
+@njit(cache=True, nogil=True)
+def _bicubic(u, z, T):
+    """C1 bicubic Hermite of G on the (u, zeta) nodes: (G, G_u, G_z, G_uz), u, z inside."""
+    G, GU, GZ, GUZ, P = T
+    u0, du, nu, dz, nz = P[0], P[1], int(P[2]), P[3], int(P[4])
+    q = (u - u0) / du
+    i = min(max(int(q), 0), nu - 2)
+    t = min(max(q - i, 0.0), 1.0)
+    r = z / dz
+    j = min(max(int(r), 0), nz - 2)
+    s = min(max(r - j, 0.0), 1.0)
+    (a0, a1, a2, a3), (da0, da1, da2, da3) = _h4(t)
+    (b0, b1, b2, b3), (db0, db1, db2, db3) = _h4(s)
+    Pu = (a0, a1)
+    Qu = (a2 * du, a3 * du)
+    dPu = (da0 / du, da1 / du)
+    dQu = (da2, da3)
+    Rz = (b0, b1)
+    Sz = (b2 * dz, b3 * dz)
+    dRz = (db0 / dz, db1 / dz)
+    dSz = (db2, db3)
+    f = fu = fz = fuz = 0.0
+    for a in range(2):
+        for b in range(2):
+            ii, jj = i + a, j + b
+            g, gu, gz, guz = G[jj, ii], GU[jj, ii], GZ[jj, ii], GUZ[jj, ii]
+            f += Pu[a] * Rz[b] * g + Qu[a] * Rz[b] * gu + Pu[a] * Sz[b] * gz + Qu[a] * Sz[b] * guz
+            fu += dPu[a] * Rz[b] * g + dQu[a] * Rz[b] * gu + dPu[a] * Sz[b] * gz + dQu[a] * Sz[b] * guz
+            fz += Pu[a] * dRz[b] * g + Qu[a] * dRz[b] * gu + Pu[a] * dSz[b] * gz + Qu[a] * dSz[b] * guz
+            fuz += (dPu[a] * dRz[b] * g + dQu[a] * dRz[b] * gu + dPu[a] * dSz[b] * gz
+                    + dQu[a] * dSz[b] * guz)
+    return f, fu, fz, fuz
+
+
+@njit(cache=True, nogil=True)
+def _far_series(u, chi, P):
+    """ln E_s and (d/du, d/dzeta, d^2/du dzeta) of the m-vertex series
+    E_s = beta [3/5 x^{5/3} + a1 (2/3) x^{3/2} + a2 (3/4) x^{4/3} + a3 (6/7) x^{7/6}] - (2/3) x^{3/2},
+    a_n = alpha_n chi^n, at u = ln x (x >= 1e47: every term is positive-definite in sum)."""
+    S = 0.0
+    Su = 0.0
+    Sc = 0.0
+    Suc = 0.0
+    for n in range(4):
+        p = 5.0 / 3.0 - n / 6.0
+        an = 1.0 if n == 0 else P[6 + n] * chi ** n
+        dan = 0.0 if n == 0 else P[6 + n] * n * chi ** (n - 1)
+        c, dc = BETA_M * an / p, BETA_M * dan / p
+        if n == 1:
+            c -= 2.0 / 3.0
+        y = np.exp((p - 5.0 / 3.0) * u)
+        S += c * y
+        Su += p * c * y
+        Sc += dc * y
+        Suc += p * dc * y
+    L, Lu, Lc = 5.0 / 3.0 * u + np.log(S), Su / S, Sc / S
+    Luc = Suc / S - Lu * Lc
+    return L, Lu, (1.0 + chi) * Lc, (1.0 + chi) * Luc
+
+
+@njit(cache=True, nogil=True)
+def _lnE(u, z, T):
+    """(G, G_u, G_z) of the excess E(x; chi), u = ln x, z = ln(1 + chi) <= ln(1 + CHI_MAX):
+    the table inside, the C1 near / far continuations outside (module docstring)."""
+    P = T[4]
+    u0, du, nu = P[0], P[1], int(P[2])
+    uN = u0 + du * (nu - 1)
+    chi = np.expm1(z)
+    if u < u0:
+        g0, gu0, gz0, guz0 = _bicubic(u0, z, T)
+        lc0 = np.log(2.0 * np.pi) + z                      # ln 2 pi (1 + chi)
+        rho = np.exp(g0 - lc0 - 2.0 * u0)
+        drho = rho * (gz0 - 1.0)
+        q1 = 2.0 * (rho - 1.0 - (gu0 - 2.0) * rho)
+        dq1 = 2.0 * (drho - (gu0 - 2.0) * drho - guz0 * rho)
+        q2 = (gu0 - 2.0) * rho - 0.5 * q1
+        dq2 = (gu0 - 2.0) * drho + guz0 * rho - 0.5 * dq1
+        r = np.exp(0.5 * (u - u0))
+        m = 1.0 + q1 * r + q2 * r * r
+        return (lc0 + 2.0 * u + np.log(m), 2.0 + (0.5 * q1 * r + q2 * r * r) / m,
+                1.0 + (dq1 * r + dq2 * r * r) / m)
+    if u > uN:
+        gN, guN, gzN, guzN = _bicubic(uN, z, T)
+        L0, Lu0, Lz0, Luz0 = _far_series(uN, chi, P)
+        L, Lu, Lz, Luz = _far_series(u, chi, P)
+        kap = KAP_M
+        R0 = np.exp(gN - L0)
+        dR0 = R0 * (gzN - Lz0)
+        mm = -(guN - Lu0) * R0 / kap
+        dmm = -((guzN - Luz0) * R0 + (guN - Lu0) * dR0) / kap
+        q2 = mm - (R0 - 1.0)
+        dq2 = dmm - dR0
+        q1 = 2.0 * (R0 - 1.0) - mm
+        dq1 = 2.0 * dR0 - dmm
+        rho = np.exp(-kap * (u - uN))
+        m = 1.0 + q1 * rho + q2 * rho * rho
+        return (L + np.log(m), Lu - kap * (q1 * rho + 2.0 * q2 * rho * rho) / m,
+                Lz + (dq1 * rho + dq2 * rho * rho) / m)
+    g, gu, gz, guz = _bicubic(u, z, T)
+    return g, gu, gz
+
+
+@njit(cache=True, nogil=True)
+def _lnO(v, T):
+    """ln O(xi) and d ln O / d ln xi, O = Phi/Phi_mt of the toughness-free m-mtilde solution,
+    v = ln xi: the series 1 + sum b_n 13/(13+n) xi^{n/8} below Y_M, the CHI_MAX row above."""
+    P = T[4]
+    if v < P[6]:
+        O = 1.0
+        Ov = 0.0
+        for n in range(1, 4):
+            c = P[9 + n] * 13.0 / (13.0 + n) * np.exp(n * v / 8.0)
+            O += c
+            Ov += n / 8.0 * c
+        return np.log(O), Ov / O
+    lcm = P[5]
+    ub = v + 6.0 * lcm
+    G, Gu, Gz = _lnE(ub, np.log1p(np.exp(lcm)), T)
+    ex = np.exp(G - 1.5 * ub)
+    lphi = 1.5 * ub + np.log(2.0 / 3.0 + ex)
+    return (lphi - np.log(8.0 / 13.0 * BETA_MT) - 0.25 * lcm - 13.0 / 8.0 * ub,
+            (1.0 + ex * Gu) / (2.0 / 3.0 + ex) - 13.0 / 8.0)
+
+
+@njit(cache=True, nogil=True)
+def _excess(h, V, Kp, Cp, T):
+    """For V > 0, Kp > 0, Cp > 0: (ln ex, d ln ex/d ln h, d ln ex/d ln V) with
+    vol = K' h^{3/2} (2/3 + ex), i.e. ex = E / x^{3/2}."""
+    P = T[4]
+    lh, lV = np.log(h), np.log(V)
+    u = lh + 2.0 * lV - 6.0 * np.log(Kp)
+    lchi = np.log(2.0 * Cp) - np.log(Kp) - 0.5 * lV
+    lcm = P[5]
+    if lchi <= lcm:
+        chi = np.exp(lchi)
+        G, Gu, Gz = _lnE(u, np.log1p(chi), T)
+        return G - 1.5 * u, Gu - 1.5, 2.0 * (Gu - 1.5) - 0.5 * Gz * chi / (1.0 + chi)
+    ua = u + 2.0 * (lchi - lcm)                    # same place relative to the k-mtilde layer
+    v, va = u - 6.0 * lchi, ua - 6.0 * lcm         # and relative to the mtilde-m layer
+    G, Gu, Gz = _lnE(ua, np.log1p(np.exp(lcm)), T)
+    o, ov = _lnO(v, T)
+    oa, ova = _lnO(va, T)
+    return G - 1.5 * ua + o - oa, Gu - 1.5 + ov - ova, Gu - 1.5 + 5.0 * ov - ova
+
+
+@njit(cache=True, nogil=True)
+def _mmt(h, V, Cp, T):
+    """K' = 0 (m-mtilde family): (ln vol, d ln vol/d ln h, d ln vol/d ln V)."""
+    v = np.log(h) + 5.0 * np.log(V) - 6.0 * np.log(2.0 * Cp)
+    o, ov = _lnO(v, T)
+    lvol = np.log(V) / 3.0 + 5.0 / 3.0 * np.log(h) + np.log(8.0 / 13.0 * BETA_MT) - v / 24.0 + o
+    return lvol, 5.0 / 3.0 - 1.0 / 24.0 + ov, 1.0 / 3.0 - 5.0 / 24.0 + 5.0 * ov
+
+
+@njit(cache=True, nogil=True)
+def tip_volume_leak(h, V, Kp, Cp, T):
+    """(vol, dvol/dh, dvol/dV), vol = int_0^h w(s) ds of the k-m-mtilde asymptote (units
+    E' = mu' = 1; Kp = K', Cp = C' = 2 C_L; T = tables()).  dvol/dh = w(h) exactly.
+
+    Cp <= 0: solver.tip.tip_volume.  V = 0: LEFM, vol = (2/3) K' h^{3/2}, dvol/dV = +inf when
+    Cp > 0 (the leak-off excess grows like 4 pi C' h^2 V^{1/2} / K'^3).  K' = 0: m-mtilde family
+    (vol -> 0, dvol/dV -> inf as V -> 0).  Negative V, Kp are treated as 0.
+    """
+    if not h > 0.0:
+        return 0.0, 0.0, 0.0
+    V, Kp = max(V, 0.0), max(Kp, 0.0)
+    if not Cp > 0.0:
+        return _tip.tip_volume(h, V, Kp)
+    if V == 0.0:
+        return 2.0 / 3.0 * Kp * h ** 1.5, Kp * np.sqrt(h), np.inf
+    if Kp == 0.0:
+        lv, lh_, lV_ = _mmt(h, V, Cp, T)
+        vol = np.exp(lv)
+        return vol, vol / h * lh_, vol / V * lV_
+    g, gh, gV = _excess(h, V, Kp, Cp, T)
+    ex = np.exp(g)
+    sk = Kp * np.sqrt(h)
+    return sk * h * (2.0 / 3.0 + ex), sk * (1.0 + 1.5 * ex + ex * gh), sk * h * ex * gV / V
+
+
+@njit(cache=True, nogil=True)
+def tip_opening_leak(s, V, Kp, Cp, T):
+    """Opening w(s) of the k-m-mtilde asymptote (= dvol/dh of tip_volume_leak at h = s)."""
+    return tip_volume_leak(s, V, Kp, Cp, T)[1]
+
+
+@njit(cache=True, nogil=True)
+def _ln_excess_vol(h, lV, Kp, Cp, T):
+    """ln(vol - (2/3) K' h^{3/2}) and its d/d ln V, for the inversion."""
+    V = np.exp(lV)
+    if Kp == 0.0:
+        lv, lh_, lV_ = _mmt(h, V, Cp, T)
+        return lv, lV_
+    g, gh, gV = _excess(h, V, Kp, Cp, T)
+    return np.log(Kp) + 1.5 * np.log(h) + g, gV
+
+
+@njit(cache=True, nogil=True)
+def front_speed_leak(h, wbar, Kp, Cp, T):
+    """Tip speed V >= 0 with tip_volume_leak(h, V, K', C')[0] = wbar h, and (dV/dh, dV/dwbar).
+
+    Cp <= 0: solver.flow.front_speed.  V = 0 (and zero derivatives) when wbar <= (2/3) K' h^{1/2}
+    (K_I <= K_Ic).  Otherwise safeguarded Newton on ln V for ln(vol - vol_LEFM), whose slope lies
+    between 1/8 (mtilde) and 1 (k-m), then the implicit-function derivatives of
+    vol(h, V) - wbar h = 0 as in solver.flow.front_speed.
+    """
+    if not Cp > 0.0:
+        return _flow.front_speed(h, wbar, Kp)
+    if not (h > 0.0 and wbar > 0.0):
+        return 0.0, 0.0, 0.0
+    Kp = max(Kp, 0.0)
+    exc = wbar * h - 2.0 / 3.0 * Kp * h ** 1.5
+    if not exc > 0.0:
+        return 0.0, 0.0, 0.0
+    target = np.log(exc)
+    lV = 3.0 * np.log(wbar / (0.6 * BETA_M * h ** (2.0 / 3.0)))    # viscous vertex: an upper bound
+    lo, hi = -np.inf, np.inf
+    for _ in range(300):
+        f, df = _ln_excess_vol(h, lV, Kp, Cp, T)
+        g = f - target
+        if g > 0.0:
+            hi = lV
+        else:
+            lo = lV
+        new = lV - g / max(df, 1e-3)
+        if not (lo < new < hi):
+            if lo > -np.inf and hi < np.inf:
+                new = 0.5 * (lo + hi)
+            else:
+                new = lV + max(min(new - lV, 40.0), -40.0)
+        if abs(new - lV) <= 1e-13 * max(1.0, abs(lV)):
+            lV = new
+            break
+        lV = new
+    V = np.exp(lV)
+    vol, dv_dh, dv_dV = tip_volume_leak(h, V, Kp, Cp, T)
+    return V, -(dv_dh - wbar) / dv_dV, h / dv_dV
+
+
+@njit(cache=True, nogil=True)
+def local_exponent_leak(s, V, Kp, Cp, T):
+    """d ln w / d ln s of the k-m-mtilde asymptote at distance s from the tip (central difference,
+    ratio 1.01, as solver.tip.local_exponent): 1/2 (k), 5/8 (mtilde), 2/3 (m)."""
+    if not Cp > 0.0:
+        return _tip.local_exponent(s, V, Kp)
+    if V <= 0.0 or s <= 0.0:
+        return 0.5 if Kp > 0.0 else 5.0 / 8.0
+    r = 1.01
+    return (np.log(tip_opening_leak(s * r, V, Kp, Cp, T) / tip_opening_leak(s / r, V, Kp, Cp, T))
+            / (2.0 * np.log(r)))
