@@ -11,8 +11,9 @@ Finite volumes on the wing 0 <= x <= l with faces x_f = l xi_f (xi_f fixed durin
   of its two cells, M_f the mobility factor (1 for clean fluid, Q^s-hat of eq. 2.8 for slurry);
   elasticity p = C w / l (solver.elasticity); inlet either p = 1 (P_w, eq. 2.12) or q = Q;
   tip: the tip cell's mean opening equals the mean of the universal toughness-viscosity
-  asymptote over the tip cell (solver.tip), with the tip speed V = (l - l_old) / dt; with V = 0
-  this is the LEFM condition K_I = K_Ic (eq. 2.9);
+  asymptote over the tip cell (solver.tip; with leak-off the toughness-viscosity-leak-off one,
+  solver.tip_leakoff), with the tip speed V = (l - l_old) / dt; with V = 0 this is the LEFM
+  condition K_I = K_Ic (eq. 2.9);
   leak-off: one named term, R_i += loss_i, the fluid cell i loses through its walls over the
   step (Carter's law integrated exactly over the step, solver.leakoff), so that
   sum_i R_i = V^new - V^old - dt q_in + leaked: injected = stored + leaked.
@@ -24,7 +25,8 @@ step) or nothing (mode FROZEN: arrest, l fixed, time goes on).
 import numpy as np
 from numba import njit
 
-from .leakoff import carter_losses_d
+from . import tip_leakoff as _tl      # a module reference: tip_leakoff imports flow in turn
+from .leakoff import W_FLOOR, carter_losses_d
 from .rheology import Qs_hat_d
 from .tip import tip_volume
 
@@ -104,12 +106,17 @@ def face_mobility(phL, phR, wf, A):
 
 @njit(cache=True, nogil=True)
 def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                      tip_scale, row0, phib, A, loss, dloss):
+                      tip_scale, row0, phib, A, loss, dloss, Cp, T, packed):
     """Residual R (n + 1 or n) and its Jacobian for the unknowns (w, l) / (w, dt) / (w).
 
     phib: cell concentrations, frozen over the step (eq. 4.1); A: particle radius in opening
     units (<= 0: clean fluid, mobility 1). loss, dloss: each cell's leak-off over the step and
-    its derivative in the last unknown (l or dt; solver.leakoff), zeros without leak-off.
+    its derivative in the last unknown (l or dt; solver.leakoff), zeros without leak-off;
+    Cp, T: the leak-off coefficient C0 and solver.tip_leakoff's tables for the tip asymptote
+    (Cp = 0: the toughness-viscosity asymptote of solver.tip, T unused); packed: the floor
+    rule's particle volumes (solver.leakoff), used only with leak-off.
+    Returns (R, J, dried): dried[i] > 0 is the part of cell i's Carter loss it could not
+    lose because it sits at its floor (its row is then V_i = V_floor).
     tip_scale: maps the tip cell's mean opening onto the pure square-root asymptote's mean
     (elasticity.tip_scale), so that the front is still exactly where K_I = K_Ic for the
     Griffith-weighted tip element.
@@ -177,10 +184,31 @@ def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, in
             J[0, k] = row0[k] / l
         if mode == PROPAGATE_L:
             J[0, n] = -np.dot(row0, w) / (l * l)
+    # the floor rule (solver.leakoff): a cell that Carter's loss would take below its floor
+    # V_floor holds it, R_i = min(a, V_i - V_floor), a the balance at the full Carter loss (a
+    # semismooth complementarity); dried = a - (V_i - V_floor) is what it did not lose. Where
+    # the cell's outflow alone would take it below the floor (a zero-lag crack closing at its
+    # tip pushes the last fluid back), dried exceeds the Carter loss: the floor then adds the
+    # difference, counted apart (Result.floor_source), never hidden in the balance.
+    dried = np.zeros(n)
+    if Cp > 0.0:
+        for i in range(1 if inlet == INLET_PRESSURE else 0, n):
+            dxi = xi_f[i + 1] - xi_f[i]
+            floor_w = W_FLOOR * l * dxi
+            vfloor = max(packed[i], floor_w)
+            b = w[i] * l * dxi - vfloor
+            if b < R[i]:
+                dried[i] = R[i] - b
+                R[i] = b
+                for k in range(n + 1):
+                    J[i, k] = 0.0
+                J[i, i] = l * dxi
+                if mode == PROPAGATE_L:
+                    J[i, n] = w[i] * dxi - (W_FLOOR * dxi if floor_w >= packed[i] else 0.0)
     # tip condition: the front moves at the speed the universal asymptote assigns to the
     # tip cell's mean opening, and not at all below the LEFM threshold (arrest)
     if mode == FROZEN:
-        return R[:n], J[:n, :n]
+        return R[:n], J[:n, :n], dried
     dxi_t = xi_f[n] - xi_f[n - 1]
     if mode == PROPAGATE_DT:
         # the advance l - l_old is given, so the speed (l - l_old)/dt > 0 is known and the tip
@@ -188,16 +216,16 @@ def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, in
         # stays smooth when a Newton iterate dips below the LEFM opening, where front_speed is
         # clamped to 0 and the speed form of the condition loses its Jacobian row.
         h = l * dxi_t
-        vol, _dvol_dh, dvol_dV = tip_volume(h, (l - l_old) / dt, K)
+        vol, _dvol_dh, dvol_dV = _tl.tip_volume_leak(h, (l - l_old) / dt, K, Cp, T)
         R[n] = vol - h * tip_scale * w[n - 1]
         J[n, n - 1] = -h * tip_scale
         J[n, n] = -dvol_dV * (l - l_old) / (dt * dt)
-        return R, J
-    V, dV_dh, dV_dw = front_speed(l * dxi_t, tip_scale * w[n - 1], K)
+        return R, J, dried
+    V, dV_dh, dV_dw = _tl.front_speed_leak(l * dxi_t, tip_scale * w[n - 1], K, Cp, T)
     R[n] = (l - l_old) - dt * V
     J[n, n - 1] = -dt * dV_dw * tip_scale
     J[n, n] = 1.0 - dt * dV_dh * dxi_t
-    return R, J
+    return R, J, dried
 
 
 @njit(cache=True, nogil=True)
@@ -231,23 +259,26 @@ def _step_size(dX, n, w, l, dt, wscale, mode):
 
 
 @njit(cache=True, nogil=True)
-def step_losses(l, dt, mode, xi_f, leak, cap, l_old):
+def step_losses(l, dt, mode, xi_f, leak, l_old):
     """The leak-off term of every cell at the iterate (l, dt) and its derivative in the step's
-    last unknown; leak = (C0, t_old, X, T0, m) (solver.leakoff), C0 = 0: no leak-off."""
-    C0, t_old, X, T0, m = leak
+    last unknown; leak = (C0, t_old, X, T0, m, T) (solver.leakoff), C0 = 0: no leak-off."""
+    C0, t_old, X, T0, m, _T = leak
     n = xi_f.size - 1
     if C0 == 0.0:
         return np.zeros(n), np.zeros(n)
-    return carter_losses_d(xi_f, X, T0, m, l_old, t_old, l, dt, C0, cap, mode == PROPAGATE_L)
+    return carter_losses_d(xi_f, X, T0, m, l_old, t_old, l, dt, C0, mode == PROPAGATE_L)
 
 
 @njit(cache=True, nogil=True)
 def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                 tip_scale, row0, phib, A, tol, max_iter, leak, cap):
+                 tip_scale, row0, phib, A, tol, max_iter, leak, packed):
     """Damped Newton for one implicit step. Returns (w, l, dt, iterations, code, loss).
 
-    leak = (C0, t_old, X, T0, m): Carter leak-off and the front history (solver.leakoff);
-    cap: the most each cell may leak over the step (its free fluid).
+    leak = (C0, t_old, X, T0, m, T): Carter leak-off, the front history (solver.leakoff) and
+    the tables of the leak-off tip asymptote (solver.tip_leakoff; a dummy when C0 = 0);
+    packed: each cell's particle content (its volume at phibar = 1), the floor below which
+    leak-off cannot dry it (solver.leakoff); the returned loss is what each cell did leak
+    (negative where the floor had to add fluid, see residual_jacobian).
 
     Globalisation: the update is first cut so that every opening stays positive (at most a
     90 % decrease per iteration) and the front does not retreat, then halved until the scaled
@@ -257,9 +288,10 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     w = w0.copy()
     l = l0
     dt = dt0
-    loss, dloss = step_losses(l, dt, mode, xi_f, leak, cap, l_old)
-    R, J = residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                             tip_scale, row0, phib, A, loss, dloss)
+    loss, dloss = step_losses(l, dt, mode, xi_f, leak, l_old)
+    R, J, dried = residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet,
+                                    inlet_value, tip_scale, row0, phib, A, loss, dloss, leak[0],
+                                    leak[5], packed)
     wscale = max(np.max(np.abs(w)), 1e-300)
     norm = _scaled_norm(R, n, l, xi_f, wscale, inlet, mode)
     for it in range(1, max_iter + 1):
@@ -274,7 +306,7 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
         if norm < 1e3 * tol and _step_size(dX, n, w, l, dt, wscale, mode) < 1e-13:
             # the residual sits at its round-off floor (fine fixed meshes, where C has entries
             # ~ 1/dx): a full Newton step no longer moves the solution, so it is converged
-            return w, l, dt, it, CONVERGED, loss
+            return w, l, dt, it, CONVERGED, loss - dried
         alpha = 1.0
         for i in range(n):
             if dX[i] < 0.0 and w[i] + alpha * dX[i] < 0.1 * w[i]:
@@ -288,10 +320,10 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
             w_try = w + alpha * dX[:n]
             l_try = l + alpha * dX[n] if mode == PROPAGATE_L else l
             dt_try = dt + alpha * dX[n] if mode == PROPAGATE_DT else dt
-            loss_try, dloss_try = step_losses(l_try, dt_try, mode, xi_f, leak, cap, l_old)
-            R_try, J_try = residual_jacobian(w_try, l_try, dt_try, mode, C, xi_f, x_old, V_old,
-                                             l_old, K, inlet, inlet_value, tip_scale,
-                                             row0, phib, A, loss_try, dloss_try)
+            loss_try, dloss_try = step_losses(l_try, dt_try, mode, xi_f, leak, l_old)
+            R_try, J_try, dried_try = residual_jacobian(
+                w_try, l_try, dt_try, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
+                tip_scale, row0, phib, A, loss_try, dloss_try, leak[0], leak[5], packed)
             norm_try = _scaled_norm(R_try, n, l_try, xi_f, wscale, inlet, mode)
             if np.isfinite(norm_try) and (norm_try < norm or norm_try < tol):
                 accepted = True
@@ -300,9 +332,10 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
         if not accepted:
             return w, l, dt, it, DIVERGED, loss
         step = alpha * _step_size(dX, n, w, l, dt, wscale, mode)
-        w, l, dt, R, J, norm, loss = w_try, l_try, dt_try, R_try, J_try, norm_try, loss_try
+        w, l, dt, R, J, norm = w_try, l_try, dt_try, R_try, J_try, norm_try
+        loss, dried = loss_try, dried_try
         if norm < tol and step < 1e3 * tol:
-            return w, l, dt, it, CONVERGED, loss
+            return w, l, dt, it, CONVERGED, loss - dried
     return w, l, dt, max_iter, DIVERGED, loss
 
 

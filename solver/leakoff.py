@@ -16,13 +16,20 @@ The loss over a step is integrated exactly in time, not a rate times dt:
 and exactly in x on each linear piece of t0 (`_sqrt_piece`), so a cell the front crossed in
 the step loses what Carter's law says, including the singular rate at the front.
 
-The rule for a dehydrated cell: a cell whose slurry has lost all its free fluid is packed
-(phibar = 1); its pack holds its pore fluid (a filter cake), so a cell never loses more than
-the free fluid (1 - phibar) V it holds at the start of the step, and a packed cell does not
-leak at all. Clean fluid (phibar = 0) is capped only by its own volume.
+The floor rule (a cell cannot lose fluid it does not have): leak-off takes Carter's volume
+from a cell unless that would leave the cell holding less than its floor, the larger of its
+particles' packed volume (phibar = 1: all free fluid gone, the pack keeps its pore fluid, a
+filter cake) and an empty opening W_FLOOR; such a cell sits at its floor and leaks only what
+flows into it (the complementarity R_i = min(Carter balance, V_i - V_floor) in solver.flow).
+So a slurry dehydrates to phibar = 1 and no further, and a stretch of crack whose walls take
+more than the inlet can bring (a closing tip during a leak-off arrest, the closed start)
+dries out instead of going negative; once Carter's rate, falling like (t - t0)^{-1/2}, drops
+below the supply, it fills again.
 """
 import numpy as np
 from numba import njit
+
+W_FLOOR = 1e-6      # the opening of a dried-out cell, in P_w l0/E' (far below any flowing one)
 
 
 @njit(cache=True, nogil=True)
@@ -79,12 +86,11 @@ def exposure_integrals(x_f, X, T0, m, T):
 
 
 @njit(cache=True, nogil=True)
-def carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0, cap):
-    """Fluid volume (per wing) each cell of faces x_f loses over the step from t_old to
-    t_old + dt while the front runs from l_old to l: X, T0 hold the front history up to l_old
-    in their first m entries (room for two more). cap: the most each cell may
-    lose (its free fluid; the dehydration rule above). Returns (loss, uncapped flags)."""
-    n = x_f.size - 1
+def carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0):
+    """Fluid volume (per wing) each cell of faces x_f would lose by Carter's law over the step
+    from t_old to t_old + dt while the front runs from l_old to l: X, T0 hold the front history
+    up to l_old in their first m entries (room for two more). The floor rule (module docstring)
+    is applied by the fluid balance, solver.flow."""
     mm = m
     if l > l_old:
         # the front leaves l_old at t_old (after an arrest this is later than the time it got
@@ -96,39 +102,25 @@ def carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0, cap):
         mm = m + 2
     new = exposure_integrals(x_f, X, T0, mm, t_old + dt)
     old = exposure_integrals(x_f, X, T0, m, t_old)
-    loss = np.empty(n)
-    free = np.empty(n, dtype=np.bool_)
-    for i in range(n):
-        v = 2.0 * C0 * (new[i] - old[i])
-        if v < 0.0:
-            v = 0.0
-        free[i] = v < cap[i]
-        loss[i] = v if free[i] else cap[i]
-    return loss, free
+    return np.maximum(2.0 * C0 * (new - old), 0.0)
 
 
 @njit(cache=True, nogil=True)
-def carter_losses_d(xi_f, X, T0, m, l_old, t_old, l, dt, C0, cap, wrt_l):
+def carter_losses_d(xi_f, X, T0, m, l_old, t_old, l, dt, C0, wrt_l):
     """carter_losses on the faces l xi_f and its derivative in the step's last unknown (l when
-    wrt_l, else dt), by a central difference: the loss is smooth in both except where a cap
-    starts to bind, where the derivative is that of the capped branch (zero)."""
-    loss, free = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt, C0, cap)
-    n = xi_f.size - 1
-    d = np.zeros(n)
+    wrt_l, else dt), by a central difference (relative step 1e-7: the loss is smooth in both,
+    so the difference is good to ~1e-8, enough for Newton)."""
+    loss = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt, C0)
     if wrt_l:
         h = 1e-7 * max(l - l_old, 1e-6 * l)
-        lp, _f = carter_losses((l + h) * xi_f, X, T0, m, l_old, t_old, l + h, dt, C0, cap)
         lo = max(l - h, l_old)
-        lm, _f = carter_losses(lo * xi_f, X, T0, m, l_old, t_old, lo, dt, C0, cap)
-        for i in range(n):
-            d[i] = (lp[i] - lm[i]) / (l + h - lo) if free[i] else 0.0
-    else:
-        h = 1e-7 * dt
-        lp, _f = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt + h, C0, cap)
-        lm, _f = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt - h, C0, cap)
-        for i in range(n):
-            d[i] = (lp[i] - lm[i]) / (2.0 * h) if free[i] else 0.0
-    return loss, d
+        lp = carter_losses((l + h) * xi_f, X, T0, m, l_old, t_old, l + h, dt, C0)
+        lm = carter_losses(lo * xi_f, X, T0, m, l_old, t_old, lo, dt, C0)
+        return loss, (lp - lm) / (l + h - lo)
+    h = 1e-7 * dt
+    lp = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt + h, C0)
+    lm = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt - h, C0)
+    return loss, (lp - lm) / (2.0 * h)
 
 
 class FrontHistory:

@@ -18,6 +18,7 @@ from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
 from .transport import DQP_MAX, PHIB_STAR, face_coefficients, transport_step
 from .tip import viscous_fraction
+from . import tip_leakoff
 
 SUCCESS = 0          # reached the requested end (t_end or l_end)
 STATIC = 1           # O-regime: K0 >= 4 sqrt 2, Griffith solution returned without stepping
@@ -167,6 +168,8 @@ class Result:
     fallbacks: int = 0      # fixed mesh: steps in which the one-element advance failed and the
                             # front was held for one frozen step (counted, not an arrest)
     leaked: float = 0.0     # fluid lost to leak-off, both wings (solver.leakoff)
+    floor_source: float = 0.0   # fluid the floor rule added where a closing tip pushed the
+                                # last fluid out of a dried cell (solver.flow; both wings)
 
     def event(self, kind):
         """The first event of a kind ("entry", "plug", "arrest", "propagation"), or None."""
@@ -219,11 +222,12 @@ class Result:
 
     @property
     def mass_error(self):
-        """|stored + leaked - injected| relative to the largest of the three (both wings;
+        """|stored + leaked - injected - floor_source| relative to the largest of the terms (both
+        wings; floor_source is reported apart, see Result.floor_source;
         stored counts from the start, so it is negative where leak-off drains the initial
         crack faster than the inlet feeds it)."""
         scale = max(abs(self.injected), abs(self.leaked), abs(self.volume), 1e-300)
-        return abs(self.volume + self.leaked - self.injected) / scale
+        return abs(self.volume + self.leaked - self.injected - self.floor_source) / scale
 
 
 def load_kernels():
@@ -328,25 +332,23 @@ class _Mesh:
         m0 = (1.0 - theta[0]) * self.m_k[0] + (theta[0] * self.m_m[0] if theta[0] > 0 else 0.0)
         self.m0 = m0
 
-    def blend(self, l, V, K):
-        """Refresh the cell shapes from the front speed V of the last step."""
+    def blend(self, l, V, K, Cp=0.0, T=None):
+        """Refresh the cell shapes from the front speed V of the last step (with leak-off, from
+        the local exponent of the leak-off asymptote: 5/8 in its leak-off layer)."""
         if not self.blend_tip:
             return
-        self._apply(viscous_fraction(l * (1.0 - self.xi_c), V, K))
+        s = l * (1.0 - self.xi_c)
+        self._apply(viscous_fraction(s, V, K) if Cp == 0.0 else
+                    tip_leakoff.viscous_fraction_leak(s, V, K, Cp, T))
 
-    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak):
+    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak, packed):
         """Newton solve of one step from (w, l) on this mesh; faces scale with l."""
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
         out = flow.newton_solve(w.copy(), l, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0,
                                 inlet, inlet_value, self.tip_scale, self.row0, phib, A,
-                                opt.newton_tol, opt.max_newton, leak, leak_cap(phib))
+                                opt.newton_tol, opt.max_newton, leak, packed)
         return out, x_old, V_old
-
-
-def leak_cap(phib):
-    """The most a cell may leak over a step (solver.leakoff's rule): nothing once packed."""
-    return np.where(phib >= 1.0 - 1e-12, 0.0, 1e300)
 
 
 def _inflow(mesh, w, l, dt, x_old, V_old, inlet, inlet_value, phib, A, loss0):
@@ -459,7 +461,9 @@ def simulate(params, options=None):
     fallbacks = 0
     V_front = 0.0
     history = FrontHistory()
-    leaked = 0.0
+    leaked = floor_source = 0.0
+    # the leak-off tip asymptote's tables are built (once per process) only when they are used
+    tables = tip_leakoff.tables() if prm.C0 > 0.0 else tip_leakoff.NO_TABLES
 
     def record(q_in, propagating):
         rec["t"].append(t)
@@ -494,12 +498,12 @@ def simulate(params, options=None):
         dt = min(dt, opt.t_end - t)
         if pending and not fixed:
             dt = min(dt, max(pending[0] - t, 1e-12 * max(t, 1.0)))
-        mesh.blend(l, V_front, prm.K0)
-        V_tip = (flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0]
-                 if fixed else 0.0)
+        mesh.blend(l, V_front, prm.K0, prm.C0, tables)
+        V_tip = (tip_leakoff.front_speed_leak(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0,
+                                              prm.C0, tables)[0] if fixed else 0.0)
         advance = V_tip > 0.0
         front_free = advance            # K_I > K_Ic at the fixed mesh's tip: not an arrest
-        leak = (prm.C0, t) + history.arrays()
+        leak = (prm.C0, t) + history.arrays() + (tables,)
         switched = False
         for _ in range(30):
             inlet, inlet_value = pump.inlet() if pump is not None else (inlet, inlet_value)
@@ -509,7 +513,8 @@ def simulate(params, options=None):
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code, loss), x_old, V_old = mesh.stepper(
-                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A, leak)
+                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A, leak,
+                    part.N)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
@@ -533,7 +538,8 @@ def simulate(params, options=None):
             part.grow(new_mesh.n)
         if l - 1e-12 * l < l_new < l:    # a front at rest, converged to round-off below l
             l_new = l
-        leaked += 2.0 * float(np.sum(loss))
+        leaked += 2.0 * float(np.sum(np.maximum(loss, 0.0)))
+        floor_source -= 2.0 * float(np.sum(np.minimum(loss, 0.0)))
         dw = np.max(np.abs(w_new[: w.size] - w) / w)
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
@@ -585,7 +591,7 @@ def simulate(params, options=None):
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, profiles=profiles, fallbacks=int(fallbacks),
-                  leaked=leaked)
+                  leaked=leaked, floor_source=floor_source)
 
 
 class _PumpLimit:
@@ -628,5 +634,5 @@ def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part, leak):
     w_new, l_out, dt_new, it, code, loss = flow.newton_solve(
         w_guess, l_new, opt.dx / V_tip, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
         prm.K0, inlet, inlet_value, new.tip_scale, new.row0, phib, part.A, opt.newton_tol,
-        opt.max_newton, leak, leak_cap(phib))
+        opt.max_newton, leak, np.append(part.N, 0.0))
     return w_new, l_new, dt_new, it, code, loss, x_old, V_old, new

@@ -319,6 +319,11 @@ def build(chi_max=CHI_MAX, dzeta=DZETA, lo=LO, hi=HI, per_decade=PER_DECADE):
                 solved0=solved0, P=P)
 
 
+# what the kernels take when there is no leak-off (Cp = 0 never reads it): the same types
+NO_TABLES = (np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)),
+             np.zeros(13))
+
+
 @functools.lru_cache(maxsize=1)
 def tables():
     """The tuple (G, G_u, G_zeta, G_uzeta, P) every kernel takes, built on first use (~1 s)."""
@@ -588,3 +593,14 @@ def local_exponent_leak(s, V, Kp, Cp, T):
     r = 1.01
     return (np.log(tip_opening_leak(s * r, V, Kp, Cp, T) / tip_opening_leak(s / r, V, Kp, Cp, T))
             / (2.0 * np.log(r)))
+
+
+@njit(cache=True, nogil=True)
+def viscous_fraction_leak(s, V, Kp, Cp, T):
+    """theta = 6 (e - 1/2) in [0, 1] for each distance s[i] from the tip, e the local exponent
+    of the k-m-mtilde asymptote (solver.tip.viscous_fraction with leak-off): the weight of the
+    (1 - xi^2)^{2/3} cell shape against the Griffith one."""
+    out = np.empty(s.size)
+    for i in range(s.size):
+        out[i] = min(max(6.0 * (local_exponent_leak(s[i], V, Kp, Cp, T) - 0.5), 0.0), 1.0)
+    return out

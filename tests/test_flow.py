@@ -10,7 +10,7 @@ of its row's largest entry for entries that cancel to ~0.
 import numpy as np
 import pytest
 
-from solver import flow
+from solver import flow, tip_leakoff
 from solver.simulate import _griffith_means, _Mesh, tip_graded_faces
 
 K0 = 1.5          # a propagating front: the speed is positive and smooth in the tip opening
@@ -21,14 +21,15 @@ def _leak(on):
     t = 0.3); C0 = 0: the term is off."""
     X = np.array([0.0, 1.0, 0.0, 0.0])
     T0 = np.zeros(4)
-    return (0.3 if on else 0.0, 0.5, X, T0, 2)
+    return (0.3 if on else 0.0, 0.5, X, T0, 2, tip_leakoff.tables() if on else tip_leakoff.NO_TABLES)
 
 
 def _residual_jacobian(w, l, dt, mode, args, leak):
     """flow.residual_jacobian with the leak-off term evaluated at (l, dt), as Newton does."""
     xi_f, l_old, phib = args[1], args[4], args[10]
-    loss, dloss = flow.step_losses(l, dt, mode, xi_f, leak, np.full(w.size, 1e300), l_old)
-    return flow.residual_jacobian(w, l, dt, mode, *args, loss, dloss)
+    loss, dloss = flow.step_losses(l, dt, mode, xi_f, leak, l_old)
+    return flow.residual_jacobian(w, l, dt, mode, *args, loss, dloss, leak[0], leak[5],
+                                  np.zeros(w.size))[:2]
 
 
 def _state(mode, inlet, slurry):

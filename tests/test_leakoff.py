@@ -48,18 +48,9 @@ def test_step_loss_is_the_exact_carter_integral_at_the_front():
     X, T0, m = h.arrays()
     l_old, t_old, dt, l, C0 = 1.0, 0.4, 0.1, 1.3, 0.7
     x_f = np.array([0.0, 1.0, 1.3])
-    loss, free = carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0, np.full(2, 1e300))
-    assert free.all()
+    loss = carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0)
     assert loss[0] == pytest.approx(2 * C0 * (math.sqrt(t_old + dt) - math.sqrt(t_old)), rel=1e-13)
     assert loss[1] == pytest.approx(4.0 / 3.0 * C0 * (l - l_old) * math.sqrt(dt), rel=1e-13)
-
-
-def test_packed_cell_does_not_leak():
-    h = FrontHistory()
-    X, T0, m = h.arrays()
-    loss, free = carter_losses(np.array([0.0, 0.5, 1.0]), X, T0, m, 1.0, 0.2, 1.0, 0.1, 1.0,
-                               np.array([1e300, 0.0]))
-    assert loss[0] > 0.0 and loss[1] == 0.0 and not free[1]
 
 
 @pytest.mark.parametrize("mesh", ["bounded", "fixed"])
@@ -136,3 +127,42 @@ def test_bad_leakoff_inputs_name_the_parameter(kw, name):
     with pytest.raises(InputError) as e:
         Physical(**TABLE5, **kw)
     assert e.value.param == name
+
+
+TABLE2 = dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, inlet="rate", Q0=5e-4)
+
+
+def _kgd_leak(CL, t_end, n=24):
+    ph = Physical(**TABLE2, CL=CL)
+    r = simulate(ph, Options(n=n, t_end=t_end / ph.T_star))          # the closed start
+    assert r.success, r.message
+    return ph, r
+
+
+def test_kgd_with_leakoff_starts_as_table2():
+    """Early on, while the efficiency is still ~1, leak-off changes nothing to first order: at
+    10 s with C_L = 1e-7 m/s^0.5 (efficiency 0.99...) l, w(0) lie within 1.5 (1 - efficiency)
+    + 0.1 % of the no-leak-off self-similar solution of table 2 (the 0.1 % is the solver's
+    measured accuracy on table 2, the rest the first-order volume deficit)."""
+    from solver.reference import kgd_solution
+    ph, r = _kgd_leak(1e-7, 10.0)
+    lr, wr, _pr = kgd_solution(10.0, ph.Ep, ph.mup, ph.Kp, ph.Q0)
+    deficit = 1.0 - r.efficiency
+    assert 0.0 < deficit < 0.02
+    assert abs(r.l[-1] * ph.l0 / lr - 1.0) < 1.5 * deficit + 1e-3
+    assert abs(r.w0[-1] * ph.W_scale / wr - 1.0) < 1.5 * deficit + 1e-3
+
+
+def test_kgd_tends_to_the_leakoff_vertex():
+    """Late, leak-off dominates: the global balance Q0 t = stored + pi C' l t^{1/2} (Carter over
+    an exposure history t0 = t (x/l)^2) gives l_mt = Q0 t^{1/2}/(pi C'). The shortfall of l
+    below l_mt is the stored fraction (efficiency eta) to first order; the rest is the
+    exposure history, which lags the t^{1/2} law by a relative O(eta) too: required
+    |l/l_mt - 1| <= 2 eta, and the shortfall must shrink as eta does."""
+    ph, r = _kgd_leak(1e-4, 2000.0)
+    t = r.t * ph.T_star
+    eta_end = r.efficiency
+    l_mt = ph.Q0 * np.sqrt(t[-1]) / (np.pi * ph.Cp)
+    err_end = abs(r.l[-1] * ph.l0 / l_mt - 1.0)
+    assert eta_end < 0.2
+    assert err_end <= 2.0 * eta_end
