@@ -105,6 +105,34 @@ def _bench(quick, paper, out):
     return rows
 
 
+SUBSTEP_LADDER = ((12, 4), (24, 4), (24, 8), (48, 8), (96, 8), (12, 12), (24, 12), (24, 16),
+                  (48, 16), (24, 20), (12, 22), (24, 26))
+
+
+def substep_ladder(out=print, ladder=SUBSTEP_LADDER):
+    """`phasemap bench --substeps`: the calibration of solver.simulate.transport_substeps, the
+    explicit transport sub-steps of table 5's entry ray to l = 200 m (2000 l0) against the tip
+    grading, measured beside the estimate the n_tip budget uses (about 2.5 min in all)."""
+    from solver.simulate import SUBSTEP_BUDGET, tip_graded_faces, transport_substeps
+    from .convergence import TABLE5
+    ph = Physical(**TABLE5)
+    simulate(ph, Options(n=8, n_tip=2, start="griffith", l_end=20.0))     # compile / load
+    out(f"# explicit transport sub-steps, table 5 entry ray to 200 m (budget {SUBSTEP_BUDGET:.0e})")
+    out(f"| {'n + n_tip':9s} | {'l/smallest':>10s} | {'steps':>6s} | {'sub-steps':>9s} | "
+        f"{'estimate':>9s} | {'est/meas':>8s} | {'wall s':>7s} |")
+    out("|---|---:|---:|---:|---:|---:|---:|")
+    rows = []
+    for n, nt in ladder:
+        r, wall = _timed(ph, Options(n=n, n_tip=nt, start="griffith", l_end=2000.0,
+                                     stop_at_plug=True), 1)
+        faces = tip_graded_faces(n, nt)
+        est = transport_substeps(n, nt)
+        rows.append(dict(n=n, n_tip=nt, substeps=r.substeps, estimate=est, wall_s=wall))
+        out(f"| {f'{n}+{nt}':9s} | {1.0 / (faces[-1] - faces[-2]):10.0f} | {r.n_steps:6d} | "
+            f"{r.substeps:9d} | {est:9.3g} | {est / r.substeps:8.2f} | {wall:7.2f} |")
+    return rows
+
+
 def _bench_table5(quick, out):
     """The issue's speed case: table 5's entry case (lam = 2.5, Phi = 0.2, Griffith start) on
     the bounded mesh, run to its plug or, when none forms, to the end of its ray (l = 200 m, as

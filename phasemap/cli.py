@@ -41,7 +41,9 @@ VALID = {
     "t-end": "> 0 [s]",
     "l-end": "> l0 [m]",
     "n": "an integer >= 4",
-    "n-tip": "an integer >= 0 (at most about 40: the smallest tip cell must stay >= 1e-9 of l)",
+    "n-tip": "an integer >= 0 (at most 27 at n = 24, 24 at n = 96: a finer grading needs more "
+             "explicit transport sub-steps than the budget solver.simulate.SUBSTEP_BUDGET; and "
+             "the smallest tip cell must stay >= 1e-9 of l)",
     "dx": "> 0 [m], with l0/dx an integer",
 }
 REQUIRED = ("E", "nu", "KIc", "mu", "Pw", "l0")
@@ -103,7 +105,8 @@ def build_parser():
     m.add_argument("--n", metavar="N", help="cells on the bounded (moving) mesh, >= 4")
     m.add_argument("--dx", metavar="M", help="cell size [m] of the fixed mesh; l0/dx an integer")
     g.add_argument("--n-tip", dest="n_tip", metavar="K",
-                   help="tip-graded cells added to the bounded mesh, >= 0 (at most about 40). "
+                   help="tip-graded cells added to the bounded mesh, >= 0 (at most 27 at n = 24: "
+                   "a finer grading needs more explicit transport sub-steps than the budget). "
                    "Default: 0 for clean fluid (with n = 48); with particles the sweeps' "
                    "resolution (n = 24 and at least 8 tip cells, as many as make the smallest "
                    "<= 0.1 l0 at --l-end), "
@@ -129,6 +132,8 @@ def build_parser():
     b.add_argument("--quick", action="store_true", help="skip the fixed-element runs")
     b.add_argument("--paper", action="store_true", help="also run the fixed elements to 100 l0 "
                    "(dx = 0.02 and 0.01 m; each takes more than 25 minutes)")
+    b.add_argument("--substeps", action="store_true", help="only the explicit transport "
+                   "sub-step ladder behind the --n-tip budget (table 5's ray, about 2.5 min)")
     b.set_defaults(func=cmd_bench)
 
     cs = sub.add_parser("cases", allow_abbrev=False, help="list the named --case parameter sets")
@@ -570,6 +575,9 @@ def cmd_run(args):
 
 def cmd_bench(args):
     from . import bench
+    if args.substeps:
+        bench.substep_ladder()
+        return EXIT_OK
     bench.run_bench(quick=args.quick, paper=args.paper)
     return EXIT_OK
 

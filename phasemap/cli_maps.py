@@ -46,7 +46,9 @@ def add_parsers(sub):
     b.add_argument("--cube", metavar="CUBE.nc", help="merge lam_c into this cube (and use its run store)")
     b.add_argument("--no-error-bar", action="store_true", help="skip the coarser-mesh bisection")
     _cluster_args(b)
-    b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    b.add_argument("--json", action="store_true", help="print one JSON object on stdout "
+                   "(outcome found | no_switch | failed, lambda_c, lo, hi, err; n_runs: every run "
+                   "the bisection made, finished and failed, n_failed of them failed)")
     b.set_defaults(func=cmd_bisect)
 
     f = sub.add_parser("figures", allow_abbrev=False, help="draw figs. 9, 10, 13, 14 from a cube",
@@ -150,12 +152,17 @@ def cmd_sweep(args):
     return EXIT_FAILED if summary["failed"] else EXIT_OK
 
 
+def _runs_text(r):
+    """n_runs counts every run the bisection made, finished and failed (sweeps.jobs.bisect_with)."""
+    return f"{r['n_runs']} runs made, {r.get('n_failed', 0)} of them failed"
+
+
 def _lambda_line(r):
     if r["lambda_c"] is None:
-        return f"Phi = {r['Phi']:g}: {r['outcome']}: {r['reason']} ({r['n_runs']} runs)"
+        return f"Phi = {r['Phi']:g}: {r['outcome']}: {r['reason']} ({_runs_text(r)})"
     err = f" +- {r['err']:.3g} (resolution)" if r.get("err") is not None else ""
     return (f"Phi = {r['Phi']:g}: lambda_c = {r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
-            f"{err} ({r['n_runs']} runs)")
+            f"{err} ({_runs_text(r)})")
 
 
 def cmd_bisect(args):

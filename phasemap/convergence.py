@@ -244,7 +244,7 @@ def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
         t0 = time.perf_counter()
         while b.outcome is None:
             for lam in b.wants(1):
-                b.update(lam, run_ray(ray_spec(plan, lam, Phi, what="plug"))["plug"])
+                b.took(lam, run_ray(ray_spec(plan, lam, Phi, what="plug"))["plug"])
         wall = time.perf_counter() - t0
         lc = b.lambda_c if b.lambda_c is not None else np.nan
         rows.append((f"lambda_c(Phi={Phi}) [{b.outcome}]", "bounded", f"n={n}, n_tip={nt}", lc,

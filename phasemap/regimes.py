@@ -15,8 +15,8 @@ H_THRESHOLD = 1.875
 S_LAMBDA = 60.0
 REGIONS = ("O", "H", "S", "H-S")
 
-# states along a run (Result series); the cube stores the same states with a not-run code 0
-STATES = ("O", "H", "transport", "entry-plugged", "tip-plugged")
+# states along a run (Result series); the cube stores the same states with a not_run code 0
+STATES = ("O", "H", "transport", "entry_plugged", "tip_plugged")
 
 
 def region(l_over_Lk, l_over_La, lam=None):

@@ -89,6 +89,9 @@ class Options:
         if not (isinstance(self.n_tip, (int, np.integer)) and 0 <= self.n_tip <= k_max):
             raise InputError("n_tip", f"an integer in [0, {k_max}] for n = {self.n} (the "
                              f"smallest tip cell must stay >= {SMALLEST_CELL:g} of l)", self.n_tip)
+        if not 0.0 < self.cfl <= 1.0:           # before the sub-step budget, which uses it
+            raise InputError("cfl", "in (0, 1]", self.cfl)
+        check_substep_budget(self)
         positive("dx", self.dx)
         if self.mesh == "fixed" and abs(round(1.0 / self.dx) * self.dx - 1.0) > 1e-9:
             raise InputError("dx", "a divisor of l0 (l0/dx an integer)", self.dx)
@@ -102,8 +105,6 @@ class Options:
             raise InputError("transport", " or ".join(TRANSPORTS), self.transport)
         if self.blocking_at not in BLOCKING_AT:
             raise InputError("blocking_at", " or ".join(BLOCKING_AT), self.blocking_at)
-        if not 0.0 < self.cfl <= 1.0:
-            raise InputError("cfl", "in (0, 1]", self.cfl)
         if not 0.0 < self.plug_phib <= 1.0:
             raise InputError("plug_phib", "in (0, 1]", self.plug_phib)
         for name in ("t_end", "l_end"):
@@ -238,11 +239,67 @@ def n_tip_max(n, ratio=1.5):
     return k
 
 
+# The explicit particle transport takes CFL sub-steps inside every implicit step, as many as
+# the smallest cell needs: a fine tip grading costs sub-steps, not implicit steps. Measured on
+# table 5's entry ray (lam = 2.5, Phi = 0.2, Griffith start) to l = 2000 l0 (200 m, the length
+# of the cube's rays), cfl = 0.5, 3813 implicit steps at every resolution (`phasemap bench
+# --substeps` prints this table again with the estimate beside it; 2 cores shared with other jobs):
+#   n + n_tip      12+4  24+4  24+8  48+8  96+8 12+12 24+12  24+16  48+16   24+20   12+22    24+26
+#   l / smallest     69   130   664  1279  2510  1814  3371  17076  32840   86455  104744   984800
+#   sub-steps      3197  5853 22858 34326 61668 41705 64416 256409 489318 1276122 1542945 14212332
+#   wall s         0.22  0.42  0.38  1.00  4.33  0.50  1.08   1.60   2.48    6.16    5.64     97.6
+# Fine gradings: one CFL time of the smallest cell per sub-step, so the count grows like
+# l / smallest (exponent 0.99 from 24+20 to 24+26); coarse ones: the uniform cells' own limit,
+# growing with n. sub-steps = 15.6 l/smallest + 230 n fits all twelve within 31 %, and those
+# with l/smallest >= 17000 (where the budget bites) within 9 %.
+SUBSTEPS_PER_TIP, SUBSTEPS_PER_CELL = 15.6, 230.0
+# At most 3e7 sub-steps: ~3.5 min at the ~7 us each measured for 24+26 (50 cells), more with
+# more cells. A grading beyond it runs for tens of minutes to hours (96 + 32 at ratio 1.5:
+# ~7e8, which did not finish in 11 minutes). The finest ray of the default plan needs ~4e5.
+SUBSTEP_BUDGET = 3e7
+
+
+def transport_substeps(n, n_tip=0, ratio=1.5, cfl=0.5):
+    """Estimated explicit transport sub-steps of a run of table 5's ray length (2000 l0) on
+    the bounded mesh of n uniform and n_tip graded cells: the calibration above, times 0.5/cfl
+    (each sub-step is cfl of a CFL time)."""
+    h = _cell_widths(n, n_tip, ratio)
+    return (SUBSTEPS_PER_TIP * h.sum() / h[-1] + SUBSTEPS_PER_CELL * n) * (0.5 / cfl)
+
+
+def check_substep_budget(opt):
+    """Refuse (InputError naming n_tip) a bounded-mesh grading whose smallest cell would need
+    more explicit transport sub-steps than SUBSTEP_BUDGET. The one place the budget is applied
+    (Options, and through them sweeps.plan.Plan and the CLI): today to every run, since the
+    transports are explicit; a transport without CFL sub-steps would be exempted here."""
+    if opt.mesh != "bounded":
+        return
+    est = transport_substeps(opt.n, opt.n_tip, opt.tip_ratio, opt.cfl)
+    if est <= SUBSTEP_BUDGET:
+        return
+    if transport_substeps(opt.n, 0, opt.tip_ratio, opt.cfl) > SUBSTEP_BUDGET:
+        raise InputError("n", f"fewer cells: even ungraded, the explicit transport would need "
+                         f"about {est:.2g} sub-steps, over the budget of {SUBSTEP_BUDGET:.0e}",
+                         opt.n)
+    k = 0
+    while transport_substeps(opt.n, k + 1, opt.tip_ratio, opt.cfl) <= SUBSTEP_BUDGET:
+        k += 1
+    raise InputError("n_tip", f"an integer in [0, {k}] for n = {opt.n} at tip_ratio "
+                     f"{opt.tip_ratio:g}, cfl {opt.cfl:g}: its smallest cell would need about "
+                     f"{est:.2g} explicit transport sub-steps on a 2000 l0 ray, over the budget "
+                     f"of {SUBSTEP_BUDGET:.0e} (more than a few minutes)", opt.n_tip)
+
+
+def _cell_widths(n, n_tip, ratio):
+    """Relative widths: n uniform cells of 1, then n_tip shrinking by `ratio` toward the front."""
+    return np.concatenate([np.ones(n), ratio ** -np.arange(1.0, n_tip + 1.0)])
+
+
 def tip_graded_faces(n, n_tip=0, ratio=1.5):
     """Faces on xi: n uniform cells, then n_tip cells shrinking by `ratio` toward the front, so
     that the zone behind the tip where w < 6a (a fixed physical size while l grows) stays
     resolved; n_tip = 0 is the uniform mesh."""
-    h = np.concatenate([np.ones(n), ratio ** -np.arange(1.0, n_tip + 1.0)])
+    h = _cell_widths(n, n_tip, ratio)
     faces = np.concatenate([[0.0], np.cumsum(h) / h.sum()])
     faces[-1] = 1.0                      # exactly: the Griffith weight sqrt(1 - xi^2) needs xi <= 1
     return faces

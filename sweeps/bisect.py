@@ -18,8 +18,9 @@ class Bracket:
     def __init__(self, Phi, lo, hi, tol, lam_min, lam_max, grow=4.0):
         self.Phi, self.lo, self.hi, self.tol = Phi, float(lo), float(hi), float(tol)
         self.lam_min, self.lam_max, self.grow = float(lam_min), float(lam_max), float(grow)
-        self.kinds = {}
-        self.outcome = None              # None while searching; then "found" | "no-switch" | "failed"
+        self.kinds = {}                  # what the search decided on: lam -> plug kind
+        self.results = {}                # every run of this bracket that came back, also late ones
+        self.outcome = None              # None while searching; then "found" | "no_switch" | "failed"
         self.reason = ""
 
     # -- what to run next ------------------------------------------------------------------
@@ -52,6 +53,13 @@ class Bracket:
         return out
 
     # -- what came back --------------------------------------------------------------------
+    def took(self, lam, kind):
+        """A run of this bracket came back (finished or failed): count it, and search on with it
+        unless the outcome is already decided (a speculative run that ends after the answer)."""
+        self.results[lam] = kind
+        if self.outcome is None:
+            self.update(lam, kind)
+
     def update(self, lam, kind):
         """Take a plug kind and re-derive the bracket from everything known so far."""
         self.kinds[lam] = kind
@@ -65,7 +73,7 @@ class Bracket:
         if not entry:                            # the switch lies below everything run
             low = other[0]
             if low <= self.lam_min * (1 + 1e-12):
-                self.outcome = "no-switch"
+                self.outcome = "no_switch"
                 self.reason = f"no entry plug down to lam = {low:.4g} ({self.kinds[low]})"
                 return
             self.hi, self.lo = low, max(self.lam_min, low / self.grow)
@@ -76,7 +84,7 @@ class Bracket:
         if not hi_candidates:                    # the switch lies above everything run
             high = entry[-1]
             if high >= self.lam_max * (1 - 1e-12):
-                self.outcome = "no-switch"
+                self.outcome = "no_switch"
                 self.reason = f"entry plugs up to lam = {high:.4g}"
                 return
             self.lo, self.hi = high, min(self.lam_max, high * self.grow)
@@ -110,12 +118,19 @@ class Bracket:
         return True
 
     def report(self):
+        """The answer as plain values. n_runs counts every run the search made for this Phi
+        whose result came back, finished or failed (n_failed of them failed), also one that
+        came back after the answer was known, and whether computed now or found in the run
+        store; a run still pending when the whole search ends is not counted. runs: each of
+        them, lam -> plug kind ("failed" for a failed one)."""
         return dict(Phi=self.Phi, outcome=self.outcome, reason=self.reason,
                     lambda_c=self.lambda_c,
                     lo=self.lo if self.outcome == "found" else None,
                     hi=self.hi if self.outcome == "found" else None,
-                    n_runs=len(self.kinds), above=self.above(), monotone=self.monotone(),
-                    runs={f"{x:.12g}": k for x, k in sorted(self.kinds.items())})
+                    n_runs=len(self.results),
+                    n_failed=sum(k == "failed" for k in self.results.values()),
+                    above=self.above(), monotone=self.monotone(),
+                    runs={f"{x:.12g}": k for x, k in sorted(self.results.items())})
 
 
 def search(brackets, evaluate_many, slots):
@@ -143,8 +158,7 @@ def search(brackets, evaluate_many, slots):
             break
         (i, lam), kind = evaluate_many(asks)
         pending.pop((i, lam), None)
-        if brackets[i].outcome is None:
-            brackets[i].update(lam, kind)
+        brackets[i].took(lam, kind)
     for b in brackets:
         if b.outcome is None:
             b.outcome, b.reason = "failed", "the search did not finish"

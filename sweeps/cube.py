@@ -2,12 +2,15 @@
 
 Dimensions: Phi (injected concentration), lam (ray slope), logl (position along a ray,
 log10 l/l0) and Phi_c (the concentrations whose lam_c was bisected). Categorical fields are
-integer codes with flag_values / flag_meanings and an explicit not-run code 0. Along a ray,
+integer codes with flag_values / flag_meanings and an explicit not_run code 0; every code name
+is one CF flag_meanings word (letters, digits, underscores), spelled the same in the records,
+the bisection reports, the JSON and the cube. Along a ray,
 l/L_k = (l/l0)/K0^2 and l/L_a = lam (l/l0)/K0^2 (eq. 3.15), stored as coordinates.
 Written atomically: a temporary file in the same directory, then a rename.
 """
 import json
 import platform
+import re
 import subprocess
 from pathlib import Path
 
@@ -17,12 +20,16 @@ from .atomic import atomic_path
 from .rays import PLUG_CODES, STATE_CODES
 from .store import solver_version
 
-OUTCOME_CODES = {"not-run": 0, "found": 1, "no-switch": 2, "failed": 3}
+OUTCOME_CODES = {"not_run": 0, "found": 1, "no_switch": 2, "failed": 3}
+_CF_WORD = re.compile(r"^[A-Za-z0-9_]+$")     # CF 1.8 s3.5: flag_meanings are blank-separated words
 
 
 def _flags(codes):
+    bad = [k for k in codes if not _CF_WORD.match(k)]
+    if bad:                              # a name the cube could not store as itself
+        raise ValueError(f"code names {bad} are not CF flag_meanings words")
     return dict(flag_values=np.array(list(codes.values()), dtype=np.int8),
-                flag_meanings=" ".join(k.replace("-", "_") for k in codes))
+                flag_meanings=" ".join(codes))
 
 
 def decode(var):
@@ -135,7 +142,7 @@ def with_lambda_c(ds, reports):
                                     lambda_c_err=r.get("err"), bisect_runs=r["n_runs"],
                                     lam_searched_min=min(map(float, r["runs"])) if r.get("runs") else None,
                                     lam_searched_max=max(map(float, r["runs"])) if r.get("runs") else None,
-                                    outcome=r["outcome"].replace("-", "_"))
+                                    outcome=r["outcome"])
     if not old:
         return ds
     P = np.array(sorted(old))
@@ -143,7 +150,6 @@ def with_lambda_c(ds, reports):
     def col(k):
         return np.array([np.nan if old[p][k] is None else float(old[p][k]) for p in P])
 
-    codes = {k.replace("-", "_"): v for k, v in OUTCOME_CODES.items()}
     ds = ds.assign_coords(Phi_c=("Phi_c", P, dict(units="1", long_name="phibar_0 of the lam_c bisection")))
     ds["lambda_c"] = ("Phi_c", col("lambda_c"), dict(units="1", long_name="critical slope lambda_c (entry below, tip above)"))
     ds["lambda_c_lo"] = ("Phi_c", col("lambda_c_lo"), dict(units="1", long_name="lower end of the final bracket (entry plug)"))
@@ -151,8 +157,8 @@ def with_lambda_c(ds, reports):
     ds["lambda_c_err"] = ("Phi_c", col("lambda_c_err"), dict(units="1", long_name="resolution error: |lambda_c - lambda_c at the next coarser mesh|"))
     ds["lam_searched_min"] = ("Phi_c", col("lam_searched_min"), dict(units="1", long_name="smallest lambda the bisection ran"))
     ds["lam_searched_max"] = ("Phi_c", col("lam_searched_max"), dict(units="1", long_name="largest lambda the bisection ran"))
-    ds["bisect_runs"] = ("Phi_c", col("bisect_runs"), dict(units="1", long_name="runs the bisection took"))
-    ds["bisect_outcome"] = ("Phi_c", np.array([codes[old[p]["outcome"]] for p in P], np.int8),
+    ds["bisect_runs"] = ("Phi_c", col("bisect_runs"), dict(units="1", long_name="runs the bisection made, finished and failed (its report's n_runs)"))
+    ds["bisect_outcome"] = ("Phi_c", np.array([OUTCOME_CODES[old[p]["outcome"]] for p in P], np.int8),
                             dict(long_name="outcome of the bisection", **_flags(OUTCOME_CODES)))
     return ds
 

@@ -39,8 +39,12 @@ def coarser(plan):
 
 
 def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True):
-    """lam_c for each Phi (all advanced concurrently); each report has lambda_c, lo, hi,
-    n_runs, err (the same search at the next coarser resolution) and wall_s."""
+    """lam_c for each Phi (all advanced concurrently); each report (also `phasemap bisect
+    --json`) has outcome ("found", "no_switch" or "failed"), lambda_c, lo, hi; n_runs: every
+    run the search made for this Phi, finished and failed (n_failed of them failed; see
+    sweeps.bisect.Bracket.report), and n_runs_coarse, n_failed_coarse the same for the error
+    bar's search; err (|lambda_c - the coarser mesh's|); computed: the runs of all these
+    searches computed now rather than found in the run store; wall_s."""
     tol = plan.bisect_tol if tol is None else tol
     t0 = time.perf_counter()
 
@@ -60,6 +64,7 @@ def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True):
             r["err"] = (abs(r["lambda_c"] - c["lambda_c"])
                         if r["lambda_c"] is not None and c["lambda_c"] is not None else None)
             r["n_runs_coarse"] = c["n_runs"]
+            r["n_failed_coarse"] = c["n_failed"]
     wall = time.perf_counter() - t0
     for r in reports:
         r["wall_s"] = wall

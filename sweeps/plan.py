@@ -14,7 +14,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     K, A        optional (K, A) grid: each pair is mapped to the ray lam = K^2/A (added to lam)
     start_Lk    l0/L_k at the start of every ray (> 1/32, the O-regime boundary)
     l_max       the largest l/l0 a ray is followed to;  La_max  the largest l/L_a
-    n, n_tip    resolution of the bounded mesh (uniform cells, at least n_tip tip-graded cells)
+    n, n_tip    resolution of the bounded mesh (uniform cells, at least n_tip tip-graded cells);
+                refused (n_tip named) when the finest ray's grading needs more explicit
+                transport sub-steps than solver.simulate.SUBSTEP_BUDGET
     tip_cell    the largest size (in l0) of the smallest tip cell at the end of a ray: more
                 graded cells are added until it holds, so that the blocked zone behind the tip
                 (where w < 6a, of a fixed physical size) stays resolved as l grows; inf: off
@@ -35,7 +37,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from solver.params import InputError
-from solver.simulate import BLOCKING_AT, TRANSPORTS, n_tip_max
+from solver.simulate import BLOCKING_AT, TRANSPORTS, Options, n_tip_max
 
 DEFAULT_START_LK = 1.04 / 32.0
 
@@ -154,6 +156,26 @@ def _check(p):
         raise InputError("transport", " or ".join(TRANSPORTS), p.transport)
     if p.blocking_at not in BLOCKING_AT:
         raise InputError("blocking_at", " or ".join(BLOCKING_AT), p.blocking_at)
+    _check_finest_ray(p)
+
+
+def _check_finest_ray(p):
+    """The finest grading any ray of the plan gets (the longest ray: tip_cell adds tip cells as
+    l grows) must be one Options accept, within the explicit transport sub-step budget
+    (solver.simulate.check_substep_budget): refused here, before any worker runs it."""
+    from sweeps.rays import ray_end, ray_n_tip
+    lam = min(p.lams())
+    l_end = ray_end(p, lam)
+    k = ray_n_tip(p, l_end)
+    try:
+        Options(n=p.n, n_tip=k, l_end=l_end, transport=p.transport, blocking_at=p.blocking_at,
+                plug_phib=p.plug_phib)
+    except InputError as e:
+        if k == p.n_tip:
+            raise
+        raise InputError("n_tip", f"one whose finest ray Options accept: tip_cell = "
+                         f"{p.tip_cell:g} grows it to {k} on the ray lam = {lam:g} (to l = "
+                         f"{l_end:g} l0), and there {e}", p.n_tip) from None
 
 
 FIELDS = {f.name: f for f in fields(Plan)}

@@ -12,9 +12,9 @@ import numpy as np
 from solver.params import Dimensionless
 from solver.simulate import FAILED, Options, n_tip_max, simulate, tip_graded_faces
 
-# state along a ray (cube variable `state`): integer codes with a not-run code 0
-STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5}
-PLUG_CODES = {"not-run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4}
+# state along a ray (cube variable `state`): integer codes with a not_run code 0
+STATE_CODES = {"not_run": 0, "O": 1, "H": 2, "transport": 3, "entry_plugged": 4, "tip_plugged": 5}
+PLUG_CODES = {"not_run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4}
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 
 
@@ -27,6 +27,17 @@ def tip_cells(n, n_tip, l_end, tip_cell, ratio=1.5):
     return k
 
 
+def ray_end(plan, lam):
+    """l_end (in l0) of the ray lam: l_max, or where l/L_a reaches La_max."""
+    return float(min(plan.l_max, plan.La_max * (plan.K0 * plan.K0 / lam)))   # La_max A0
+
+
+def ray_n_tip(plan, l_end):
+    """The tip-graded cells of a ray to l_end: plan.n_tip, or more as tip_cell needs."""
+    return plan.n_tip if math.isinf(plan.tip_cell) else tip_cells(plan.n, plan.n_tip, l_end,
+                                                                  plan.tip_cell)
+
+
 def ray_spec(plan, lam, Phi, *, what="trajectory"):
     """The inputs of one run of `plan` on the ray lam at Phi (all that decides its result).
 
@@ -34,9 +45,8 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
     kind, time and place (bisection), and both stop at the plug."""
     K0 = plan.K0
     A0 = K0 * K0 / lam
-    l_end = float(min(plan.l_max, plan.La_max * A0))
-    n_tip = plan.n_tip if math.isinf(plan.tip_cell) else tip_cells(plan.n, plan.n_tip, l_end,
-                                                                   plan.tip_cell)
+    l_end = ray_end(plan, lam)
+    n_tip = ray_n_tip(plan, l_end)
     return dict(lam=float(lam), Phi=float(Phi), K0=K0, A0=A0,
                 l_end=l_end, n=plan.n, n_tip=n_tip,
                 inlet=plan.inlet, plug_phib=plan.plug_phib, transport=plan.transport,
@@ -47,7 +57,7 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
 
 def positions(spec):
     """Sample points along the ray, common to every ray of a plan: log10(l/l0) from 0 to
-    log10(l_max) (a ray whose l_end is shorter is not-run beyond it)."""
+    log10(l_max) (a ray whose l_end is shorter is not_run beyond it)."""
     return np.linspace(0.0, spec["logl_max"], spec["positions"])
 
 
@@ -60,7 +70,7 @@ def _states(res):
     if entry is not None:
         code[t >= entry["t"]] = STATE_CODES["transport"]
     if plug is not None:
-        code[t >= plug["t"]] = STATE_CODES[plug["where"] + "-plugged"]
+        code[t >= plug["t"]] = STATE_CODES[plug["where"] + "_plugged"]
     return code
 
 
@@ -76,7 +86,7 @@ def _sample(res, spec):
     plug = res.event("plug")
     if plug is not None:                 # past the plug, to the ray's end: the plugged region
         reached = reached | ((pos > logl[-1]) & (pos <= math.log10(spec["l_end"]) + 1e-12))
-    state = np.where(reached, state, STATE_CODES["not-run"])
+    state = np.where(reached, state, STATE_CODES["not_run"])
     lp = np.asarray(res.lp)[idx] / np.asarray(res.l)[idx]
 
     def col(a):

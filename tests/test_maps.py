@@ -1,7 +1,7 @@
 """Figures 9, 10, 13, 14 from the cube, plug predictions, and the one-command main job.
 
 A small cube is built once by a real sweep (two Phi, three rays, lam_c bisected at both Phi).
-Our solver finds no plug on these rays (plug kind "none" everywhere, bisection "no-switch"):
+Our solver finds no plug on these rays (plug kind "none" everywhere, bisection "no_switch"):
 that is a physics result, so nothing here assumes a plug in the real cube. A SYNTHETIC cube
 (the real one with plug / state codes and lam_c set by hand) gives predictions on both sides
 of lam_c. Subprocess tests run `python -m phasemap` from the project root.
@@ -63,7 +63,7 @@ def _synthetic(ds):
         for j, lam in enumerate(lams):
             kind = "entry" if lam < lc else "tip"
             plug[i, j] = PLUG_CODES[kind]
-            state[i, j, -3:] = STATE_CODES[kind + "-plugged"]
+            state[i, j, -3:] = STATE_CODES[kind + "_plugged"]
             syn["t_plug"].values[i, j] = 2.0 + j
             syn["l_plug"].values[i, j] = 10.0 + j
     return _cube.with_lambda_c(syn, LAMBDA_C)

@@ -106,8 +106,8 @@ def test_plug_event_kind_place_and_states(plugging_runs):
         assert p["where"] == kind and r.plug == kind
         assert (p["x"] < 0.5 * p["l"]) == (kind == "entry")
         s = _states(r)
-        assert np.all(s[r.t >= p["t"]] == STATE_CODES[kind + "-plugged"])
-        assert np.all(s[r.t < p["t"]] != STATE_CODES[kind + "-plugged"])
+        assert np.all(s[r.t >= p["t"]] == STATE_CODES[kind + "_plugged"])
+        assert np.all(s[r.t < p["t"]] != STATE_CODES[kind + "_plugged"])
     assert plugging_runs[0].phib_max <= 1.0                 # Godunov: bounded by construction
 
 

@@ -27,6 +27,6 @@ def test_states_along_a_run():
 
 
 def test_state_codes_match_the_cube():
-    """The run's state indices are the cube's codes minus its not-run code 0."""
+    """The run's state indices are the cube's codes minus its not_run code 0."""
     from sweeps.rays import STATE_CODES
     assert all(STATE_CODES[k] == i + 1 for i, k in enumerate(STATES))

@@ -2,11 +2,10 @@
 
 Bad input anywhere (CLI flags, plan files, cube paths, predictions) must give one line on
 stderr naming the parameter, exit status 2, and write nothing. A sweep killed with SIGKILL at
-random moments and resumed, several times over, must end with the cube of an uninterrupted
-sweep (the run store only ever holds whole records)."""
+chosen points of its progress and resumed, several times over, must end with the cube of an
+uninterrupted sweep (the run store only ever holds whole records)."""
 import json
 import os
-import random
 import re
 import signal
 import subprocess
@@ -70,6 +69,9 @@ MALFORMED = [
     (["sweep", "{plan:bad_inlet}", "--out", "o.nc"], "inlet"),
     (["sweep", "missing.toml", "--out", "o.nc"], "plan"),
     (["sweep", "default", "n=3", "--out", "o.nc"], "n"),
+    (["sweep", "default", "n=96", "n_tip=32", "--out", "o.nc"], "n_tip"),      # sub-step budget
+    (["sweep", "default", "tip_cell=1e-6", "--out", "o.nc"], "n_tip"),         # grown past it
+    (["bisect", "--Phi", "0.2", "n_tip=28"], "n_tip"),
     (["sweep", "default", "lam_max=0.1", "--out", "o.nc"], "lam_max"),
     (["sweep", "default", "noequals", "--out", "o.nc"], "override"),
     (["sweep", "default", "--out", "o.txt"], "out"),
@@ -120,38 +122,63 @@ def test_at_least_thirty_malformed_inputs():
     assert len(MALFORMED) >= 30
 
 
+def _records(runs):
+    """The run store's records, each checked to be whole JSON (a partial one fails here)."""
+    recs = sorted(runs.glob("*.json")) + sorted(runs.glob("failed/*.json")) if runs.exists() else []
+    for f in recs:
+        json.loads(f.read_text())
+    return recs
+
+
 @pytest.mark.slow
-def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_cube(tmp_path):
+def test_sigkill_on_progress_then_resume_gives_the_uninterrupted_cube(tmp_path):
     """Kill `phasemap sweep` (its whole process group: driver, scheduler, workers) with SIGKILL
-    at random moments, three times, then let it finish: the cube equals the one of an
-    uninterrupted sweep, and no partial record is ever left in the store."""
+    when its run store has reached chosen record counts (the first record, about half, about
+    three quarters of the rays), then let it finish: the cube equals the one of an
+    uninterrupted sweep, no partial record is ever left in the store, and the records that
+    were already there are not recomputed. The kills follow the store's progress, not the
+    clock, so they happen on a fast machine and on a slow one alike."""
     import xarray as xr
+    # 24 rays of ~0.15 s each on 2 workers: records arrive ~0.1 s apart, and the store is polled
+    # every 2 ms, so a kill lands between records however fast the machine is
     plan = ["n=8", "n_tip=2", "l_max=40", "positions=8", "Phi=[0.2,0.4]",
-            "lam=[0.5,1.0,3.0,10.0,30.0,100.0]", "bisect_Phi=[]"]
+            "lam=[0.5,0.7,1.0,1.5,2.0,3.0,5.0,7.0,10.0,20.0,30.0,100.0]", "bisect_Phi=[]"]
+    total = 24
     ref_dir, kill_dir = tmp_path / "ref", tmp_path / "kill"
     ref_dir.mkdir()
     kill_dir.mkdir()
     p = phasemap("sweep", "default", *plan, "--out", "c.nc", cwd=ref_dir)
     assert p.returncode == 0, p.stderr
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    rng = random.Random(7)
-    kills = 0
-    for _ in range(3):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               PHASEMAP_STORE=str(kill_dir / "store"))
+    runs = kill_dir / "c.runs"
+    kills = []                           # record counts in the store when each kill landed
+    for target in (1, total // 2, 3 * total // 4):
+        target = max(target, len(_records(runs)) + 1)    # each kill after new progress
         proc = subprocess.Popen([sys.executable, "-m", "phasemap", "sweep", "default", *plan,
                                  "--out", "c.nc"], cwd=kill_dir, env=env, start_new_session=True,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(rng.uniform(3.0, 9.0))
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            kills += 1
-        proc.wait(timeout=60)
-        runs = kill_dir / "c.runs"
-        if runs.exists():
-            for f in runs.glob("*.json"):        # every record left is whole JSON
-                json.loads(f.read_text())
-    assert kills >= 1
+        try:
+            t0 = time.monotonic()
+            while proc.poll() is None and len(list(runs.glob("*.json"))) < target:
+                assert time.monotonic() - t0 < 600, f"no progress to {target} records in 600 s"
+                time.sleep(0.002)        # a poll interval, not a wait for a state
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                kills.append(len(_records(runs)))
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=60)
+        _records(runs)                   # every record left is whole JSON
+    print(f"kills at store counts {kills} of {total}")
+    assert len(kills) >= 2, kills
+    assert kills[0] > 0 and kills == sorted(set(kills)), kills      # each after new records
+    before = {f.name: f.stat().st_mtime_ns for f in runs.glob("*.json")}
     p = phasemap("sweep", "default", *plan, "--out", "c.nc", cwd=kill_dir)
     assert p.returncode == 0, p.stderr
+    after = {f.name: f.stat().st_mtime_ns for f in runs.glob("*.json")}
+    assert len(after) == total and all(after[k] == v for k, v in before.items())   # none redone
     a = xr.open_dataset(ref_dir / "c.nc").load().drop_vars("wall_s")
     b = xr.open_dataset(kill_dir / "c.nc").load().drop_vars("wall_s")
     xr.testing.assert_identical(a, b)

@@ -154,12 +154,12 @@ def test_bisect_growth_is_geometric_from_the_start_bracket():
 @pytest.mark.parametrize("kind", ["tip", "none", "entry"])
 @pytest.mark.parametrize("slots", [1, 3])
 def test_bisect_reports_no_switch(kind, slots):
-    """All tip / all none: grows down to lam_min and stops "no-switch"; all entry: grows up to
+    """All tip / all none: grows down to lam_min and stops "no_switch"; all entry: grows up to
     lam_max. The bracket never leaves [lam_min, lam_max] and lambda_c is None."""
     b = bracket(lam_min=0.05, lam_max=2000.0)
     ev = FakeCluster([lambda lam: kind])
     search([b], ev, slots)
-    assert b.outcome == "no-switch", (b.outcome, b.reason)
+    assert b.outcome == "no_switch", (b.outcome, b.reason)
     assert b.lambda_c is None and b.report()["lo"] is None and b.report()["hi"] is None
     lams = [lam for _, lam in ev.asked]
     assert all(0.05 <= x <= 2000.0 for x in lams)
@@ -175,6 +175,47 @@ def test_bisect_failed_run_stops_the_bracket():
     ev = FakeCluster([lambda lam: "failed" if lam > 5 else "entry"])
     search([b], ev, 1)
     assert b.outcome == "failed" and "10" in b.reason
+    rep = b.report()
+    assert rep["n_runs"] == 2 and rep["n_failed"] == 1 and rep["runs"]["10"] == "failed"
+
+
+def test_bisect_n_runs_counts_every_run_finished_and_failed():
+    """n_runs counts every run of a Phi whose result came back: the failed one, and the ones
+    that came back after its outcome was decided (here: bracket 0's first k-section of [1, 10]
+    has a run that fails, below 2.5, while its other interior runs are still out; bracket 1
+    searches on, so those return too). Exactly the runs the cluster answered, none twice, none
+    from another bracket."""
+    brs = [bracket(Phi=0.2), bracket(Phi=0.4)]
+    ev = FakeCluster([lambda lam: "failed" if 1.0 < lam < 2.5 else switch_at(5.0)(lam),
+                      switch_at(7.0)])
+    search(brs, ev, 8)
+    assert brs[0].outcome == "failed" and brs[1].outcome == "found"
+    answered = [a for a in ev.asked if a not in [q for _, q in ev.queue]]
+    for i, b in enumerate(brs):
+        rep = b.report()
+        mine = [lam for j, lam in answered if j == i]
+        assert rep["n_runs"] == len(mine) == len(set(mine)), (i, rep["n_runs"], mine)
+        assert rep["n_failed"] == sum(ev.kinds[i](x) == "failed" for x in mine)
+        assert set(rep["runs"]) == {f"{x:.12g}" for x in mine}
+    late = set(brs[0].results) - set(brs[0].kinds)
+    assert late, "the test needs a run of bracket 0 that came back after its outcome"
+    assert brs[0].report()["n_failed"] == 1
+    assert sum(b.report()["n_runs"] for b in brs) == ev.calls     # every answer counted once
+
+
+def test_outcome_spelling_is_one_cf_word_everywhere():
+    """The bisection's outcomes are the cube's code names as spelled (no_switch), and every
+    categorical code name is one CF flag_meanings word; a hyphenated name is refused."""
+    outcomes = set()
+    for kinds in ([lambda lam: "tip"], [switch_at(3.0)], [lambda lam: "failed"]):
+        b = bracket()
+        search([b], FakeCluster(kinds), 2)
+        outcomes.add(b.report()["outcome"])
+    assert outcomes == {"no_switch", "found", "failed"} <= set(_cube.OUTCOME_CODES)
+    for codes in (_cube.OUTCOME_CODES, PLUG_CODES, STATE_CODES):
+        assert _cube._flags(codes)["flag_meanings"].split() == list(codes)
+    with pytest.raises(ValueError, match="no-switch"):
+        _cube._flags({"no-switch": 1})
 
 
 def test_bisect_brackets_advance_concurrently():
@@ -272,6 +313,23 @@ def test_plan_bad_overrides_raise_input_error(case, param):
     assert param in str(e.value)
     if param == "override":
         assert case[0].split("=")[0] in str(e.value)      # the offending text is named
+
+
+@pytest.mark.parametrize("case", [["n=96", "n_tip=32"], ["n_tip=28"], ["tip_cell=1e-6"]])
+def test_plan_refuses_a_grading_over_the_substep_budget(case):
+    """n_tip (given, or grown by tip_cell on the plan's longest ray) whose smallest cell needs
+    more explicit transport sub-steps than the budget: refused naming n_tip, before any run."""
+    from solver.simulate import SUBSTEP_BUDGET
+    with pytest.raises(InputError) as e:
+        load(PLANS / "default.toml", case)
+    assert e.value.param == "n_tip" and "sub-steps" in str(e.value)
+    assert f"{SUBSTEP_BUDGET:.0e}" in str(e.value)
+
+
+def test_plan_accepts_the_finest_grading_within_the_budget():
+    from solver.simulate import SUBSTEP_BUDGET, transport_substeps
+    p = load(PLANS / "default.toml", ["n_tip=27", "tip_cell=1e9"])     # tip_cell adds none
+    assert transport_substeps(p.n, p.n_tip) <= SUBSTEP_BUDGET < transport_substeps(p.n, 28)
 
 
 def test_plan_bad_files_raise_input_error(tmp_path):
@@ -398,9 +456,9 @@ def test_sweep_cube_layout(base_sweep):
         assert "flag_values" in v.attrs and "flag_meanings" in v.attrs
         meanings = _cube.decode(v)
         assert meanings[0] == "not_run"
-        assert meanings == {c: k.replace("-", "_") for k, c in codes.items()}
+        assert meanings == {c: k for k, c in codes.items()}      # the code names, as spelled
         assert set(np.unique(v.values)) <= set(meanings)
-    assert (ds["plug"].values != PLUG_CODES["not-run"]).all()
+    assert (ds["plug"].values != PLUG_CODES["not_run"]).all()
     assert (ds["plug"].values != PLUG_CODES["failed"]).all()
     assert (ds["state"].values[..., 0] != 0).all()          # every ray has its start
     for c in ds.coords:
@@ -464,7 +522,7 @@ def test_cube_lambda_c_merge(base_sweep, tmp_path):
     status; a later report for the same Phi replaces the old one, other Phi are kept."""
     _, ds, _ = base_sweep
     reps = [dict(Phi=0.2, outcome="found", lambda_c=3.0, lo=2.95, hi=3.05, err=0.2, n_runs=9),
-            dict(Phi=0.6, outcome="no-switch", lambda_c=None, lo=None, hi=None, n_runs=5)]
+            dict(Phi=0.6, outcome="no_switch", lambda_c=None, lo=None, hi=None, n_runs=5)]
     ds1 = _cube.with_lambda_c(ds, reps)
     out = tmp_path / "l.nc"
     _cube.write(ds1, out)
@@ -474,7 +532,7 @@ def test_cube_lambda_c_merge(base_sweep, tmp_path):
     lc = {r["Phi"]: r for r in jobs.status(out)["lambda_c"]}
     assert lc[0.2]["lambda_c"] == 3.0 and lc[0.2]["lo"] == 2.95 and lc[0.2]["err"] == 0.2
     assert lc[0.2]["outcome"] == "found"
-    assert lc[0.6]["lambda_c"] is None and lc[0.6]["outcome"] in ("no-switch", "no_switch")
+    assert lc[0.6]["lambda_c"] is None and lc[0.6]["outcome"] == "no_switch"
     ds2 = _cube.with_lambda_c(back, [dict(Phi=0.2, outcome="found", lambda_c=4.0, lo=3.9, hi=4.1,
                                           n_runs=7)])
     assert ds2["lambda_c"].values[0] == 4.0 and math.isnan(ds2["lambda_c_err"].values[0])
@@ -601,7 +659,7 @@ def test_cli_bisect_json(tmp_path):
     for k in ("lambda_c", "lo", "hi", "n_runs", "wall_s"):
         assert k in rep, k
     assert rep["Phi"] == 0.3 and rep["tol"] == 0.05 and rep["workers"] == 2
-    assert rep["outcome"] in ("found", "no-switch")
+    assert rep["outcome"] in ("found", "no_switch")
     assert rep["n_runs"] >= 2 and rep["wall_s"] > 0
     if rep["outcome"] == "found":
         assert rep["lo"] <= rep["lambda_c"] <= rep["hi"] and rep["hi"] / rep["lo"] - 1 <= 0.05

@@ -263,11 +263,16 @@ def test_never_nan():
     assert tip_volume(0.0, 1.0, 1.0) == (0.0, 0.0, 0.0) and tip_opening(-1.0, 1.0, 1.0) == 0.0
 
 
-def test_build_time():
-    """Table build at import: ~0.1 s single-threaded; 2 s bound for a loaded test machine."""
+def test_table_build_is_reproducible():
+    """The table built at import is what a rebuild gives, bit for bit (it is deterministic, so
+    every worker process has the same one). Its cost (~0.1 s single-threaded) is printed, not
+    asserted: a timed assertion would depend on the machine's speed."""
     t = time.perf_counter()
-    T._build_table()
-    assert time.perf_counter() - t < 2.0
+    again = T._build_table()
+    print(f"tip table build: {time.perf_counter() - t:.3f} s")
+    assert again.keys() == T.TABLE.keys()
+    for k, v in T.TABLE.items():
+        assert np.array_equal(np.asarray(again[k]), np.asarray(v)), k
 
 
 # ------------------------------------------------------------------------------ literature

@@ -156,3 +156,40 @@ def test_donor_cell_reading_overfills_a_blocked_cell_godunov_does_not():
         out[donor] = peak
     assert out[False] <= 1.0 + 1e-12
     assert out[True] > 1.0
+
+
+# ----------------------------------------------------------- the explicit sub-step budget
+def test_substep_estimate_against_the_measured_ladder():
+    """solver.simulate.transport_substeps against the sub-steps measured on table 5's ray to
+    200 m (the calibration in solver/simulate.py): within 35 % everywhere and 10 % on the fine
+    gradings where the budget bites (the fit's spread over the twelve measured, 31 % and 9 %,
+    rounded up). Re-measure with `phasemap bench --substeps`."""
+    from solver.simulate import transport_substeps
+    measured = {(12, 4): 3197, (24, 8): 22858, (48, 16): 489318, (24, 20): 1276122,
+                (12, 22): 1542945, (24, 26): 14212332}
+    for (n, k), m in measured.items():
+        tol = 0.10 if k >= 16 else 0.35
+        assert transport_substeps(n, k) == pytest.approx(m, rel=tol), (n, k)
+    assert transport_substeps(24, 8, cfl=0.25) == pytest.approx(2 * transport_substeps(24, 8))
+
+
+def test_options_refuse_a_grading_over_the_substep_budget():
+    """Options name n_tip and the largest allowed; the bound moves with n and cfl; the fixed
+    mesh (no grading) is not concerned; n_tip_max still bounds the smallest cell."""
+    from solver.params import InputError
+    from solver.simulate import SUBSTEP_BUDGET, Options, transport_substeps
+    with pytest.raises(InputError) as e:
+        Options(n=96, n_tip=32, l_end=10.0)
+    assert e.value.param == "n_tip" and "[0, 24]" in str(e.value)
+    assert "sub-steps" in str(e.value) and f"{SUBSTEP_BUDGET:.0e}" in str(e.value)
+    Options(n=96, n_tip=24, l_end=10.0)
+    assert transport_substeps(96, 24) <= SUBSTEP_BUDGET < transport_substeps(96, 25)
+    Options(n=24, n_tip=27, l_end=10.0)
+    with pytest.raises(InputError) as e:
+        Options(n=24, n_tip=27, cfl=0.25, l_end=10.0)      # twice the sub-steps
+    assert e.value.param == "n_tip"
+    Options(mesh="fixed", dx=0.1, l_end=10.0)
+    with pytest.raises(InputError) as e:
+        Options(n=24, n_tip=80, l_end=10.0)
+    assert e.value.param == "n_tip" and "1e-09 of l" in str(e.value)
+
