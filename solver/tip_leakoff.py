@@ -240,8 +240,9 @@ def solve_rows(chis, lo=LO, hi=HI, per_decade=PER_DECADE):
         res = []
         for g, gr in enumerate(grids):
             if state[g] is None:
-                xx = gr.x
-                w0 = np.sqrt(xx) * np.cbrt(1.0 + BETA_M ** 3 * np.sqrt(xx))
+                xx = gr.x                # w^3 = w_k^3 + w_mt^3 + w_m^3 (k-m: solver.tip's guess)
+                wmt = BETA_MT * chi ** 0.25 * xx ** 0.625
+                w0 = np.sqrt(xx) * np.cbrt(1.0 + (wmt / np.sqrt(xx)) ** 3 + BETA_M ** 3 * np.sqrt(xx))
                 guess, lu = w0 - np.sqrt(xx), None
             else:
                 ep, dp, lu, chip = state[g]
@@ -271,12 +272,12 @@ def zeta_nodes(chi_max=CHI_MAX, dzeta=DZETA):
 def _row_table(x, e, de, chi):
     """(G, G_u, G_zeta, G_uzeta) of one row: G = ln E, E = int_0^x e, u = ln x, zeta = ln(1+chi).
 
-    int_0^{x_0} e from the k expansion e = 4 pi (1+chi) x + C3 x^{3/2} ln x (its next term is
-    O(chi^2 x^{1/2}) relative, < 1e-7 at x_0 = 1e-24 for chi <= 1e6)."""
-    x0, lx0 = x[0], np.log(x[0])
-    c3, dc3 = near_c3(chi), 64.0 / 3.0 * (5.0 + 6.0 * chi)
-    E0 = 2.0 * np.pi * (1.0 + chi) * x0 ** 2 + c3 * x0 ** 2.5 * (0.4 * lx0 - 0.16)
-    dE0 = 2.0 * np.pi * x0 ** 2 + dc3 * x0 ** 2.5 * (0.4 * lx0 - 0.16)
+    int_0^{x_0} e from e = 4 pi (1+chi) x [1 + c (x/x_0)^{1/2}] with c fixed by the solved e_0
+    (the k expansion; what it leaves out, the ln x of the next term, is ~1e-6 of E at x_0 for
+    chi = 1e6 and decays like (x_0/x)^2)."""
+    x0 = x[0]
+    al, dal = 4.0 * np.pi * (1.0 + chi) * x0, 4.0 * np.pi * x0
+    E0, dE0 = x0 * (0.1 * al + 0.4 * e[0]), x0 * (0.1 * dal + 0.4 * de[0])
     E, dE = _tip._cumulative(x, e, de)
     E, dE = E + E0, dE + dE0
     G, Gu = np.log(E), x * e / E
@@ -320,9 +321,15 @@ def build(chi_max=CHI_MAX, dzeta=DZETA, lo=LO, hi=HI, per_decade=PER_DECADE):
 
 
 @functools.lru_cache(maxsize=1)
+def built():
+    """The table and its raw rows (dict, see `build`), computed once per process."""
+    return build()
+
+
 def tables():
-    """The tuple (G, G_u, G_zeta, G_uzeta, P) every kernel takes, built on first use (~1 s)."""
-    t = build()
+    """The tuple (G, G_u, G_zeta, G_uzeta, P) every kernel takes, built on first use
+    (~1.4 s of one idle core; numba freezes globals at compile time, hence an argument)."""
+    t = built()
     return (t["G"], t["GU"], t["GZ"], t["GUZ"], t["P"])
 
 
@@ -407,18 +414,22 @@ def _lnE(u, z, T):
     uN = u0 + du * (nu - 1)
     chi = np.expm1(z)
     if u < u0:
+        # E = 2 pi (1+chi) x^2 (1 + d), d = r (q1 + q2 ln r) + q3 r^2, r = (x/x_lo)^{1/2}: the k
+        # expansion's x^{1/2} ln x term (q2 from near_c3) plus a fitted x^{1/2} and x terms
         g0, gu0, gz0, guz0 = _bicubic(u0, z, T)
         lc0 = np.log(2.0 * np.pi) + z                      # ln 2 pi (1 + chi)
         rho = np.exp(g0 - lc0 - 2.0 * u0)
         drho = rho * (gz0 - 1.0)
-        q1 = 2.0 * (rho - 1.0 - (gu0 - 2.0) * rho)
-        dq1 = 2.0 * (drho - (gu0 - 2.0) * drho - guz0 * rho)
-        q2 = (gu0 - 2.0) * rho - 0.5 * q1
-        dq2 = (gu0 - 2.0) * drho + guz0 * rho - 0.5 * dq1
-        r = np.exp(0.5 * (u - u0))
-        m = 1.0 + q1 * r + q2 * r * r
-        return (lc0 + 2.0 * u + np.log(m), 2.0 + (0.5 * q1 * r + q2 * r * r) / m,
-                1.0 + (dq1 * r + dq2 * r * r) / m)
+        sq = np.exp(0.5 * u0) * 0.8 * 64.0 / 3.0 / (2.0 * np.pi)
+        q2, dq2 = sq * (2.0 + 3.0 * chi), sq * 3.0 * (1.0 + chi)
+        q3 = 2.0 * (gu0 - 2.0) * rho - (rho - 1.0) - q2
+        dq3 = 2.0 * (guz0 * rho + (gu0 - 2.0) * drho) - drho - dq2
+        q1, dq1 = rho - 1.0 - q3, drho - dq3
+        lr = 0.5 * (u - u0)
+        r = np.exp(lr)
+        m = 1.0 + r * (q1 + q2 * lr) + q3 * r * r
+        return (lc0 + 2.0 * u + np.log(m), 2.0 + 0.5 * r * (q1 + q2 + q2 * lr + 2.0 * q3 * r) / m,
+                1.0 + (r * (dq1 + dq2 * lr) + dq3 * r * r) / m)
     if u > uN:
         gN, guN, gzN, guzN = _bicubic(uN, z, T)
         L0, Lu0, Lz0, Luz0 = _far_series(uN, chi, P)
@@ -456,10 +467,13 @@ def _lnO(v, T):
     lcm = P[5]
     ub = v + 6.0 * lcm
     G, Gu, Gz = _lnE(ub, np.log1p(np.exp(lcm)), T)
-    ex = np.exp(G - 1.5 * ub)
-    lphi = 1.5 * ub + np.log(2.0 / 3.0 + ex)
-    return (lphi - np.log(8.0 / 13.0 * BETA_MT) - 0.25 * lcm - 13.0 / 8.0 * ub,
-            (1.0 + ex * Gu) / (2.0 / 3.0 + ex) - 13.0 / 8.0)
+    if G > 1.5 * ub:                               # ln Phi = ln(E + (2/3) x^{3/2}), no overflow
+        r = np.exp(1.5 * ub - G)
+        lphi, dlphi = G + np.log1p(2.0 / 3.0 * r), (r + Gu) / (2.0 / 3.0 * r + 1.0)
+    else:
+        ex = np.exp(G - 1.5 * ub)
+        lphi, dlphi = 1.5 * ub + np.log(2.0 / 3.0 + ex), (1.0 + ex * Gu) / (2.0 / 3.0 + ex)
+    return lphi - np.log(8.0 / 13.0 * BETA_MT) - 0.25 * lcm - 13.0 / 8.0 * ub, dlphi - 13.0 / 8.0
 
 
 @njit(cache=True, nogil=True)
@@ -513,9 +527,8 @@ def tip_volume_leak(h, V, Kp, Cp, T):
         vol = np.exp(lv)
         return vol, vol / h * lh_, vol / V * lV_
     g, gh, gV = _excess(h, V, Kp, Cp, T)
-    ex = np.exp(g)
-    sk = Kp * np.sqrt(h)
-    return sk * h * (2.0 / 3.0 + ex), sk * (1.0 + 1.5 * ex + ex * gh), sk * h * ex * gV / V
+    xv = np.exp(np.log(Kp) + 1.5 * np.log(h) + g)          # vol - (2/3) K' h^{3/2}, in logs
+    return 2.0 / 3.0 * Kp * h ** 1.5 + xv, Kp * np.sqrt(h) + xv / h * (1.5 + gh), xv * gV / V
 
 
 @njit(cache=True, nogil=True)
@@ -574,6 +587,8 @@ def front_speed_leak(h, wbar, Kp, Cp, T):
         lV = new
     V = np.exp(lV)
     vol, dv_dh, dv_dV = tip_volume_leak(h, V, Kp, Cp, T)
+    if not dv_dV > 0.0:           # only where vol underflows (h ~ 1e-200): no derivative
+        return V, 0.0, np.inf
     return V, -(dv_dh - wbar) / dv_dV, h / dv_dV
 
 
