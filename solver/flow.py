@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from .rheology import Qs_hat_d
-from .tip import tip_volume
+from .tip import front_speed, tip_volume  # noqa: F401 (front_speed lives in tip: re-exported)
 
 PROPAGATE_L = 0
 PROPAGATE_DT = 1
@@ -40,43 +40,6 @@ DIVERGED = 1
 def pressures(C, w, l):
     """Net pressure at cell centres, p = C w / l (eq. 3.3 on the xi mesh)."""
     return C @ w / l
-
-
-@njit(cache=True, nogil=True)
-def front_speed(h, wbar, K):
-    """Tip speed V >= 0 at which the universal asymptote's mean over a tip cell of length h
-    equals wbar: the inversion of solver.tip's asymptote.
-
-    V = 0 when wbar is at or below the LEFM mean (2/3) K h^{1/2}, i.e. K_I <= K_Ic (eq. 2.9):
-    the front stays. Newton on u = V^{1/3}, kept inside a bracket. Returns (V, dV/dh, dV/dwbar).
-    """
-    target = wbar * h
-    if target <= tip_volume(h, 0.0, K)[0]:
-        return 0.0, 0.0, 0.0
-    lo = 0.0
-    hi = max(target / (0.6 * 2.1436 * h ** (5.0 / 3.0)), 1e-300)
-    while tip_volume(h, hi ** 3, K)[0] < target:
-        lo = hi
-        hi *= 2.0
-    u = 0.5 * (lo + hi)
-    for _ in range(200):
-        vol, _dh, dv_dV = tip_volume(h, u ** 3, K)
-        f = vol - target
-        if f > 0.0:
-            hi = u
-        else:
-            lo = u
-        u_new = u - f / (dv_dV * 3.0 * u * u)
-        if not (lo < u_new < hi):
-            u_new = 0.5 * (lo + hi)
-        if abs(u_new - u) <= 1e-15 * u:
-            u = u_new
-            break
-        u = u_new
-    V = u ** 3
-    vol, dv_dh, dv_dV = tip_volume(h, V, K)
-    # F(V, h, wbar) = vol(h, V) - wbar h = 0
-    return V, -(dv_dh - wbar) / dv_dV, h / dv_dV
 
 
 @njit(cache=True, nogil=True)

@@ -1,58 +1,62 @@
 """Universal toughness-viscosity-leak-off (k-m-mtilde) tip asymptote, plane strain, zero lag.
 
-A semi-infinite crack moving steadily at speed V > 0 with Carter leak-off (Garagash, Detournay
-& Adachi 2011, J. Fluid Mech. 669:260; Dontsov & Peirce 2015, J. Fluid Mech. 781:R1).  Units
-E' = 1, mu' = 1 (solver/__init__.py); s >= 0 is the distance from the tip; C' = 2 C_L (both
-walls), K' = 4 sqrt(2/pi) K_Ic.
+A semi-infinite crack moving steadily at speed V > 0 with Carter leak-off (Garagash, Detournay &
+Adachi 2011, J. Fluid Mech. 669:260; Dontsov & Peirce 2015, J. Fluid Mech. 781:R1).  Units
+E' = mu' = 1 (solver/__init__.py); s >= 0 is the distance from the tip; C' = 2 C_L (both walls),
+K' = 4 (2/pi)^{1/2} K_Ic.
 
-Governing equations (solver.tip without leak-off, eqs. L and E there)
-    fluid balance in the tip frame, t - t0 = s / V:   q = V w + 2 C' (V s)^{1/2}
-    lubrication                                       dp/ds = V / w^2 + 2 C' (V s)^{1/2} / w^3   (L')
-    elasticity, non-singular form                     w = K' s^{1/2} - (4/pi) int F(s, t) dp/dt dt (E)
-
+Equations (solver.tip's L and E with leak-off)
+    fluid balance in the tip frame, t - t0 = s/V:   q = V w + 2 C' (V s)^{1/2}
+    lubrication                                     dp/ds = V/w^2 + 2 C' (V s)^{1/2}/w^3      (L')
+    elasticity, non-singular form                   w = K' s^{1/2} - (4/pi) int F(s,t) p'(t) dt (E)
 Scaling (k-m, as solver.tip): l_mk = (K'^3/V)^2, w_mk = K'^4/V, x = s/l_mk, w = w_mk w_hat(x; chi),
-    w_hat = x^{1/2} - (4/pi) int_0^inf F(x, t) [1/w_hat^2 + chi t^{1/2}/w_hat^3] dt,
-    chi = 2 C' / (K' V^{1/2})                                                            (U')
-(F(s, t) scales like s, so int F dp/dt dt ~ l^2 dp/ds; V l^2 / w_mk^2 = w_mk, and the leak term is
-2 C' V^{1/2} l^{5/2} / w_mk^3 = chi w_mk.)
+    w_hat = x^{1/2} - (4/pi) int_0^inf F(x,t) [1/w_hat^2 + chi t^{1/2}/w_hat^3] dt,
+    chi = 2 C' / (K' V^{1/2})                                                              (U')
+(F scales like s, so int F p' dt ~ l^2 dp/ds; V l_mk^2/w_mk^2 = w_mk, and the leak term gives
+2 C' V^{1/2} l_mk^{5/2}/w_mk^3 = chi w_mk.)
 
-Vertices and the structure of the solution (derived here from (U'), checked by the tests)
-    k (x -> 0):      w_hat = x^{1/2} + 4 pi (1 + chi) x + (64/3)(1 + chi)(2 + 3 chi) x^{3/2} ln x + ...
-                     (storage and leak-off fluxes are both ~ s^{1/2} at the k vertex: h -> 1 + chi)
-    mtilde:          w = beta_mt (4 C'^2 V)^{1/8} s^{5/8}, i.e. w_hat = beta_mt chi^{1/4} x^{5/8},
-                     beta_mt^4 = 1 / c(5/8) = 256 / (15 (2^{1/2} - 1)),  c(mu) = mu (mu-1) cot(pi mu)/4
-                     (Mellin multiplier of solver.tip); beta_mt = 2.5336 (Lenoach 1995, GDA 2011)
-    m (x -> inf):    w_hat = beta_m x^{2/3} [1 + a1 x^{-1/6} + a2 x^{-1/3} + a3 x^{-1/2}] + A x^{lam},
-                     a1 = chi / (2 beta_m), a2 = -3 a1^2, a3 = 64 a1^3 (forced by the leak term; the
-                     a1 term is w = (chi/2) x^{1/2}, i.e. w = C' (s/V)^{1/2}, in the null space of the
-                     pressure operator), lam = solver.tip.LAM_M the free m-vertex correction.
-    The far field is ALWAYS the m vertex: with w ~ s^{5/8} the storage flux V w outgrows the leak
-    flux 2 C' (V s)^{1/2}.  For chi >> 1 the mtilde vertex is an intermediate asymptote on
-    chi^{-2} << x << chi^6 (k-mtilde transition at s ~ l_kmt = K'^8/(4 C'^2 V), mtilde-m at
-    s ~ l_mmt = (2 C')^6 / V^5); for chi << 1 leak-off is a small correction everywhere.
-    K' = 0: the m-mtilde family w = W omega(xi), xi = s / l_mmt, W = V^{1/3} l_mmt^{2/3}, with
-    omega = beta_mt xi^{5/8} [1 + b1 xi^{1/8} + b2 xi^{1/4} + b3 xi^{3/8} + ...] as xi -> 0.
+Structure of the solution (derived from (U') here, each statement checked by a test)
+    k (x -> 0):  w_hat = x^{1/2} + 4 pi (1+chi) x + (64/3)(1+chi)(2+3chi) x^{3/2} ln x + d x^{3/2}
+                 (storage and leak fluxes are both ~ s^{1/2} at the k vertex: t p'(t) -> 1 + chi).
+    mtilde:      w = beta_mt (4 C'^2 V)^{1/8} s^{5/8}, i.e. w_hat = beta_mt chi^{1/4} x^{5/8},
+                 beta_mt^4 = 1/c(5/8) = 256/(15 (2^{1/2} - 1)), beta_mt = 2.5336 (Lenoach 1995;
+                 c(mu) = mu (mu-1) cot(pi mu)/4 is solver.tip's Mellin multiplier).
+    m (x -> inf): w_hat = beta_m x^{2/3} (1 + a1 y + a2 y^2 + a3 y^3) + A x^{lam}, y = x^{-1/6},
+                 a1 = chi/(2 beta_m), a2 = -3 a1^2, a3 = 64 a1^3 (forced by the leak term; a1 is
+                 w = C' (s/V)^{1/2}, in the null space of the pressure operator), lam = tip.LAM_M.
+    The far field is ALWAYS the m vertex (with w ~ s^{5/8} the storage flux V w would outgrow the
+    leak flux ~ s^{1/2}).  For chi >> 1 the mtilde vertex is an intermediate asymptote on
+    chi^{-2} << x << chi^6: k-mtilde layer at s ~ K'^8/(4 C'^2 V) (z = x chi^2 ~ 1), reached like
+    z^{LAM_MT - 5/8} = z^{-0.555} (LAM_MT = 0.0700, root of c(mu) + 3 c(5/8) = 0, the linearised
+    mtilde vertex); mtilde-m layer at s ~ (2 C')^6/V^5 (xi = x/chi^6 ~ 1), left slowly, like
+    1 + b1 xi^{1/8} + b2 xi^{1/4} + b3 xi^{3/8} (b1 = 0.514, forced by viscosity).  For chi << 1
+    leak-off is an O(chi) correction everywhere.  K' = 0: the m-mtilde family w = W omega(xi),
+    W = V^{1/3} l_mmt^{2/3}, l_mmt = (2 C')^6/V^5 (vol ~ V^{1/8} near the tip).
 
-Numerical solution (solver.tip's method): collocation at log-uniform nodes, h = t dp/dt piecewise
-linear in ln t with Toeplitz product-integration weights (solver.tip.hat_matrix), tails from the
-vertex forms above (near: h = 1 + chi + c (t/x_0)^{1/2}; far: the series plus the free lam term
-matched at the last node), unknown e = w_hat - x^{1/2} (no cancellation as x -> 0), chord Newton,
-Richardson on two grids (du, 2 du).  One row per chi on the common grid 1e-24 <= x <= 1e47
-(12 nodes/decade), chi_j = e^{zeta_j} - 1 with zeta uniform on [0, ln(1 + CHI_MAX)], and d/dchi
-of every row from the linearised system (same Richardson), so that the table carries exact
-partial derivatives for a C1 bicubic Hermite interpolation.
+Numerical solution (solver.tip's method, its collocation code shared): log-uniform nodes,
+h = t p'(t) piecewise linear in ln t, Toeplitz product-integration weights (tip.hat_matrix), tails
+from the vertex forms (near: h = 1 + chi + c (t/x_0)^{1/2}; far: the m series plus the free lam
+term matched at the last node), unknown e = w_hat - x^{1/2} (no cancellation as x -> 0), chord
+Newton in relative form, Richardson on two grids (du, 2 du).  One row per chi on the common grid
+1e-24 <= x <= 1e47 (12 nodes/decade), chi_j = e^{zeta_j} - 1 with zeta uniform on
+[0, ln(1 + CHI_MAX)] (57 rows, dzeta = 0.247), each with d/dchi from the linearised system
+(Richardson too), by continuation in chi.  Row 0 is solver.tip's own table at these nodes.
 
-Table: G = ln E(x; chi), E = Phi - (2/3) x^{3/2} the excess volume over LEFM, Phi = int_0^x w_hat,
-with G_u, G_zeta, G_uzeta (u = ln x); bicubic Hermite in (u, zeta) (C1); the opening is the exact
-x-derivative of the interpolated volume.  Outside the x range: near, E = 2 pi (1 + chi) x^2
-(1 + q1 r + q2 r^2), r = (x/x_lo)^{1/2}; far, E = E_series (1 + q1 rho + q2 rho^2),
-rho = (x/x_hi)^{-kappa}; q1, q2 make the joins C1.  chi > CHI_MAX (near arrest, or K' -> 0): the
-k-mtilde and mtilde-m layers are separated by chi^8 > 1e48 and the solution factorises: the
-excess E = E_row(x_a) O(xi)/O(xi_a), where E_row is the CHI_MAX row at the same position relative
-to the k-mtilde transition (x_a = x chi^2/CHI_MAX^2) and O is the toughness-free m-mtilde factor
-Phi/Phi_mt (from the CHI_MAX row where its toughness layer is > 1e24 away, from the series b_n
-closer to the tip), xi_a = x_a / CHI_MAX^6.  Error O(1/CHI_MAX) (the viscous part of the
-k-layer is that of CHI_MAX); exact at chi = CHI_MAX and at K' = 0.
+Table: G = ln E, E = Phi - (2/3) x^{3/2} the excess volume over LEFM (Phi = int_0^x w_hat), with
+G_u, G_zeta, G_uzeta (u = ln x): a C1 bicubic Hermite in (u, zeta) with exact partials; the
+opening is the exact x-derivative of the interpolated volume.  Below the table, E = 2 pi (1+chi)
+x^2 [1 + r (q1 + q2 ln r) + q3 r^2], r = (x/x_lo)^{1/2}, q2 from the k expansion; above it,
+E = E_series (1 + q1 rho + q2 rho^2), rho = (x/x_hi)^{-(2/3 - lam)}: C1 joins.  chi > CHI_MAX (near
+arrest, or K' -> 0): the two layers are > chi^8 = 1e48 apart and the solution factorises,
+E(x; chi) = (CHI_MAX/chi)^3 E(x_a; CHI_MAX) O(xi)/O(xi_a), x_a = x chi^2/CHI_MAX^2 (same place in
+the k-mtilde layer), O = Phi/Phi_mt of the toughness-free m-mtilde solution (from the CHI_MAX row
+for xi >= Y_M = CHI_MAX^-4, whose toughness layer is 1e24 away; from the b-series below),
+xi_a = x_a/CHI_MAX^6: exact at chi = CHI_MAX and at K' = 0, error O(1/CHI_MAX) in between
+(measured 2e-7 against direct solves at chi = 3e6, 1e7).
+
+Accuracy (tests/test_tip_leakoff.py): w_hat within 2e-7 of a 24 nodes/decade solve at any
+(x, chi); excess E within 1e-6 (4e-6 below x = 1e-24); residual of (U') by adaptive quadrature
+on the interpolated table < 1e-6; Dontsov & Peirce's closed form within 1.4e-3 of ours.
 """
 import functools
 
@@ -60,7 +64,6 @@ import numpy as np
 from numba import njit
 from scipy.linalg import lu_factor, lu_solve
 
-from . import flow as _flow
 from . import tip as _tip
 from .tip import BETA_M, KAP_M, LAM_M, _tail_far, _tail_near, hat_matrix, richardson_rel
 
@@ -79,6 +82,18 @@ def c_mellin(mu):
     if abs(mu - 1.0) < 1e-14:
         return 1.0 / (4.0 * np.pi)
     return mu * (mu - 1.0) / np.tan(np.pi * mu) / 4.0
+
+
+def _mt_exponent():
+    """Root mu in (0, 1/2) of c(mu) + 3 c(5/8) = 0: the free correction w = B x^{5/8} + a x^mu of
+    the linearised mtilde vertex (leak term x^{1/2}/w^3 -> -3 c(5/8) x^-2 w_1); the k layer
+    reaches the mtilde vertex through it, relative z^{mu - 5/8} = z^{-0.555}."""
+    f = lambda m: c_mellin(m) + 3.0 * c_mellin(0.625)
+    a, b = 1e-6, 0.5 - 1e-12
+    for _ in range(200):
+        c = 0.5 * (a + b)
+        a, b = (a, c) if f(c) > 0.0 else (c, b)
+    return 0.5 * (a + b)
 
 
 def _series_power(S, alpha):
@@ -127,6 +142,7 @@ def far_coefficients(chi):
     return a, _series_power(a, -2.0) + sh
 
 
+LAM_MT = _mt_exponent()
 _ALPHA = vertex_series(2.0 / 3.0, BETA_M, -1.0 / 6.0, 1.0, 0, 1.0, 1, N_FAR)
 
 
@@ -160,8 +176,8 @@ class _Grid:
         self.near = l0 - self.cn                                   # times (1 + chi)
         tk = _tail_far(vN, LAM_M - 1.0)
         self.cf = BETA_M ** -2 * x ** (-1.0 / 3.0) * tk * (x / x[-1]) ** (-KAP_M)
-        self.far = np.array([BETA_M ** -2 * x ** (-1.0 / 3.0 - k / 6.0) * _tail_far(vN, -1.0 / 3.0 - k / 6.0)
-                             for k in range(N_FAR + 1)])          # times H_k
+        ak = [-1.0 / 3.0 - k / 6.0 for k in range(N_FAR + 1)]    # h ~ t^ak, times H_k
+        self.far = np.array([BETA_M ** -2 * x ** a * _tail_far(vN, a) for a in ak])
         self.farN = x[-1] ** (-np.arange(N_FAR + 1) / 6.0)        # S_H(x_N) = sum H_k farN_k
         M[:, 0] += self.cn
         M[:, -1] += self.cf * BETA_M ** 2 * x[-1] ** (1.0 / 3.0)
@@ -552,13 +568,13 @@ def _ln_excess_vol(h, lV, Kp, Cp, T):
 def front_speed_leak(h, wbar, Kp, Cp, T):
     """Tip speed V >= 0 with tip_volume_leak(h, V, K', C')[0] = wbar h, and (dV/dh, dV/dwbar).
 
-    Cp <= 0: solver.flow.front_speed.  V = 0 (and zero derivatives) when wbar <= (2/3) K' h^{1/2}
-    (K_I <= K_Ic).  Otherwise safeguarded Newton on ln V for ln(vol - vol_LEFM), whose slope lies
-    between 1/8 (mtilde) and 1 (k-m), then the implicit-function derivatives of
-    vol(h, V) - wbar h = 0 as in solver.flow.front_speed.
+    Cp <= 0: solver.flow.front_speed (defined in solver.tip).  V = 0 (and zero derivatives)
+    when wbar <= (2/3) K' h^{1/2} (K_I <= K_Ic).  Otherwise safeguarded Newton on ln V for
+    ln(vol - vol_LEFM), whose slope lies between 1/8 (mtilde) and 1 (k-m), then the
+    implicit-function derivatives of vol(h, V) - wbar h = 0 as in solver.flow.front_speed.
     """
     if not Cp > 0.0:
-        return _flow.front_speed(h, wbar, Kp)
+        return _tip.front_speed(h, wbar, Kp)
     if not (h > 0.0 and wbar > 0.0):
         return 0.0, 0.0, 0.0
     Kp = max(Kp, 0.0)
@@ -603,3 +619,13 @@ def local_exponent_leak(s, V, Kp, Cp, T):
     r = 1.01
     return (np.log(tip_opening_leak(s * r, V, Kp, Cp, T) / tip_opening_leak(s / r, V, Kp, Cp, T))
             / (2.0 * np.log(r)))
+
+
+@njit(cache=True, nogil=True)
+def viscous_fraction_leak(s, V, Kp, Cp, T):
+    """theta = 6 (e - 1/2) in [0, 1] for each distance s[i], e = local_exponent_leak (as
+    solver.tip.viscous_fraction; the mtilde exponent 5/8 gives theta = 3/4)."""
+    out = np.empty(s.size)
+    for i in range(s.size):
+        out[i] = min(max(6.0 * (local_exponent_leak(s[i], V, Kp, Cp, T) - 0.5), 0.0), 1.0)
+    return out

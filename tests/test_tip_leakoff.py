@@ -63,6 +63,42 @@ def test_series_coefficients():
     assert b[1] == pytest.approx(BETA_MT / (L.c_mellin(0.75) / L.c_mellin(0.625) + 3), rel=1e-13)
 
 
+def test_k_vertex_expansion():
+    """x -> 0: w_hat = x^{1/2} + 4 pi (1+chi) x + C3 x^{3/2} ln x + d x^{3/2}, C3 =
+    (64/3)(1+chi)(2+3chi).  From the solved rows over 1e-24..1e-20: d must be constant (it
+    drifts like ln x if C3 is wrong: by ~20 % here) to 2 % (measured <= 1.2 %; the d term is
+    ~1e-8 of e = w_hat - x^{1/2}, which the solve carries to ~1e-12)."""
+    t = L.built()
+    x = t["x"]
+    sel = (x >= 1e-24 * (1 - 1e-9)) & (x <= 1e-20 * (1 + 1e-9))
+    xx = x[sel]
+    for j in (4, 10, 20, 30):
+        chi, e = t["chis"][j], t["e"][j][sel]
+        d = (e - 4 * np.pi * (1 + chi) * xx - L.near_c3(chi) * xx ** 1.5 * np.log(xx)) / xx ** 1.5
+        assert np.ptp(d) < 0.02 * abs(d.mean())
+        d0 = (e - 4 * np.pi * (1 + chi) * xx) / xx ** 1.5
+        assert np.ptp(d0) > 0.15 * abs(d0.mean())
+
+
+def test_mtilde_approach_exponent(T):
+    """From the k side the solution reaches the mtilde vertex like z^{LAM_MT - 5/8}, z = x chi^2,
+    LAM_MT = 0.0700 the root of c(mu) + 3 c(5/8) = 0 (linearised mtilde vertex).  Local slope of
+    ln|w/(mt (1 + b-series)) - 1| over z = 1e3..1e6 (deviation 1e-4..3e-6, above the table's
+    2e-7): measured within 0.4 % of -0.555; tolerance 0.01 absolute."""
+    assert L.c_mellin(L.LAM_MT) + 3 * L.c_mellin(0.625) == pytest.approx(0.0, abs=1e-14)
+    assert 0.0 < L.LAM_MT < 0.5
+    b = L.near_mt_coefficients()
+    zs = np.array([1e3, 1e4, 1e5, 1e6])
+    for chi in (1e3, 2.2e4, 1e6):
+        x = zs / chi ** 2
+        xi = x / chi ** 6
+        corr = 1 + b[1] * xi ** 0.125 + b[2] * xi ** 0.25 + b[3] * xi ** 0.375
+        w = np.array([w_hat(xx, chi, T) for xx in x])
+        dev = w / (BETA_MT * chi ** 0.25 * x ** 0.625 * corr) - 1
+        slope = np.diff(np.log(np.abs(dev))) / np.diff(np.log(zs))
+        assert np.all(np.abs(slope - (L.LAM_MT - 0.625)) < 0.01)
+
+
 def test_lefm_limit():
     """V -> 0: vol -> (2/3) K' h^{3/2}, and the excess over it follows the k vertex
     E = 2 pi (1 + chi) x^2: vol - vol_K = 2 pi h^2 V / K'^2 + 4 pi C' h^2 V^{1/2} / K'^3 (the
@@ -289,8 +325,9 @@ def test_fd_derivatives_and_inverse(h, V, K, C, T):
     at the V it returns."""
     vol, dh, dV = tip_volume_leak(h, V, K, C, T)
     e = 1e-6
-    fdh = (tip_volume_leak(h * (1 + e), V, K, C, T)[0] - tip_volume_leak(h * (1 - e), V, K, C, T)[0]) / (2 * e * h)
-    fdV = (tip_volume_leak(h, V * (1 + e), K, C, T)[0] - tip_volume_leak(h, V * (1 - e), K, C, T)[0]) / (2 * e * V)
+    vol_at = lambda hh, VV: tip_volume_leak(hh, VV, K, C, T)[0]
+    fdh = (vol_at(h * (1 + e), V) - vol_at(h * (1 - e), V)) / (2 * e * h)
+    fdV = (vol_at(h, V * (1 + e)) - vol_at(h, V * (1 - e))) / (2 * e * V)
     eps = np.finfo(float).eps
     assert fdh == pytest.approx(dh, rel=2e-6 + 20 * eps * vol / (e * h * dh))
     assert fdV == pytest.approx(dV, rel=2e-6 + 20 * eps * vol / (e * V * dV))
@@ -359,6 +396,11 @@ def test_monotone_and_local_exponent(T):
         assert np.all(np.diff(vols) > 0)
     assert local_exponent_leak(0.3, 0.0, 1.0, 0.2, T) == 0.5
     assert local_exponent_leak(0.3, 0.0, 0.0, 0.2, T) == 0.625
+    s = np.logspace(-6, 2, 9)
+    th = L.viscous_fraction_leak(s, 1.0, 1.0, 0.3, T)
+    ref = [min(max(6 * (local_exponent_leak(si, 1.0, 1.0, 0.3, T) - 0.5), 0.0), 1.0) for si in s]
+    assert np.array_equal(th, ref) and np.all(np.diff(th) > 0)
+    assert np.array_equal(L.viscous_fraction_leak(s, 1.0, 1.0, 0.0, T), Tp.viscous_fraction(s, 1.0, 1.0))
 
 
 def test_never_nan(T):
