@@ -58,6 +58,8 @@ Accuracy (tests/test_tip_leakoff.py): w_hat within 2e-7 of a 24 nodes/decade sol
 (x, chi); excess E within 1e-6 (4e-6 below x = 1e-24); residual of (U') by adaptive quadrature
 on the interpolated table < 1e-6; Dontsov & Peirce's closed form within 1.4e-3 of ours.
 """
+import contextlib
+import ctypes
 import functools
 
 import numpy as np
@@ -336,10 +338,41 @@ def build(chi_max=CHI_MAX, dzeta=DZETA, lo=LO, hi=HI, per_decade=PER_DECADE):
                 solved0=solved0, P=P)
 
 
+@contextlib.contextmanager
+def _one_blas_thread():
+    """Run the build's dense algebra (n ~ 850: too small to gain from threads) on one OpenBLAS
+    thread: on a loaded 2-core machine the threaded BLAS made it 10x slower (25 s instead of
+    2.6 s wall).  Uses the OpenBLAS libraries numpy and scipy have loaded, if any; else no-op."""
+    names = [(p + "_get_num_threads" + q, p + "_set_num_threads" + q)
+             for p, q in (("openblas", ""), ("scipy_openblas", ""), ("scipy_openblas", "64_"))]
+    done = []
+    try:
+        paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln.lower()})
+    except OSError:
+        paths = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for get_name, set_name in names:
+            get, set_ = getattr(lib, get_name, None), getattr(lib, set_name, None)
+            if get is not None and set_ is not None:
+                done.append((set_, get()))
+                set_(1)
+                break
+    try:
+        yield
+    finally:
+        for set_, n in done:
+            set_(n)
+
+
 @functools.lru_cache(maxsize=1)
 def built():
     """The table and its raw rows (dict, see `build`), computed once per process."""
-    return build()
+    with _one_blas_thread():
+        return build()
 
 
 def tables():

@@ -235,7 +235,8 @@ def test_finer_grid(chi, T):
     """Table (12/decade, bicubic in zeta between rows) at off-node chi against a direct
     24/decade solve (Richardson 12/24) at that chi: measured 1.8e-7; tolerance 5e-7 on w,
     1e-6 on the excess E = Phi - (2/3) x^{3/2} (x >= 1e-24)."""
-    x, e, de = L.solve_rows([chi], per_decade=24)
+    with L._one_blas_thread():
+        x, e, de = L.solve_rows([chi], per_decade=24)
     w = np.sqrt(x) + e[0]
     G = L._row_table(x, e[0], de[0], chi)[0]
     k = slice(0, None, 7)
@@ -250,7 +251,8 @@ def test_beyond_chi_max_against_direct_solve(T):
     solves at chi = 3e6, 1e7 on a wider grid (1e-28..1e54): measured 1.9e-7 on w, 8e-7 on the
     excess; tolerances 5e-7 and 2e-6 (5e-6 below x = 1e-24, the near continuation)."""
     chis = [1e6, 3e6, 1e7]
-    x, e, de = L.solve_rows(chis, lo=-28, hi=54)
+    with L._one_blas_thread():
+        x, e, de = L.solve_rows(chis, lo=-28, hi=54)
     k = slice(0, None, 5)
     for j, chi in enumerate(chis):
         w = np.sqrt(x) + e[j]
@@ -415,3 +417,21 @@ def test_never_nan(T):
                     assert np.isfinite(out[0]) or h * V > 1e100
                     assert not np.isnan(front_speed_leak(h, out[0] / h, K, C, T)[0])
     assert tip_volume_leak(0.0, 1.0, 1.0, 1.0, T) == (0.0, 0.0, 0.0)
+
+
+def test_one_blas_thread_restores():
+    """The build runs its dense algebra on one OpenBLAS thread and restores the count after."""
+    import ctypes
+    paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln.lower()})
+    getters = []
+    for p in paths:
+        lib = ctypes.CDLL(p)
+        for nm in ("openblas_get_num_threads", "scipy_openblas_get_num_threads",
+                   "scipy_openblas_get_num_threads64_"):
+            if hasattr(lib, nm):
+                getters.append(getattr(lib, nm))
+                break
+    before = [g() for g in getters]
+    with L._one_blas_thread():
+        assert all(g() == 1 for g in getters)
+    assert [g() for g in getters] == before
