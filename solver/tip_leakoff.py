@@ -75,6 +75,7 @@ LO, HI, PER_DECADE = -24.0, 47.0, 12
 DZETA = 0.25
 N_FAR, N_NEAR = 3, 3              # forced terms of the m-vertex / mtilde-vertex series
 Y_M = CHI_MAX ** -4.0             # below xi = Y_M the m-mtilde factor is taken from its series
+                                  # (the table's P[6] = ln of it, for the chi_max it was built with)
 
 
 def c_mellin(mu):
@@ -112,8 +113,7 @@ def vertex_series(mu0, B, delta, av, sv, al, sl, N):
 
     Lubrication dp/dx = av x^0 / w^2 + al x^{1/2} / w^3 written as B^-2 x^{-2 mu0} S^-2 (shifted
     by sv orders of y) + B^-3 x^{1/2 - 3 mu0} S^-3 (shifted by sl); elasticity of the term
-    c_n y^n is B c_n c(mu0 + n delta) x^{mu0 + n delta - 2}.  Order n is linear in c_n.
-    Works for complex al (complex-step derivative)."""
+    c_n y^n is B c_n c(mu0 + n delta) x^{mu0 + n delta - 2}.  Order n is linear in c_n."""
     c = np.zeros(N + 1, dtype=complex)
     c[0] = 1.0
 
@@ -332,7 +332,7 @@ def build(chi_max=CHI_MAX, dzeta=DZETA, lo=LO, hi=HI, per_decade=PER_DECADE):
     alpha = _ALPHA.real                                     # a_n = alpha_n chi^n
     b = near_mt_coefficients()
     P = np.array([np.log(x[0]), np.log(x[1] / x[0]), x.size, zeta[1] - zeta[0], zeta.size,
-                  np.log(chis[-1]), np.log(Y_M), alpha[1], alpha[2], alpha[3],
+                  np.log(chis[-1]), -4.0 * np.log(chis[-1]), alpha[1], alpha[2], alpha[3],
                   b[1], b[2], b[3]])
     return dict(x=x, e=e, de=de, chis=chis, zeta=zeta, G=G, GU=GU, GZ=GZ, GUZ=GUZ,
                 solved0=solved0, P=P)
