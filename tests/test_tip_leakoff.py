@@ -435,3 +435,11 @@ def test_one_blas_thread_restores():
     with L._one_blas_thread():
         assert all(g() == 1 for g in getters)
     assert [g() for g in getters] == before
+
+
+def test_import_does_not_build():
+    """The table is built on first use of tables(), not at import (a fresh interpreter)."""
+    import subprocess
+    import sys
+    code = "import solver.tip_leakoff as L; assert L.built.cache_info().currsize == 0"
+    subprocess.run([sys.executable, "-c", code], check=True)
