@@ -1,66 +1,71 @@
 """Universal toughness-viscosity-leak-off (k-m-mtilde) tip asymptote, plane strain, zero lag.
 
-A semi-infinite crack moving steadily at speed V > 0 with Carter leak-off (Garagash, Detournay
-& Adachi 2011, J. Fluid Mech. 669:260; Dontsov & Peirce 2015, J. Fluid Mech. 781:R1).  Units
-E' = 1, mu' = 1 (solver/__init__.py); s >= 0 is the distance from the tip; C' = 2 C_L (both
-walls), K' = 4 sqrt(2/pi) K_Ic.
+A semi-infinite crack moving steadily at speed V > 0 with Carter leak-off (Garagash, Detournay &
+Adachi 2011, J. Fluid Mech. 669:260; Dontsov & Peirce 2015, J. Fluid Mech. 781:R1).  Units
+E' = mu' = 1 (solver/__init__.py); s >= 0 is the distance from the tip; C' = 2 C_L (both walls),
+K' = 4 (2/pi)^{1/2} K_Ic.
 
-Governing equations (solver.tip without leak-off, eqs. L and E there)
-    fluid balance in the tip frame, t - t0 = s / V:   q = V w + 2 C' (V s)^{1/2}
-    lubrication                                       dp/ds = V / w^2 + 2 C' (V s)^{1/2} / w^3   (L')
-    elasticity, non-singular form                     w = K' s^{1/2} - (4/pi) int F(s, t) dp/dt dt (E)
-
+Equations (solver.tip's L and E with leak-off)
+    fluid balance in the tip frame, t - t0 = s/V:   q = V w + 2 C' (V s)^{1/2}
+    lubrication                                     dp/ds = V/w^2 + 2 C' (V s)^{1/2}/w^3      (L')
+    elasticity, non-singular form                   w = K' s^{1/2} - (4/pi) int F(s,t) p'(t) dt (E)
 Scaling (k-m, as solver.tip): l_mk = (K'^3/V)^2, w_mk = K'^4/V, x = s/l_mk, w = w_mk w_hat(x; chi),
-    w_hat = x^{1/2} - (4/pi) int_0^inf F(x, t) [1/w_hat^2 + chi t^{1/2}/w_hat^3] dt,
-    chi = 2 C' / (K' V^{1/2})                                                            (U')
-(F(s, t) scales like s, so int F dp/dt dt ~ l^2 dp/ds; V l^2 / w_mk^2 = w_mk, and the leak term is
-2 C' V^{1/2} l^{5/2} / w_mk^3 = chi w_mk.)
+    w_hat = x^{1/2} - (4/pi) int_0^inf F(x,t) [1/w_hat^2 + chi t^{1/2}/w_hat^3] dt,
+    chi = 2 C' / (K' V^{1/2})                                                              (U')
+(F scales like s, so int F p' dt ~ l^2 dp/ds; V l_mk^2/w_mk^2 = w_mk, and the leak term gives
+2 C' V^{1/2} l_mk^{5/2}/w_mk^3 = chi w_mk.)
 
-Vertices and the structure of the solution (derived here from (U'), checked by the tests)
-    k (x -> 0):      w_hat = x^{1/2} + 4 pi (1 + chi) x + (64/3)(1 + chi)(2 + 3 chi) x^{3/2} ln x + ...
-                     (storage and leak-off fluxes are both ~ s^{1/2} at the k vertex: h -> 1 + chi)
-    mtilde:          w = beta_mt (4 C'^2 V)^{1/8} s^{5/8}, i.e. w_hat = beta_mt chi^{1/4} x^{5/8},
-                     beta_mt^4 = 1 / c(5/8) = 256 / (15 (2^{1/2} - 1)),  c(mu) = mu (mu-1) cot(pi mu)/4
-                     (Mellin multiplier of solver.tip); beta_mt = 2.5336 (Lenoach 1995, GDA 2011)
-    m (x -> inf):    w_hat = beta_m x^{2/3} [1 + a1 x^{-1/6} + a2 x^{-1/3} + a3 x^{-1/2}] + A x^{lam},
-                     a1 = chi / (2 beta_m), a2 = -3 a1^2, a3 = 64 a1^3 (forced by the leak term; the
-                     a1 term is w = (chi/2) x^{1/2}, i.e. w = C' (s/V)^{1/2}, in the null space of the
-                     pressure operator), lam = solver.tip.LAM_M the free m-vertex correction.
-    The far field is ALWAYS the m vertex: with w ~ s^{5/8} the storage flux V w outgrows the leak
-    flux 2 C' (V s)^{1/2}.  For chi >> 1 the mtilde vertex is an intermediate asymptote on
-    chi^{-2} << x << chi^6 (k-mtilde transition at s ~ l_kmt = K'^8/(4 C'^2 V), mtilde-m at
-    s ~ l_mmt = (2 C')^6 / V^5); for chi << 1 leak-off is a small correction everywhere.
-    K' = 0: the m-mtilde family w = W omega(xi), xi = s / l_mmt, W = V^{1/3} l_mmt^{2/3}, with
-    omega = beta_mt xi^{5/8} [1 + b1 xi^{1/8} + b2 xi^{1/4} + b3 xi^{3/8} + ...] as xi -> 0.
+Structure of the solution (derived from (U') here, each statement checked by a test)
+    k (x -> 0):  w_hat = x^{1/2} + 4 pi (1+chi) x + (64/3)(1+chi)(2+3chi) x^{3/2} ln x + d x^{3/2}
+                 (storage and leak fluxes are both ~ s^{1/2} at the k vertex: t p'(t) -> 1 + chi).
+    mtilde:      w = beta_mt (4 C'^2 V)^{1/8} s^{5/8}, i.e. w_hat = beta_mt chi^{1/4} x^{5/8},
+                 beta_mt^4 = 1/c(5/8) = 256/(15 (2^{1/2} - 1)), beta_mt = 2.5336 (Lenoach 1995;
+                 c(mu) = mu (mu-1) cot(pi mu)/4 is solver.tip's Mellin multiplier).
+    m (x -> inf): w_hat = beta_m x^{2/3} (1 + a1 y + a2 y^2 + a3 y^3) + A x^{lam}, y = x^{-1/6},
+                 a1 = chi/(2 beta_m), a2 = -3 a1^2, a3 = 64 a1^3 (forced by the leak term; a1 is
+                 w = C' (s/V)^{1/2}, in the null space of the pressure operator), lam = tip.LAM_M.
+    The far field is ALWAYS the m vertex (with w ~ s^{5/8} the storage flux V w would outgrow the
+    leak flux ~ s^{1/2}).  For chi >> 1 the mtilde vertex is an intermediate asymptote on
+    chi^{-2} << x << chi^6: k-mtilde layer at s ~ K'^8/(4 C'^2 V) (z = x chi^2 ~ 1), reached like
+    z^{LAM_MT - 5/8} = z^{-0.555} (LAM_MT = 0.0700, root of c(mu) + 3 c(5/8) = 0, the linearised
+    mtilde vertex); mtilde-m layer at s ~ (2 C')^6/V^5 (xi = x/chi^6 ~ 1), left slowly, like
+    1 + b1 xi^{1/8} + b2 xi^{1/4} + b3 xi^{3/8} (b1 = 0.514, forced by viscosity).  For chi << 1
+    leak-off is an O(chi) correction everywhere.  K' = 0: the m-mtilde family w = W omega(xi),
+    W = V^{1/3} l_mmt^{2/3}, l_mmt = (2 C')^6/V^5 (vol ~ V^{1/8} near the tip).
 
-Numerical solution (solver.tip's method): collocation at log-uniform nodes, h = t dp/dt piecewise
-linear in ln t with Toeplitz product-integration weights (solver.tip.hat_matrix), tails from the
-vertex forms above (near: h = 1 + chi + c (t/x_0)^{1/2}; far: the series plus the free lam term
-matched at the last node), unknown e = w_hat - x^{1/2} (no cancellation as x -> 0), chord Newton,
-Richardson on two grids (du, 2 du).  One row per chi on the common grid 1e-24 <= x <= 1e47
-(12 nodes/decade), chi_j = e^{zeta_j} - 1 with zeta uniform on [0, ln(1 + CHI_MAX)], and d/dchi
-of every row from the linearised system (same Richardson), so that the table carries exact
-partial derivatives for a C1 bicubic Hermite interpolation.
+Numerical solution (solver.tip's method, its collocation code shared): log-uniform nodes,
+h = t p'(t) piecewise linear in ln t, Toeplitz product-integration weights (tip.hat_matrix), tails
+from the vertex forms (near: h = 1 + chi + c (t/x_0)^{1/2}; far: the m series plus the free lam
+term matched at the last node), unknown e = w_hat - x^{1/2} (no cancellation as x -> 0), chord
+Newton in relative form, Richardson on two grids (du, 2 du).  One row per chi on the common grid
+1e-24 <= x <= 1e47 (12 nodes/decade), chi_j = e^{zeta_j} - 1 with zeta uniform on
+[0, ln(1 + CHI_MAX)] (57 rows, dzeta = 0.247), each with d/dchi from the linearised system
+(Richardson too), by continuation in chi.  Row 0 is solver.tip's own table at these nodes.
 
-Table: G = ln E(x; chi), E = Phi - (2/3) x^{3/2} the excess volume over LEFM, Phi = int_0^x w_hat,
-with G_u, G_zeta, G_uzeta (u = ln x); bicubic Hermite in (u, zeta) (C1); the opening is the exact
-x-derivative of the interpolated volume.  Outside the x range: near, E = 2 pi (1 + chi) x^2
-(1 + q1 r + q2 r^2), r = (x/x_lo)^{1/2}; far, E = E_series (1 + q1 rho + q2 rho^2),
-rho = (x/x_hi)^{-kappa}; q1, q2 make the joins C1.  chi > CHI_MAX (near arrest, or K' -> 0): the
-k-mtilde and mtilde-m layers are separated by chi^8 > 1e48 and the solution factorises: the
-excess E = E_row(x_a) O(xi)/O(xi_a), where E_row is the CHI_MAX row at the same position relative
-to the k-mtilde transition (x_a = x chi^2/CHI_MAX^2) and O is the toughness-free m-mtilde factor
-Phi/Phi_mt (from the CHI_MAX row where its toughness layer is > 1e24 away, from the series b_n
-closer to the tip), xi_a = x_a / CHI_MAX^6.  Error O(1/CHI_MAX) (the viscous part of the
-k-layer is that of CHI_MAX); exact at chi = CHI_MAX and at K' = 0.
+Table: G = ln E, E = Phi - (2/3) x^{3/2} the excess volume over LEFM (Phi = int_0^x w_hat), with
+G_u, G_zeta, G_uzeta (u = ln x): a C1 bicubic Hermite in (u, zeta) with exact partials; the
+opening is the exact x-derivative of the interpolated volume.  Below the table, E = 2 pi (1+chi)
+x^2 [1 + r (q1 + q2 ln r) + q3 r^2], r = (x/x_lo)^{1/2}, q2 from the k expansion; above it,
+E = E_series (1 + q1 rho + q2 rho^2), rho = (x/x_hi)^{-(2/3 - lam)}: C1 joins.  chi > CHI_MAX (near
+arrest, or K' -> 0): the two layers are > chi^8 = 1e48 apart and the solution factorises,
+E(x; chi) = (CHI_MAX/chi)^3 E(x_a; CHI_MAX) O(xi)/O(xi_a), x_a = x chi^2/CHI_MAX^2 (same place in
+the k-mtilde layer), O = Phi/Phi_mt of the toughness-free m-mtilde solution (from the CHI_MAX row
+for xi >= Y_M = CHI_MAX^-4, whose toughness layer is 1e24 away; from the b-series below),
+xi_a = x_a/CHI_MAX^6: exact at chi = CHI_MAX and at K' = 0, error O(1/CHI_MAX) in between
+(measured 2e-7 against direct solves at chi = 3e6, 1e7).
+
+Accuracy (tests/test_tip_leakoff.py): w_hat within 2e-7 of a 24 nodes/decade solve at any
+(x, chi); excess E within 1e-6 (4e-6 below x = 1e-24); residual of (U') by adaptive quadrature
+on the interpolated table < 1e-6; Dontsov & Peirce's closed form within 1.4e-3 of ours.
 """
+import contextlib
+import ctypes
 import functools
 
 import numpy as np
 from numba import njit
 from scipy.linalg import lu_factor, lu_solve
 
-from . import flow as _flow
 from . import tip as _tip
 from .tip import BETA_M, KAP_M, LAM_M, _tail_far, _tail_near, hat_matrix, richardson_rel
 
@@ -70,6 +75,7 @@ LO, HI, PER_DECADE = -24.0, 47.0, 12
 DZETA = 0.25
 N_FAR, N_NEAR = 3, 3              # forced terms of the m-vertex / mtilde-vertex series
 Y_M = CHI_MAX ** -4.0             # below xi = Y_M the m-mtilde factor is taken from its series
+                                  # (the table's P[6] = ln of it, for the chi_max it was built with)
 
 
 def c_mellin(mu):
@@ -79,6 +85,18 @@ def c_mellin(mu):
     if abs(mu - 1.0) < 1e-14:
         return 1.0 / (4.0 * np.pi)
     return mu * (mu - 1.0) / np.tan(np.pi * mu) / 4.0
+
+
+def _mt_exponent():
+    """Root mu in (0, 1/2) of c(mu) + 3 c(5/8) = 0: the free correction w = B x^{5/8} + a x^mu of
+    the linearised mtilde vertex (leak term x^{1/2}/w^3 -> -3 c(5/8) x^-2 w_1); the k layer
+    reaches the mtilde vertex through it, relative z^{mu - 5/8} = z^{-0.555}."""
+    f = lambda m: c_mellin(m) + 3.0 * c_mellin(0.625)
+    a, b = 1e-6, 0.5 - 1e-12
+    for _ in range(200):
+        c = 0.5 * (a + b)
+        a, b = (a, c) if f(c) > 0.0 else (c, b)
+    return 0.5 * (a + b)
 
 
 def _series_power(S, alpha):
@@ -95,8 +113,7 @@ def vertex_series(mu0, B, delta, av, sv, al, sl, N):
 
     Lubrication dp/dx = av x^0 / w^2 + al x^{1/2} / w^3 written as B^-2 x^{-2 mu0} S^-2 (shifted
     by sv orders of y) + B^-3 x^{1/2 - 3 mu0} S^-3 (shifted by sl); elasticity of the term
-    c_n y^n is B c_n c(mu0 + n delta) x^{mu0 + n delta - 2}.  Order n is linear in c_n.
-    Works for complex al (complex-step derivative)."""
+    c_n y^n is B c_n c(mu0 + n delta) x^{mu0 + n delta - 2}.  Order n is linear in c_n."""
     c = np.zeros(N + 1, dtype=complex)
     c[0] = 1.0
 
@@ -127,6 +144,7 @@ def far_coefficients(chi):
     return a, _series_power(a, -2.0) + sh
 
 
+LAM_MT = _mt_exponent()
 _ALPHA = vertex_series(2.0 / 3.0, BETA_M, -1.0 / 6.0, 1.0, 0, 1.0, 1, N_FAR)
 
 
@@ -160,8 +178,8 @@ class _Grid:
         self.near = l0 - self.cn                                   # times (1 + chi)
         tk = _tail_far(vN, LAM_M - 1.0)
         self.cf = BETA_M ** -2 * x ** (-1.0 / 3.0) * tk * (x / x[-1]) ** (-KAP_M)
-        self.far = np.array([BETA_M ** -2 * x ** (-1.0 / 3.0 - k / 6.0) * _tail_far(vN, -1.0 / 3.0 - k / 6.0)
-                             for k in range(N_FAR + 1)])          # times H_k
+        ak = [-1.0 / 3.0 - k / 6.0 for k in range(N_FAR + 1)]    # h ~ t^ak, times H_k
+        self.far = np.array([BETA_M ** -2 * x ** a * _tail_far(vN, a) for a in ak])
         self.farN = x[-1] ** (-np.arange(N_FAR + 1) / 6.0)        # S_H(x_N) = sum H_k farN_k
         M[:, 0] += self.cn
         M[:, -1] += self.cf * BETA_M ** 2 * x[-1] ** (1.0 / 3.0)
@@ -240,8 +258,9 @@ def solve_rows(chis, lo=LO, hi=HI, per_decade=PER_DECADE):
         res = []
         for g, gr in enumerate(grids):
             if state[g] is None:
-                xx = gr.x
-                w0 = np.sqrt(xx) * np.cbrt(1.0 + BETA_M ** 3 * np.sqrt(xx))
+                xx = gr.x                # w^3 = w_k^3 + w_mt^3 + w_m^3 (k-m: solver.tip's guess)
+                wmt = BETA_MT * chi ** 0.25 * xx ** 0.625
+                w0 = np.sqrt(xx) * np.cbrt(1.0 + (wmt / np.sqrt(xx)) ** 3 + BETA_M ** 3 * np.sqrt(xx))
                 guess, lu = w0 - np.sqrt(xx), None
             else:
                 ep, dp, lu, chip = state[g]
@@ -271,12 +290,12 @@ def zeta_nodes(chi_max=CHI_MAX, dzeta=DZETA):
 def _row_table(x, e, de, chi):
     """(G, G_u, G_zeta, G_uzeta) of one row: G = ln E, E = int_0^x e, u = ln x, zeta = ln(1+chi).
 
-    int_0^{x_0} e from the k expansion e = 4 pi (1+chi) x + C3 x^{3/2} ln x (its next term is
-    O(chi^2 x^{1/2}) relative, < 1e-7 at x_0 = 1e-24 for chi <= 1e6)."""
-    x0, lx0 = x[0], np.log(x[0])
-    c3, dc3 = near_c3(chi), 64.0 / 3.0 * (5.0 + 6.0 * chi)
-    E0 = 2.0 * np.pi * (1.0 + chi) * x0 ** 2 + c3 * x0 ** 2.5 * (0.4 * lx0 - 0.16)
-    dE0 = 2.0 * np.pi * x0 ** 2 + dc3 * x0 ** 2.5 * (0.4 * lx0 - 0.16)
+    int_0^{x_0} e from e = 4 pi (1+chi) x [1 + c (x/x_0)^{1/2}] with c fixed by the solved e_0
+    (the k expansion; what it leaves out, the ln x of the next term, is ~1e-6 of E at x_0 for
+    chi = 1e6 and decays like (x_0/x)^2)."""
+    x0 = x[0]
+    al, dal = 4.0 * np.pi * (1.0 + chi) * x0, 4.0 * np.pi * x0
+    E0, dE0 = x0 * (0.1 * al + 0.4 * e[0]), x0 * (0.1 * dal + 0.4 * de[0])
     E, dE = _tip._cumulative(x, e, de)
     E, dE = E + E0, dE + dE0
     G, Gu = np.log(E), x * e / E
@@ -313,7 +332,7 @@ def build(chi_max=CHI_MAX, dzeta=DZETA, lo=LO, hi=HI, per_decade=PER_DECADE):
     alpha = _ALPHA.real                                     # a_n = alpha_n chi^n
     b = near_mt_coefficients()
     P = np.array([np.log(x[0]), np.log(x[1] / x[0]), x.size, zeta[1] - zeta[0], zeta.size,
-                  np.log(chis[-1]), np.log(Y_M), alpha[1], alpha[2], alpha[3],
+                  np.log(chis[-1]), -4.0 * np.log(chis[-1]), alpha[1], alpha[2], alpha[3],
                   b[1], b[2], b[3]])
     return dict(x=x, e=e, de=de, chis=chis, zeta=zeta, G=G, GU=GU, GZ=GZ, GUZ=GUZ,
                 solved0=solved0, P=P)
@@ -324,10 +343,47 @@ NO_TABLES = (np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 
              np.zeros(13))
 
 
+@contextlib.contextmanager
+def _one_blas_thread():
+    """Run the build's dense algebra (n ~ 850: too small to gain from threads) on one OpenBLAS
+    thread: on a loaded 2-core machine the threaded BLAS made it 10x slower (25 s instead of
+    2.6 s wall).  Uses the OpenBLAS libraries numpy and scipy have loaded, if any; else no-op."""
+    names = [(p + "_get_num_threads" + q, p + "_set_num_threads" + q)
+             for p, q in (("openblas", ""), ("scipy_openblas", ""), ("scipy_openblas", "64_"))]
+    done = []
+    try:
+        paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln.lower()})
+    except OSError:
+        paths = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for get_name, set_name in names:
+            get, set_ = getattr(lib, get_name, None), getattr(lib, set_name, None)
+            if get is not None and set_ is not None:
+                done.append((set_, get()))
+                set_(1)
+                break
+    try:
+        yield
+    finally:
+        for set_, n in done:
+            set_(n)
+
+
 @functools.lru_cache(maxsize=1)
+def built():
+    """The table and its raw rows (dict, see `build`), computed once per process."""
+    with _one_blas_thread():
+        return build()
+
+
 def tables():
-    """The tuple (G, G_u, G_zeta, G_uzeta, P) every kernel takes, built on first use (~1 s)."""
-    t = build()
+    """The tuple (G, G_u, G_zeta, G_uzeta, P) every kernel takes, built on first use
+    (~1.4 s of one idle core; numba freezes globals at compile time, hence an argument)."""
+    t = built()
     return (t["G"], t["GU"], t["GZ"], t["GUZ"], t["P"])
 
 
@@ -412,18 +468,22 @@ def _lnE(u, z, T):
     uN = u0 + du * (nu - 1)
     chi = np.expm1(z)
     if u < u0:
+        # E = 2 pi (1+chi) x^2 (1 + d), d = r (q1 + q2 ln r) + q3 r^2, r = (x/x_lo)^{1/2}: the k
+        # expansion's x^{1/2} ln x term (q2 from near_c3) plus a fitted x^{1/2} and x terms
         g0, gu0, gz0, guz0 = _bicubic(u0, z, T)
         lc0 = np.log(2.0 * np.pi) + z                      # ln 2 pi (1 + chi)
         rho = np.exp(g0 - lc0 - 2.0 * u0)
         drho = rho * (gz0 - 1.0)
-        q1 = 2.0 * (rho - 1.0 - (gu0 - 2.0) * rho)
-        dq1 = 2.0 * (drho - (gu0 - 2.0) * drho - guz0 * rho)
-        q2 = (gu0 - 2.0) * rho - 0.5 * q1
-        dq2 = (gu0 - 2.0) * drho + guz0 * rho - 0.5 * dq1
-        r = np.exp(0.5 * (u - u0))
-        m = 1.0 + q1 * r + q2 * r * r
-        return (lc0 + 2.0 * u + np.log(m), 2.0 + (0.5 * q1 * r + q2 * r * r) / m,
-                1.0 + (dq1 * r + dq2 * r * r) / m)
+        sq = np.exp(0.5 * u0) * 0.8 * 64.0 / 3.0 / (2.0 * np.pi)
+        q2, dq2 = sq * (2.0 + 3.0 * chi), sq * 3.0 * (1.0 + chi)
+        q3 = 2.0 * (gu0 - 2.0) * rho - (rho - 1.0) - q2
+        dq3 = 2.0 * (guz0 * rho + (gu0 - 2.0) * drho) - drho - dq2
+        q1, dq1 = rho - 1.0 - q3, drho - dq3
+        lr = 0.5 * (u - u0)
+        r = np.exp(lr)
+        m = 1.0 + r * (q1 + q2 * lr) + q3 * r * r
+        return (lc0 + 2.0 * u + np.log(m), 2.0 + 0.5 * r * (q1 + q2 + q2 * lr + 2.0 * q3 * r) / m,
+                1.0 + (r * (dq1 + dq2 * lr) + dq3 * r * r) / m)
     if u > uN:
         gN, guN, gzN, guzN = _bicubic(uN, z, T)
         L0, Lu0, Lz0, Luz0 = _far_series(uN, chi, P)
@@ -461,10 +521,13 @@ def _lnO(v, T):
     lcm = P[5]
     ub = v + 6.0 * lcm
     G, Gu, Gz = _lnE(ub, np.log1p(np.exp(lcm)), T)
-    ex = np.exp(G - 1.5 * ub)
-    lphi = 1.5 * ub + np.log(2.0 / 3.0 + ex)
-    return (lphi - np.log(8.0 / 13.0 * BETA_MT) - 0.25 * lcm - 13.0 / 8.0 * ub,
-            (1.0 + ex * Gu) / (2.0 / 3.0 + ex) - 13.0 / 8.0)
+    if G > 1.5 * ub:                               # ln Phi = ln(E + (2/3) x^{3/2}), no overflow
+        r = np.exp(1.5 * ub - G)
+        lphi, dlphi = G + np.log1p(2.0 / 3.0 * r), (r + Gu) / (2.0 / 3.0 * r + 1.0)
+    else:
+        ex = np.exp(G - 1.5 * ub)
+        lphi, dlphi = 1.5 * ub + np.log(2.0 / 3.0 + ex), (1.0 + ex * Gu) / (2.0 / 3.0 + ex)
+    return lphi - np.log(8.0 / 13.0 * BETA_MT) - 0.25 * lcm - 13.0 / 8.0 * ub, dlphi - 13.0 / 8.0
 
 
 @njit(cache=True, nogil=True)
@@ -518,9 +581,8 @@ def tip_volume_leak(h, V, Kp, Cp, T):
         vol = np.exp(lv)
         return vol, vol / h * lh_, vol / V * lV_
     g, gh, gV = _excess(h, V, Kp, Cp, T)
-    ex = np.exp(g)
-    sk = Kp * np.sqrt(h)
-    return sk * h * (2.0 / 3.0 + ex), sk * (1.0 + 1.5 * ex + ex * gh), sk * h * ex * gV / V
+    xv = np.exp(np.log(Kp) + 1.5 * np.log(h) + g)          # vol - (2/3) K' h^{3/2}, in logs
+    return 2.0 / 3.0 * Kp * h ** 1.5 + xv, Kp * np.sqrt(h) + xv / h * (1.5 + gh), xv * gV / V
 
 
 @njit(cache=True, nogil=True)
@@ -544,13 +606,13 @@ def _ln_excess_vol(h, lV, Kp, Cp, T):
 def front_speed_leak(h, wbar, Kp, Cp, T):
     """Tip speed V >= 0 with tip_volume_leak(h, V, K', C')[0] = wbar h, and (dV/dh, dV/dwbar).
 
-    Cp <= 0: solver.flow.front_speed.  V = 0 (and zero derivatives) when wbar <= (2/3) K' h^{1/2}
-    (K_I <= K_Ic).  Otherwise safeguarded Newton on ln V for ln(vol - vol_LEFM), whose slope lies
-    between 1/8 (mtilde) and 1 (k-m), then the implicit-function derivatives of
-    vol(h, V) - wbar h = 0 as in solver.flow.front_speed.
+    Cp <= 0: solver.flow.front_speed (defined in solver.tip).  V = 0 (and zero derivatives)
+    when wbar <= (2/3) K' h^{1/2} (K_I <= K_Ic).  Otherwise safeguarded Newton on ln V for
+    ln(vol - vol_LEFM), whose slope lies between 1/8 (mtilde) and 1 (k-m), then the
+    implicit-function derivatives of vol(h, V) - wbar h = 0 as in solver.flow.front_speed.
     """
     if not Cp > 0.0:
-        return _flow.front_speed(h, wbar, Kp)
+        return _tip.front_speed(h, wbar, Kp)
     if not (h > 0.0 and wbar > 0.0):
         return 0.0, 0.0, 0.0
     Kp = max(Kp, 0.0)
@@ -579,6 +641,8 @@ def front_speed_leak(h, wbar, Kp, Cp, T):
         lV = new
     V = np.exp(lV)
     vol, dv_dh, dv_dV = tip_volume_leak(h, V, Kp, Cp, T)
+    if not dv_dV > 0.0:           # only where vol underflows (h ~ 1e-200): no derivative
+        return V, 0.0, np.inf
     return V, -(dv_dh - wbar) / dv_dV, h / dv_dV
 
 
@@ -597,9 +661,8 @@ def local_exponent_leak(s, V, Kp, Cp, T):
 
 @njit(cache=True, nogil=True)
 def viscous_fraction_leak(s, V, Kp, Cp, T):
-    """theta = 6 (e - 1/2) in [0, 1] for each distance s[i] from the tip, e the local exponent
-    of the k-m-mtilde asymptote (solver.tip.viscous_fraction with leak-off): the weight of the
-    (1 - xi^2)^{2/3} cell shape against the Griffith one."""
+    """theta = 6 (e - 1/2) in [0, 1] for each distance s[i], e = local_exponent_leak (as
+    solver.tip.viscous_fraction; the mtilde exponent 5/8 gives theta = 3/4)."""
     out = np.empty(s.size)
     for i in range(s.size):
         out[i] = min(max(6.0 * (local_exponent_leak(s[i], V, Kp, Cp, T) - 0.5), 0.0), 1.0)
