@@ -2,7 +2,8 @@
 
     phasemap run   --E --nu --KIc --mu --Pw --l0 [--a --Phi] [--inlet pressure|rate --Q0]
                    [--t-end s] [--l-end m] [--n N | --dx m] [--mesh bounded|fixed]
-                   [--start closed|griffith] [--case NAME] [--json] [--series FILE.csv]
+                   [--start closed|griffith] [--scheme converged|paper] [--case NAME] [--json]
+                   [--series FILE.csv]
     phasemap cases [--json]          the named parameter sets of phasemap/cases.py
 
 All values are SI (s, m, Pa, Pa s; Q0 in m^2/s, the total rate into both wings). The solver
@@ -116,6 +117,12 @@ def build_parser():
                    help="blocked (default): particles enter at rate Phi q B(w(0)/a), held in the "
                    "wellbore while the mouth is narrower than 6a; printed: Phi q as eq. 2.12 "
                    "is printed")
+    g.add_argument("--scheme", metavar="NAME",
+                   help="converged (default: our converged model) or paper: the paper's scheme "
+                   "of its section 4 as a labelled diagnostic (fixed elements of 0.1 l0 = 0.01 m "
+                   "on its l0 = 0.1 m, closed start, its printed flux rule with each element's "
+                   "own B, explicit CFL sub-steps, plug at phibar = 1); --dx, --start, "
+                   "--particle-inlet still override")
     g.add_argument("--stop-at-plug", dest="stop_at_plug", action="store_true",
                    help="end the run at the plug (only the plug kind is needed)")
     g = run.add_argument_group("output")
@@ -212,7 +219,8 @@ def resolve_inputs(args):
         values = _cases.get(case)
     explicit = {k: getattr(args, k) for k in ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi",
                                               "Q0", "t_end", "l_end", "n", "n_tip", "dx",
-                                              "inlet", "mesh", "start")
+                                              "inlet", "mesh", "start", "scheme",
+                                              "particle_inlet", "stop_at_plug")
                 if getattr(args, k) is not None}
     if "t_end" in explicit or "l_end" in explicit:       # a given end replaces the case's
         values.pop("t_end", None)
@@ -302,10 +310,14 @@ def make_options(values, phys):
         raise UsageError(f"invalid l-end={l_end!r}: l-end must be > l0 = {l0:g} m")
     kw = dict(t_end=math.inf if t_end is None else t_end / T,
               l_end=math.inf if l_end is None else l_end / l0)
+    from solver.simulate import SCHEMES, scheme_options
+    scheme = values.get("scheme") or "converged"
+    if scheme not in SCHEMES:
+        raise UsageError(f"invalid scheme={scheme!r}: scheme must be one of " + ", ".join(SCHEMES))
     mesh = values.get("mesh")
     n, dx = values.get("n"), values.get("dx")
     if mesh is None:
-        mesh = "fixed" if dx is not None else "bounded"
+        mesh = "fixed" if dx is not None or (scheme == "paper" and n is None) else "bounded"
     if mesh == "bounded":
         if dx is not None:
             raise UsageError("invalid dx: dx sets the fixed mesh; with --mesh bounded give --n "
@@ -338,7 +350,7 @@ def make_options(values, phys):
     if values.get("stop_at_plug"):
         kw["stop_at_plug"] = True
     try:
-        return Options(**kw)
+        return scheme_options(scheme, **kw)
     except InputError as e:
         raise UsageError(_input_error_text(e)) from None
 
@@ -449,6 +461,7 @@ def build_report(phys, opt, res, values, case, error=None):
     return {
         "status": status,
         "message": message,
+        "scheme": opt.scheme,
         "case": case,
         "regime": regime,
         "K0": _finite_or_none(g["K0"]),
@@ -480,7 +493,9 @@ def build_report(phys, opt, res, values, case, error=None):
         "options": {"mesh": opt.mesh, "n": int(opt.n) if opt.mesh == "bounded" else None,
                     "n_tip": int(opt.n_tip) if opt.mesh == "bounded" else None,
                     "dx": opt.dx * phys.l0 if opt.mesh == "fixed" else None,
-                    "start": opt.start},
+                    "start": opt.start, "scheme": opt.scheme, "transport": opt.transport,
+                    "blocking_at": opt.blocking_at, "inlet_blocking": opt.inlet_blocking,
+                    "plug_phib": opt.plug_phib},
         "series": series,
     }
 
@@ -504,6 +519,8 @@ def _fmt(v, unit="", none="n/a"):
 def human_summary(rep):
     lines = []
     head = "phasemap run" + (f" (case {rep['case']})" if rep["case"] else "")
+    if rep.get("scheme") == "paper":
+        head += " - paper scheme (diagnostic)"
     inp = rep["inputs"]
     lines.append(f"{head}: inlet {inp['inlet']}"
                  + (f", Q0 = {inp['Q0']:.4g} m^2/s" if inp["inlet"] == "rate" else "")

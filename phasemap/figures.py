@@ -24,6 +24,16 @@ STATE_LABELS = {"O": "O (static)", "H": "H: particles held at the inlet",
 FIGURES = ("9", "10", "13", "14")
 
 
+PAPER_LABEL = "paper scheme (diagnostic)"
+
+
+def titled(ds, text):
+    """A figure's title, with a second line saying "paper scheme (diagnostic)" when the cube
+    came from the paper scheme (its attribute `scheme`), so that no such figure is mistaken for
+    the converged model's."""
+    return text + ("\n" + PAPER_LABEL if ds.attrs.get("scheme") == "paper" else "")
+
+
 def _plt():
     import matplotlib
     matplotlib.use("Agg")
@@ -107,7 +117,8 @@ def fig9(ds, out, Phi=0.2):
     with plt.rc_context(STYLE):
         P = _nearest_Phi(ds, Phi)
         fig, ax = plt.subplots(figsize=(5.2, 4.2))
-        xlim, ylim = _axes(ax, ds, rf"Fig. 9: particle migration $l_p/l$, $\bar\phi_0$ = {P:g}")
+        xlim, ylim = _axes(ax, ds, titled(ds, rf"Fig. 9: particle migration $l_p/l$, "
+                                          rf"$\bar\phi_0$ = {P:g}"))
         x, y, v = _points(ds, P, "lp_over_l")
         v = np.nan_to_num(v, nan=0.0)
         if x.size:
@@ -156,7 +167,8 @@ def fig10(ds, out, Phi=0.2):
     with plt.rc_context(STYLE):
         P = _nearest_Phi(ds, Phi)
         fig, ax = plt.subplots(figsize=(5.2, 4.2))
-        _state_panel(ax, ds, P, rf"Fig. 10: entry- and tip-plugging, $\bar\phi_0$ = {P:g}")
+        _state_panel(ax, ds, P, titled(ds, rf"Fig. 10: entry- and tip-plugging, "
+                                           rf"$\bar\phi_0$ = {P:g}"))
         fig.tight_layout()
         paths = _save(fig, out, "fig10")
         plt.close(fig)
@@ -187,8 +199,8 @@ def fig13(ds, out, Phis=(0.1, 0.2, 0.4, 0.6)):
         ax.set_zlabel(r"$\bar\phi_0$")
         ax.set_title(r"(e) $\bar\phi_0$ as the third axis")
         ax.view_init(elev=22, azim=-60)
-        fig.suptitle("Fig. 13: distribution of entry- and tip-plugging as the injected "
-                     "concentration varies")
+        fig.suptitle(titled(ds, "Fig. 13: distribution of entry- and tip-plugging as the "
+                            "injected concentration varies"))
         fig.tight_layout()
         paths = _save(fig, out, "fig13")
         plt.close(fig)
@@ -203,7 +215,7 @@ def fig14(ds, out):
         ax.set_yscale("log")
         ax.set_xlabel(r"$\bar\phi_0$")
         ax.set_ylabel(r"$\lambda_c$")
-        ax.set_title(r"Fig. 14: critical slope $\lambda_c$ against $\bar\phi_0$")
+        ax.set_title(titled(ds, r"Fig. 14: critical slope $\lambda_c$ against $\bar\phi_0$"))
         ax.axhline(S_LAMBDA, color="tab:red", lw=1, ls="--", label=r"$\lambda$ = 60 (S-regime)")
         ax.set_xlim(0, 1)
         if "Phi_c" in ds.coords:

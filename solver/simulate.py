@@ -15,7 +15,8 @@ from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
-from .transport import DQP_MAX, PHIB_STAR, face_coefficients, transport_step
+from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
+                        transport_step)
 from .tip import viscous_fraction
 
 SUCCESS = 0          # reached the requested end (t_end or l_end)
@@ -25,8 +26,16 @@ FAILED = -1          # the implicit step could not be converged (dt collapsed)
 
 MESHES = ("bounded", "fixed")
 STARTS = ("closed", "griffith")
-TRANSPORTS = ("godunov", "donor")
-BLOCKING_AT = ("face", "upwind")
+TRANSPORTS = tuple(FLUX_CODES)          # "godunov", "donor", "paper"
+BLOCKING_AT = ("face", "upwind", "element")
+SCHEMES = ("converged", "paper")
+# The paper scheme (§4), all at once: the paper's fixed elements of 0.01 m on its l0 = 0.1 m
+# (dx = 0.1 l0; the only element sizes the paper states are fig. 6's 0.02 / 0.01 / 0.005 m,
+# table 5 and figs. 11-14 state none), one element per implicit step with dt the unknown, the
+# crack closed when the wellbore is pressurised, the printed flux rule (solver.transport.
+# paper_flux) with each element's own B, explicit CFL sub-steps, a plug at phibar = 1.
+PAPER = dict(scheme="paper", mesh="fixed", dx=0.1, start="closed", transport="paper",
+             blocking_at="element", plug_phib=1.0)
 
 
 @dataclass(frozen=True)
@@ -48,8 +57,14 @@ class Options:
     blocking_at: "face" (default): the blocking function B is evaluated at each face's opening;
     "upwind": at the upwind cell's opening (the paper's rule 4.2 read literally; see
     solver.transport.face_coefficients).
-    transport: "godunov" (default, bounded by construction) or "donor" (the paper's upwind rule
-    read literally, a diagnostic; see solver.transport.transport_step).
+    transport: "godunov" (default, bounded by construction), "donor" (the paper's upwind rule
+    read literally, a diagnostic; see solver.transport.transport_step) or "paper" (the paper's
+    printed flux rule, solver.transport.paper_flux; only with scheme="paper").
+    blocking_at="element" (paper flux only): each of the face's two elements with its own B.
+    scheme: "converged" (default; our converged model) or "paper", a label carried by every
+    output: the paper's scheme as §4 describes it, a diagnostic. `Options.paper(**overrides)`
+    (or `scheme_options("paper", ...)`) expands the preset PAPER; scheme="paper" requires
+    transport="paper" and transport="paper" requires scheme="paper".
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).
@@ -75,8 +90,24 @@ class Options:
     transport: str = "godunov"
     cfl: float = 0.5
     plug_phib: float = 0.99
+    scheme: str = "converged"
+
+    @classmethod
+    def paper(cls, **overrides):
+        """The paper scheme's Options (the preset PAPER), with overrides (e.g. dx, l_end,
+        inlet_blocking, blocking_at="face" for one B per face)."""
+        return cls(**{**PAPER, **overrides})
 
     def __post_init__(self):
+        if self.scheme not in SCHEMES:
+            raise InputError("scheme", " or ".join(SCHEMES), self.scheme)
+        if (self.scheme == "paper") != (self.transport == "paper"):
+            raise InputError("scheme", "paper exactly when transport is paper (use "
+                             "Options.paper() for the paper scheme)",
+                             f"{self.scheme} with transport {self.transport}")
+        if self.blocking_at == "element" and self.transport != "paper":
+            raise InputError("blocking_at", "face or upwind unless transport is paper",
+                             self.blocking_at)
         if self.mesh not in MESHES:
             raise InputError("mesh", "one of " + ", ".join(MESHES), self.mesh)
         if self.start not in STARTS:
@@ -112,6 +143,14 @@ class Options:
                 raise InputError(name, "> 0", v)
         if math.isinf(self.t_end) and math.isinf(self.l_end):
             raise InputError("t_end", "finite, or l_end finite", self.t_end)
+
+
+def scheme_options(scheme="converged", **overrides):
+    """Options of a named scheme: "converged" (Options' defaults) or "paper" (the preset PAPER,
+    `Options.paper`); overrides replace any field. InputError naming `scheme` otherwise."""
+    if scheme not in SCHEMES:
+        raise InputError("scheme", " or ".join(SCHEMES), scheme)
+    return Options.paper(**overrides) if scheme == "paper" else Options(**overrides)
 
 
 @dataclass
@@ -365,12 +404,16 @@ class _Particles:
         kappa_in = self.inlet_coefficient(q_in, w0)
         if kappa_in == 0.0 and self.injected == 0.0:
             return 0.0                           # no particle work while every particle waits
-        kappa, swept = face_coefficients(w, flow.pressures(mesh.C, w, l), l, mesh.xi_f, x_old,
-                                         self.A, self.opt.blocking_at == "upwind")
+        p = flow.pressures(mesh.C, w, l)
+        kappa, swept = face_coefficients(w, p, l, mesh.xi_f, x_old, self.A,
+                                         self.opt.blocking_at == "upwind")
+        kappa_r = kappa
+        if self.opt.blocking_at == "element":       # the paper flux, each element's own B
+            kappa, kappa_r = element_coefficients(w, p, l, mesh.xi_f, self.A)
         V_new = w * l * mesh.dxi
         self.N, self.phib, m, phmax, injected = transport_step(
             self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl, PHIB_STAR,
-            DQP_MAX, self.opt.transport == "donor")
+            DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r)
         self.injected += injected
         self.substeps += m
         self.phib_max = max(self.phib_max, phmax)

@@ -47,6 +47,33 @@ def donor_flux(kappa, phL, phR):
     return kappa * Qp(min(phL if kappa >= 0.0 else phR, 1.0))
 
 
+# transport_step's flux codes (solver.simulate.TRANSPORTS maps the names onto them)
+GODUNOV, DONOR, PAPER = 0, 1, 2
+FLUX_CODES = {"godunov": GODUNOV, "donor": DONOR, "paper": PAPER}
+
+
+@njit(cache=True, nogil=True)
+def paper_flux(kL, kR, phL, phR):
+    """The paper's flux rule (§4 after eq. 4.2) read as printed, for one face.
+
+    The two adjacent elements' own fluxes are F_L = kL Q^p(phibar_L) and F_R = kR Q^p(phibar_R)
+    (kL, kR: B (-w_f^3 dp/dx)/phi_m with the face's gradient and each element's B, or one B for
+    both). Each element's sign is that of B q^s dQ^p/dphibar (eq. 4.2), i.e. of
+    k dQ^p/dphibar(phibar) (k carries B and the sign of q^s). Where the two signs are the same
+    (both positive or both negative) the face flux is their mean (the central difference of the
+    element fluxes); where they differ, or one is zero (a blocked element, B = 0), it is the
+    smaller of the two in magnitude. Not limited at phibar -> 1 (a diagnostic)."""
+    qL, dL = Qp_d(phL)
+    qR, dR = Qp_d(phR)
+    FL = kL * qL
+    FR = kR * qR
+    sL = kL * dL
+    sR = kR * dR
+    if (sL > 0.0 and sR > 0.0) or (sL < 0.0 and sR < 0.0):
+        return 0.5 * (FL + FR)
+    return FL if abs(FL) <= abs(FR) else FR
+
+
 @njit(cache=True, nogil=True)
 def godunov(kappa, phL, phR, phstar):
     """Godunov flux of f = kappa Q^p(phibar) between the states phL (left) and phR (right)."""
@@ -62,6 +89,14 @@ def godunov(kappa, phL, phR, phstar):
 
 
 @njit(cache=True, nogil=True)
+def face_gradient(w, p, l, xi_f, f):
+    """(w_f, g_f = -w_f^3 dp/dx) at interior face f, from the two cells beside it."""
+    wf = 0.5 * (w[f - 1] + w[f])
+    dxc = l * 0.5 * (xi_f[f + 1] - xi_f[f - 1])
+    return wf, -wf ** 3 * (p[f] - p[f - 1]) / dxc
+
+
+@njit(cache=True, nogil=True)
 def face_coefficients(w, p, l, xi_f, x_old, A, upwind_blocking):
     """kappa_f = B (-w_f^3 dp/dx) / phi_m and the slurry volume swept by each interior face over
     the step (ALE), from the converged step's openings and pressures.
@@ -74,9 +109,7 @@ def face_coefficients(w, p, l, xi_f, x_old, A, upwind_blocking):
     kappa = np.zeros(n + 1)
     swept = np.zeros(n + 1)
     for f in range(1, n):
-        wf = 0.5 * (w[f - 1] + w[f])
-        dxc = l * 0.5 * (xi_f[f + 1] - xi_f[f - 1])
-        g = -wf ** 3 * (p[f] - p[f - 1]) / dxc
+        wf, g = face_gradient(w, p, l, xi_f, f)
         wb = wf if not upwind_blocking else (w[f - 1] if g >= 0.0 else w[f])
         kappa[f] = blocking(wb / A)[0] * g / PHI_M
         swept[f] = (l * xi_f[f] - x_old[f]) * wf
@@ -84,8 +117,23 @@ def face_coefficients(w, p, l, xi_f, x_old, A, upwind_blocking):
 
 
 @njit(cache=True, nogil=True)
+def element_coefficients(w, p, l, xi_f, A):
+    """The paper flux's two element coefficients at every interior face, each element with its
+    own opening in B (eq. 4.2 "evaluated per element"): kL_f = B(w_{f-1}/a) g_f / phi_m and
+    kR_f = B(w_f/a) g_f / phi_m, g_f = -w_f^3 dp/dx at the face as in face_coefficients."""
+    n = w.size
+    kL = np.zeros(n + 1)
+    kR = np.zeros(n + 1)
+    for f in range(1, n):
+        g = face_gradient(w, p, l, xi_f, f)[1] / PHI_M
+        kL[f] = blocking(w[f - 1] / A)[0] * g
+        kR[f] = blocking(w[f] / A)[0] * g
+    return kL, kR
+
+
+@njit(cache=True, nogil=True)
 def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phstar, dqp_max,
-                   donor):
+                   flux_code, kappa_r):
     """Advance the particle contents N over one implicit step of length dt.
 
     kappa: face coefficients (n + 1; face 0 = inlet, face n = tip, both unused here);
@@ -94,11 +142,17 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     between the injected state phi_in and cell 0, with coefficient kappa_in (chosen by the
     caller so that kappa_in Q^p(phi_in) is the injected rate): a packed first cell chokes the
     inflow instead of being filled beyond phibar = 1.
-    donor=True replaces the Godunov flux by the donor-cell (first-order upwind) flux
-    kappa_f Q^p(phibar_upwind), the paper's rule 4.2 read literally: it is not limited at
-    phibar -> 1, so a cell that receives particles but cannot emit them (B = 0 downstream) fills
-    past 1 in finite time, and no compaction flux is applied. A diagnostic of the paper's
-    scheme (README, "Particles and plugging"), not bounded by construction.
+    flux_code GODUNOV (0) is the Godunov flux. DONOR (1) replaces it by the donor-cell
+    (first-order upwind) flux kappa_f Q^p(phibar_upwind), the paper's rule 4.2 read literally:
+    it is not limited at phibar -> 1, so a cell that receives particles but cannot emit them
+    (B = 0 downstream) fills past 1 in finite time, and no compaction flux is applied. PAPER (2)
+    is the paper's printed rule (paper_flux) with kappa (left element) and kappa_r (right
+    element) as the two elements' coefficients, and the injected flux kappa_in Q^p(phi_in)
+    entering cell 0 as a source whatever cell 0 holds (at x = 0 the two wings' first elements
+    have opposite signs by symmetry, so the rule itself passes nothing there and the wellbore
+    source, eq. 2.12, is all that feeds them); no compaction flux either. DONOR and PAPER are
+    diagnostics of the paper's scheme (README, "Particles and plugging"), not bounded by
+    construction. kappa_r is read only by PAPER (pass kappa otherwise).
     Returns (N, phibar at the end, sub-steps, max phibar seen, particles injected).
     """
     n = N.size
@@ -108,7 +162,9 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
         vmin = min(V_old[i], V_new[i]) if V_old[i] > 0.0 else V_new[i]
         if not vmin > 0.0:
             vmin = 1e-300                # a cell pinched shut: the CFL count saturates below
-        out = dt * dqp_max * (abs(kappa[i]) + abs(kappa[i + 1])) + abs(swept[i]) + abs(swept[i + 1])
+        k0 = max(abs(kappa[i]), abs(kappa_r[i]))
+        k1 = max(abs(kappa[i + 1]), abs(kappa_r[i + 1]))
+        out = dt * dqp_max * (k0 + k1) + abs(swept[i]) + abs(swept[i + 1])
         if i == 0:
             out += dt * dqp_max * abs(kappa_in)
         r = out / vmin
@@ -127,13 +183,15 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
             ph[i] = N[i] / V if V > 0.0 else 0.0
             if ph[i] > phmax:
                 phmax = ph[i]
-        if donor:
+        if flux_code != GODUNOV:
             flux[0] = dt * donor_flux(kappa_in, phi_in, ph[0])
         else:
             flux[0] = dt * godunov(kappa_in, phi_in, ph[0], phstar)
         injected += dth * flux[0]
         for f in range(1, n):
-            if donor:
+            if flux_code == PAPER:
+                flux[f] = dt * paper_flux(kappa[f], kappa_r[f], ph[f - 1], ph[f])
+            elif flux_code == DONOR:
                 flux[f] = dt * donor_flux(kappa[f], ph[f - 1], ph[f])
             else:
                 flux[f] = dt * godunov(kappa[f], ph[f - 1], ph[f], phstar)
@@ -143,7 +201,7 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
         flux[n] = 0.0
         for i in range(n):
             N[i] += dth * (flux[i] - flux[i + 1])
-        if not donor:
+        if flux_code == GODUNOV:
             injected -= squeeze(N, V_old, V_new, theta + dth)
     for i in range(n):
         ph[i] = N[i] / V_new[i] if V_new[i] > 0.0 else 0.0

@@ -110,8 +110,9 @@ def build(plan, records, lambda_c=()):
             particle_mass_error=(dims2, scal["particle_mass_error"],
                                  dict(units="1", long_name="particle mass balance error")),
         ),
-        attrs=dict(Conventions="CF-1.8", title="phasemap cube: plug kind and state along rays (K0, lam, Phi)",
-                   institution="phasemap", source=f"phasemap solver {solver_version()}",
+        attrs=dict(Conventions="CF-1.8", title="phasemap cube: plug kind and state along rays (K0, lam, Phi)"
+                   + (" - paper scheme (diagnostic)" if plan.scheme == "paper" else ""),
+                   scheme=plan.scheme, institution="phasemap", source=f"phasemap solver {solver_version()}",
                    K0=K0, start_Lk=plan.start_Lk, plan=plan.to_json(),
                    git_revision=_git_revision(), software=json.dumps(_versions(), sort_keys=True),
                    solver_version=solver_version()),

@@ -33,8 +33,10 @@ def sweep_specs(plan):
 
 
 def coarser(plan):
-    """The next coarser resolution (half the cells, a twice larger smallest tip cell), for the
-    resolution error bar."""
+    """The next coarser resolution (half the cells, a twice larger smallest tip cell; on the
+    paper scheme twice larger elements, at most l0/4), for the resolution error bar."""
+    if plan.scheme == "paper":
+        return replace(plan, dx=1.0 / max(4, round(0.5 / plan.dx)))
     return replace(plan, n=max(4, plan.n // 2), n_tip=plan.n_tip // 2, tip_cell=2.0 * plan.tip_cell)
 
 

@@ -13,16 +13,28 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     lam_min, lam_max, lam_num   log-spaced slopes (used when lam is empty)
     K, A        optional (K, A) grid: each pair is mapped to the ray lam = K^2/A (added to lam)
     start_Lk    l0/L_k at the start of every ray (> 1/32, the O-regime boundary)
-    l_max       the largest l/l0 a ray is followed to;  La_max  the largest l/L_a
+    l_max       [scheme] the largest l/l0 a ray is followed to (2000 converged; 60 paper: the
+                fixed mesh solves a dense system of l/dx elements every step, so its rays end
+                at their plug or at 600 elements);  La_max  the largest l/L_a
     n, n_tip    resolution of the bounded mesh (uniform cells, at least n_tip tip-graded cells)
     tip_cell    the largest size (in l0) of the smallest tip cell at the end of a ray: more
                 graded cells are added until it holds, so that the blocked zone behind the tip
                 (where w < 6a, of a fixed physical size) stays resolved as l grows; inf: off
     inlet       "blocked" (B(w(0)/a) on the injected flux, the default) or "printed" (eq. 2.12)
-    transport   "godunov" (default) or "donor" (the paper's upwind rule read literally, a
-                diagnostic: README "Particles and plugging")
-    blocking_at "face" (default) or "upwind" (where B(w/a) is evaluated)
-    plug_phib   the jamming concentration that marks a plug (solver.simulate.Options)
+    scheme      "converged" (default: our converged model on the bounded mesh) or "paper" (the
+                paper's scheme of §4 as a labelled diagnostic, solver.simulate.PAPER: its fixed
+                elements of size dx, closed start, its printed flux rule, plug at phibar = 1;
+                n, n_tip, tip_cell do not apply). The scheme sets the defaults of the keys
+                below marked [scheme]; a value given in the plan wins.
+    dx          the fixed element size in l0 (scheme "paper" only; default 0.1 = 0.01 m on
+                the paper's l0 = 0.1 m); l0/dx an integer
+    transport   [scheme] "godunov" (converged default) or "donor" (the paper's upwind rule
+                read literally, a diagnostic: README "Particles and plugging"); "paper" for
+                and only for scheme "paper"
+    blocking_at [scheme] "face" (converged default) or "upwind" (where B(w/a) is evaluated);
+                with scheme "paper" also "element" (its default: each element's own B)
+    plug_phib   [scheme] the jamming concentration that marks a plug (solver.simulate.Options;
+                0.99 converged, 1.0 paper)
     positions   number of sample points along each ray in the cube
     bisect_Phi  Phi values whose lam_c is bisected (empty: none)
     bisect_lo, bisect_hi, bisect_tol, bisect_lam_min, bisect_lam_max   the bisection controls
@@ -35,9 +47,15 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from solver.params import InputError
-from solver.simulate import BLOCKING_AT, TRANSPORTS, n_tip_max
+from solver.simulate import BLOCKING_AT, PAPER, SCHEMES, TRANSPORTS, Options, n_tip_max
 
 DEFAULT_START_LK = 1.04 / 32.0
+# the [scheme] keys' defaults (a plan's own value wins); see the module docstring
+SCHEME_DEFAULTS = {
+    "converged": dict(l_max=2000.0, transport="godunov", blocking_at="face", plug_phib=0.99),
+    "paper": dict(l_max=60.0, transport=PAPER["transport"], blocking_at=PAPER["blocking_at"],
+                  plug_phib=PAPER["plug_phib"]),
+}
 
 
 @dataclass(frozen=True)
@@ -51,15 +69,17 @@ class Plan:
     K: tuple = ()
     A: tuple = ()
     start_Lk: float = DEFAULT_START_LK
-    l_max: float = 2000.0
+    l_max: float = None
     La_max: float = 300.0
     n: int = 24
     n_tip: int = 8
     tip_cell: float = 0.1
     inlet: str = "blocked"
-    transport: str = "godunov"
-    blocking_at: str = "face"
-    plug_phib: float = 0.99
+    scheme: str = "converged"
+    dx: float = PAPER["dx"]
+    transport: str = None
+    blocking_at: str = None
+    plug_phib: float = None
     positions: int = 64
     bisect_Phi: tuple = ()
     bisect_lo: float = 1.0
@@ -118,6 +138,11 @@ def _floats(name, v, lo, hi, lo_open=True, hi_open=True):
 def _check(p):
     if not isinstance(p.name, str) or not p.name:
         raise InputError("name", "a non-empty string", p.name)
+    if p.scheme not in SCHEMES:
+        raise InputError("scheme", " or ".join(SCHEMES), p.scheme)
+    for k, v in SCHEME_DEFAULTS[p.scheme].items():     # the scheme's defaults for keys not given
+        if getattr(p, k) is None:
+            object.__setattr__(p, k, v)
     object.__setattr__(p, "Phi", _floats("Phi", p.Phi, 0.0, 1.0))
     object.__setattr__(p, "lam", _floats("lam", p.lam, 0.0, math.inf))
     object.__setattr__(p, "K", _floats("K", p.K, 0.0, math.inf))
@@ -154,6 +179,11 @@ def _check(p):
         raise InputError("transport", " or ".join(TRANSPORTS), p.transport)
     if p.blocking_at not in BLOCKING_AT:
         raise InputError("blocking_at", " or ".join(BLOCKING_AT), p.blocking_at)
+    _floats("dx", p.dx, 0.0, 0.25, hi_open=False)
+    object.__setattr__(p, "dx", float(p.dx))
+    # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0)
+    Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
+            mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max)
 
 
 FIELDS = {f.name: f for f in fields(Plan)}

@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from solver.params import Dimensionless
-from solver.simulate import FAILED, Options, n_tip_max, simulate, tip_graded_faces
+from solver.simulate import FAILED, n_tip_max, scheme_options, simulate, tip_graded_faces
 
 # state along a ray (cube variable `state`): integer codes with a not-run code 0
 STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5}
@@ -35,14 +35,17 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
     K0 = plan.K0
     A0 = K0 * K0 / lam
     l_end = float(min(plan.l_max, plan.La_max * A0))
-    n_tip = plan.n_tip if math.isinf(plan.tip_cell) else tip_cells(plan.n, plan.n_tip, l_end,
-                                                                   plan.tip_cell)
-    return dict(lam=float(lam), Phi=float(Phi), K0=K0, A0=A0,
-                l_end=l_end, n=plan.n, n_tip=n_tip,
+    spec = dict(lam=float(lam), Phi=float(Phi), K0=K0, A0=A0, l_end=l_end,
                 inlet=plan.inlet, plug_phib=plan.plug_phib, transport=plan.transport,
                 blocking_at=plan.blocking_at,
                 positions=plan.positions if what == "trajectory" else 0,
                 logl_max=math.log10(plan.l_max))
+    if plan.scheme == "paper":           # the paper's fixed elements: no n, n_tip
+        spec.update(scheme="paper", dx=plan.dx)
+    else:
+        spec.update(n=plan.n, n_tip=plan.n_tip if math.isinf(plan.tip_cell) else
+                    tip_cells(plan.n, plan.n_tip, l_end, plan.tip_cell))
+    return spec
 
 
 def positions(spec):
@@ -91,10 +94,12 @@ def run_ray(spec):
     """Simulate one ray to its plug or its end; a JSON-able record."""
     t0 = time.perf_counter()
     prm = Dimensionless(K0=spec["K0"], A0=spec["A0"], Phi=spec["Phi"])
-    opt = Options(n=spec["n"], n_tip=spec["n_tip"], l_end=spec["l_end"],
-                  inlet_blocking=spec["inlet"] == "blocked", plug_phib=spec["plug_phib"],
-                  transport=spec["transport"], blocking_at=spec["blocking_at"],
-                  stop_at_plug=True, max_steps=400_000)
+    scheme = spec.get("scheme", "converged")
+    mesh = dict(dx=spec["dx"]) if scheme == "paper" else dict(n=spec["n"], n_tip=spec["n_tip"])
+    opt = scheme_options(scheme, l_end=spec["l_end"], inlet_blocking=spec["inlet"] == "blocked",
+                         plug_phib=spec["plug_phib"], transport=spec["transport"],
+                         blocking_at=spec["blocking_at"], stop_at_plug=True, max_steps=400_000,
+                         **mesh)
     res = simulate(prm, opt)
     plug, entry, arrest = res.event("plug"), res.event("entry"), res.event("arrest")
     finite = all(np.all(np.isfinite(getattr(res, k))) for k in ("t", "l", "w0", "p0", "q0"))

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from solver.rheology import Qp
-from solver.transport import DQP_MAX, PHIB_STAR, godunov, transport_step
+from solver.transport import DONOR, DQP_MAX, GODUNOV, PHIB_STAR, godunov, transport_step
 
 
 def _hull(u, f, lower):
@@ -68,7 +68,7 @@ def run(uL, uR, M, T, kappa=1.0, wall=None, L=2.0, x0=1.0):
     total_in = 0.0
     for _ in range(steps):
         N, ph, m, phmax, inj = transport_step(N, V, V, kap, swept, kappa, uL, dt, 0.9,
-                                              PHIB_STAR, DQP_MAX, False)
+                                              PHIB_STAR, DQP_MAX, GODUNOV, kap)
         total_in += inj
     return xc, ph, N, total_in
 
@@ -149,7 +149,8 @@ def test_donor_cell_reading_overfills_a_blocked_cell_godunov_does_not():
         peak = 0.0
         for _ in range(3000):
             N, ph, m, phmax, inj = transport_step(N, V, V, kap, np.zeros(M + 1), kappa, uL, dt,
-                                                  0.9, PHIB_STAR, DQP_MAX, donor)
+                                                  0.9, PHIB_STAR, DQP_MAX,
+                                                  DONOR if donor else GODUNOV, kap)
             total_in += inj
             peak = max(peak, phmax)
         assert abs(N.sum() - total_in) <= 1e-12 * total_in
