@@ -73,10 +73,16 @@ def add_parsers(sub):
 
     r = sub.add_parser("reproduce", allow_abbrev=False, help="the main job: cube and figures into outputs/",
                        description="Run the default plan on the local cluster (resuming if "
-                       "interrupted), write outputs/cube.nc and figures 9, 10, 13, 14.")
+                       "interrupted), write outputs/cube.nc and figures 9, 10, 13, 14; then the "
+                       "paper scheme's (sweeps/plans/paper.toml, a labelled diagnostic) into "
+                       "outputs/paper/.")
     r.add_argument("--plan", metavar="PLAN.toml", help="default: sweeps/plans/default.toml")
-    r.add_argument("overrides", nargs="*", metavar="key=value")
+    r.add_argument("overrides", nargs="*", metavar="key=value",
+                   help="plan overrides, applied to every part run")
     r.add_argument("--out", metavar="DIR", default="outputs")
+    r.add_argument("--only", metavar="PART", action="append",
+                   help="run only this part: converged (the default plan into DIR) or paper "
+                   "(the paper scheme into DIR/paper); repeatable. Default: all parts")
     _cluster_args(r)
     r.set_defaults(func=cmd_reproduce)
 
@@ -333,21 +339,47 @@ def cmd_predict(args):
     return EXIT_OK
 
 
+REPRODUCE_PARTS = ("converged", "paper")
+
+
 def cmd_reproduce(args):
+    """Every part into its directory: converged (the plan, default sweeps/plans/default.toml)
+    into DIR, paper (sweeps/plans/paper.toml, the paper scheme) into DIR/paper."""
     import time
     from solver.params import InputError
-    from sweeps.jobs import sweep
-    from .figures import draw
     t0 = time.perf_counter()
-    plan = plan_of(args.plan, args.overrides)
+    parts = args.only or list(REPRODUCE_PARTS)
+    for part in parts:
+        if part not in REPRODUCE_PARTS:
+            raise InputError("only", "one of " + ", ".join(REPRODUCE_PARTS), part)
+    if args.plan and "converged" not in parts:
+        raise InputError("plan", "left out with --only paper (its plan is sweeps/plans/paper.toml)",
+                         args.plan)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError("out", "a directory", args.out)
     n = workers_of(args)
+    jobs = dict(converged=(plan_of(args.plan, args.overrides), out),
+                paper=(plan_of(str(PLANS / "paper.toml"), args.overrides), out / "paper"))
+    failed = 0
+    for part in parts:                  # every plan is checked before any run starts
+        plan, where = jobs[part]
+        failed += _reproduce_one(plan, where, n, args.scheduler, part)
+    print(f"wall time {time.perf_counter() - t0:.1f} s on {n} workers")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+def _reproduce_one(plan, out, workers, scheduler, part):
+    """One part of reproduce: the sweep (cube, plan, run store) and figures 9, 10, 13, 14."""
+    import time
+    from sweeps.jobs import sweep
+    from .figures import draw
+    t0 = time.perf_counter()
     cube_path = out / "cube.nc"
-    ds, summary = sweep(plan, cube_path, workers=n, scheduler=args.scheduler)
+    ds, summary = sweep(plan, cube_path, workers=workers, scheduler=scheduler)
     figs = draw(ds, out)
-    wall = time.perf_counter() - t0
+    label = " - paper scheme (diagnostic)" if plan.scheme == "paper" else ""
+    print(f"[{part}{label}]")
     print(f"cube:    {cube_path}  ({summary['runs']} rays, {summary['computed']} computed now, "
           f"{summary['failed']} failed)")
     print(f"plan:    {cube_path.with_suffix('.plan.json')}")
@@ -355,8 +387,8 @@ def cmd_reproduce(args):
     print("figures: " + " ".join(str(p) for p in figs))
     for r in summary["lambda_c"]:
         print(_lambda_line(r))
-    print(f"wall time {wall:.1f} s on {summary['workers']} workers")
-    return EXIT_FAILED if summary["failed"] else EXIT_OK
+    print(f"{part}: {time.perf_counter() - t0:.1f} s")
+    return summary["failed"]
 
 
 def cmd_convergence(args):

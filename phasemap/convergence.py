@@ -14,7 +14,11 @@ the finest run with a Richardson estimate where the observed order is clear):
                l and w(0) at t = 70.1 s on its fixed elements 0.02 / 0.01 / 0.005 m and on the
                bounded mesh, vs the finest bounded run;
   plug_phib    the plug's kind and time against its jamming threshold (0.95, 0.99, 0.999);
-  lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions.
+  lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions;
+  paper        the paper scheme (solver.simulate.PAPER, a diagnostic) at its element sizes
+               0.02 / 0.01 / 0.005 m: table 5 (lam = 2.50 and 4.00) and the rays either side
+               of its lam_c(0.6) (lam = 100, 300): plug kind (in the resolution column),
+               t_entry, t_plug, l_plug, x_plug against the finest; lam_c(Phi) per element size.
 Writes outputs/convergence.csv, outputs/work_precision.png and outputs/fig6_mesh.png (the
 paper's fig. 6 panels from the fig6 runs); figures are printed, never asserted.
 """
@@ -254,6 +258,84 @@ def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
             for r in rows]
 
 
+PAPER_DXS = (0.02, 0.01, 0.005)         # m, on l0 = 0.1 m: the paper's fig. 6 element sizes
+
+
+def paper_rows(dxs=PAPER_DXS, rays=((0.6, 100.0), (0.6, 300.0))):
+    """The paper scheme under refinement: does its plug persist, drift or vanish as the elements
+    shrink? Table 5's two cases (SI) and two rays of the paper plan (dimensionless, the same
+    l0 = 0.1 m element sizes), each to its plug; errors against the finest element size."""
+    from .cases import physical
+    from sweeps.plan import load
+    from sweeps.rays import ray_spec, run_ray
+    from .cli_maps import PLANS
+    rows = []
+    for case in ("table5-entry", "table5-tip"):
+        ph = physical(case)
+        runs = []
+        for dx in dxs:
+            r, wall = _timed(simulate, ph, Options.paper(dx=dx / ph.l0, stop_at_plug=True,
+                                                         t_end=300.0 / ph.T_star))
+            ev = {k: event_si(r, ph, *k) for k in (("entry", "t"), ("plug", "t"), ("plug", "l"))}
+            ev[("plug", "x")] = event_si(r, ph, "plug", "x") if r.event("plug") else np.nan
+            runs.append((f"dx={dx} m: {r.plug}", ev, wall))
+        rows += _paper_ladder(f"paper {case} (lam={ph.lam:.2f})", runs, "s", "m")
+    for Phi, lam in rays:
+        runs = []
+        for dx in dxs:
+            pl = load(PLANS / "paper.toml", [f"dx={dx / 0.1:.12g}"])
+            rec = run_ray(ray_spec(pl, lam, Phi, what="plug"))
+            ev = {("entry", "t"): rec["t_entry"], ("plug", "t"): rec["t_plug"],
+                  ("plug", "l"): rec["l_plug"], ("plug", "x"): rec["x_plug"]}
+            runs.append((f"dx={dx / 0.1:.12g} l0: {rec['plug']}",
+                         {k: np.nan if v is None else v for k, v in ev.items()}, rec["wall_s"]))
+        rows += _paper_ladder(f"paper ray Phi={Phi} lam={lam:g}", runs, "T*", "l0")
+    return rows
+
+
+def _paper_ladder(name, runs, tu, lu):
+    """Rows of one refinement ladder: each event quantity against the finest run."""
+    rows = []
+    for (kind, key), label in ((("entry", "t"), f"t_entry [{tu}]"), (("plug", "t"), f"t_plug [{tu}]"),
+                               (("plug", "l"), f"l_plug [{lu}]"), (("plug", "x"), f"x_plug [{lu}]")):
+        ref = runs[-1][1][(kind, key)]
+        for res, ev, wall in runs:
+            v = ev[(kind, key)]
+            err = abs(v / ref - 1.0) if np.isfinite(v) and np.isfinite(ref) and ref != 0 else np.nan
+            rows.append((f"{name} {label}", "fixed (paper)", res, v, ref, err, wall))
+    return rows
+
+
+def paper_lambda_c_rows(dxs=(0.2, 0.1, 0.05), Phis=(0.2, 0.6)):
+    """lam_c(Phi) of the paper scheme per element size (dx in l0 = 0.02 / 0.01 / 0.005 m on
+    l0 = 0.1 m), by the plan's own bisection (sweeps/plans/paper.toml), run serially here."""
+    from sweeps.bisect import Bracket
+    from sweeps.plan import load
+    from sweeps.rays import ray_spec, run_ray
+    from .cli_maps import PLANS
+    rows = []
+    for Phi in Phis:
+        got = []
+        for dx in dxs:
+            plan = load(PLANS / "paper.toml", [f"dx={dx}"])
+            b = Bracket(Phi, plan.bisect_lo, plan.bisect_hi, plan.bisect_tol,
+                        plan.bisect_lam_min, plan.bisect_lam_max)
+            t0 = time.perf_counter()
+            while b.outcome is None:
+                for lam in b.wants(1):
+                    b.update(lam, run_ray(ray_spec(plan, lam, Phi, what="plug"))["plug"])
+            got.append((dx, b, time.perf_counter() - t0))
+        fin = got[-1][1].lambda_c
+        for dx, b, wall in got:
+            lc = np.nan if b.lambda_c is None else b.lambda_c
+            ref = np.nan if fin is None else fin
+            err = abs(lc / ref - 1) if np.isfinite(lc) and np.isfinite(ref) else np.nan
+            rows.append((f"paper lambda_c(Phi={Phi}) [{b.outcome}: {b.reason or 'bracket'}]",
+                         "fixed (paper)", f"dx={dx:g} l0 ({b.lo:.4g}, {b.hi:.4g})", lc, ref, err,
+                         wall))
+    return rows
+
+
 def run(quick=False, out="outputs"):
     """All ladders; writes the CSV and the plot; returns the rows."""
     load_kernels()
@@ -261,7 +343,8 @@ def run(quick=False, out="outputs"):
     out.mkdir(parents=True, exist_ok=True)
     fig6 = out / "fig6_mesh.png"
     parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows,
-             lambda: fig6_rows(plot_path=fig6), table5_rows, plug_threshold_rows, lambda_c_rows]
+             lambda: fig6_rows(plot_path=fig6), table5_rows, plug_threshold_rows, lambda_c_rows,
+             paper_rows, paper_lambda_c_rows]
     if quick:
         parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
@@ -269,7 +352,9 @@ def run(quick=False, out="outputs"):
                  lambda: fig6_rows(dxs=(0.02, 0.01), ladder=((24, 8), (48, 16)), plot_path=fig6),
                  lambda: table5_rows(ladder=((12, 4), (24, 8)), l_end=200.0),
                  plug_threshold_rows,
-                 lambda: lambda_c_rows(ladder=((8, 2), (12, 4)))]
+                 lambda: lambda_c_rows(ladder=((8, 2), (12, 4))),
+                 lambda: paper_rows(dxs=(0.02, 0.01)),
+                 lambda: paper_lambda_c_rows(dxs=(0.2, 0.1))]
     rows = []
     for part in parts:
         new = part()
@@ -303,7 +388,8 @@ def plot(rows, path):
     import matplotlib.pyplot as plt
     groups = {}
     for q, mesh, res, v, ref, err, wall in rows:
-        if np.isfinite(err) and err > 0 and not q.startswith("plug_phib"):   # not a resolution
+        if np.isfinite(err) and err > 0 and not q.startswith(("plug_phib", "paper")):
+            # (not a resolution ladder; the paper scheme's rows are a diagnostic)
             groups.setdefault((q, mesh), []).append((wall, err))
     with plt.rc_context({"font.size": 8}):
         fig, ax = plt.subplots(figsize=(7, 5))

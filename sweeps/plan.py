@@ -13,9 +13,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     lam_min, lam_max, lam_num   log-spaced slopes (used when lam is empty)
     K, A        optional (K, A) grid: each pair is mapped to the ray lam = K^2/A (added to lam)
     start_Lk    l0/L_k at the start of every ray (> 1/32, the O-regime boundary)
-    l_max       [scheme] the largest l/l0 a ray is followed to (2000 converged; 60 paper: the
+    l_max       [scheme] the largest l/l0 a ray is followed to (2000 converged; 40 paper: the
                 fixed mesh solves a dense system of l/dx elements every step, so its rays end
-                at their plug or at 600 elements);  La_max  the largest l/L_a
+                at their plug or at 400 elements);  La_max  the largest l/L_a
     n, n_tip    resolution of the bounded mesh (uniform cells, at least n_tip tip-graded cells)
     tip_cell    the largest size (in l0) of the smallest tip cell at the end of a ray: more
                 graded cells are added until it holds, so that the blocked zone behind the tip
@@ -53,7 +53,7 @@ DEFAULT_START_LK = 1.04 / 32.0
 # the [scheme] keys' defaults (a plan's own value wins); see the module docstring
 SCHEME_DEFAULTS = {
     "converged": dict(l_max=2000.0, transport="godunov", blocking_at="face", plug_phib=0.99),
-    "paper": dict(l_max=60.0, transport=PAPER["transport"], blocking_at=PAPER["blocking_at"],
+    "paper": dict(l_max=40.0, transport=PAPER["transport"], blocking_at=PAPER["blocking_at"],
                   plug_phib=PAPER["plug_phib"]),
 }
 

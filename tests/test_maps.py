@@ -416,7 +416,7 @@ def test_cli_status(synth, tmp_path):
 def test_reproduce_main_job_and_resume(tmp_path):
     out = tmp_path / "out"
     args = ("reproduce", "n=8", "n_tip=2", "l_max=20", "positions=8", "Phi=[0.2]",
-            "lam=[1.0,10.0]", "bisect_Phi=[0.2]", "--out", out)
+            "lam=[1.0,10.0]", "bisect_Phi=[0.2]", "--only", "converged", "--out", out)
     r = phasemap(*args, timeout=240)
     assert r.returncode == 0, r.stderr[-2000:]
     assert (out / "cube.nc").is_file()
@@ -438,3 +438,22 @@ def test_reproduce_main_job_and_resume(tmp_path):
     assert "0 computed now" in again.stdout
     for name in FIG_FILES:
         assert (out / name).stat().st_size > 0, name
+
+
+@pytest.mark.slow
+def test_reproduce_only_paper_writes_a_labelled_cube(tmp_path):
+    """`reproduce --only paper`: the paper scheme's cube and figures in DIR/paper, the cube
+    labelled (attribute scheme = "paper"), nothing of the converged part written."""
+    out = tmp_path / "out"
+    r = phasemap("reproduce", "--only", "paper", "l_max=12", "positions=8", "Phi=[0.2]",
+                 "lam=[10.0,100.0]", "bisect_Phi=[]", "--out", out, timeout=240)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert not (out / "cube.nc").exists()
+    ds = _cube.read(out / "paper" / "cube.nc")
+    assert ds.attrs["scheme"] == "paper" and "paper scheme (diagnostic)" in ds.attrs["title"]
+    assert json.loads(ds.attrs["plan"])["scheme"] == "paper"
+    for name in FIG_FILES:
+        assert (out / "paper" / name).stat().st_size > 0, name
+    assert "paper scheme (diagnostic)" in r.stdout
+    bad = phasemap("reproduce", "--only", "nonsense", "--out", out)
+    assert bad.returncode == 2 and "only" in bad.stderr

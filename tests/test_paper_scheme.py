@@ -128,7 +128,7 @@ def test_plan_key_scheme_sets_its_defaults_and_reaches_the_ray():
     from sweeps.rays import ray_spec
     p = Plan(scheme="paper")
     assert (p.transport, p.blocking_at, p.plug_phib, p.l_max, p.dx) == \
-        ("paper", "element", 1.0, 60.0, 0.1)
+        ("paper", "element", 1.0, 40.0, 0.1)
     c = Plan()
     assert (c.transport, c.blocking_at, c.plug_phib, c.l_max) == ("godunov", "face", 0.99, 2000.0)
     assert Plan(scheme="paper", l_max=30.0, blocking_at="face").l_max == 30.0
