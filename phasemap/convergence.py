@@ -279,7 +279,7 @@ def paper_rows(dxs=PAPER_DXS, rays=((0.6, 100.0), (0.6, 300.0))):
             ev = {k: event_si(r, ph, *k) for k in (("entry", "t"), ("plug", "t"), ("plug", "l"))}
             ev[("plug", "x")] = event_si(r, ph, "plug", "x") if r.event("plug") else np.nan
             runs.append((f"dx={dx} m: {r.plug}", ev, wall))
-        rows += _paper_ladder(f"paper {case} (lam={ph.lam:.2f})", runs, "s", "m")
+        rows += _paper_ladder(f"paper {case} (lam={ph.groups()['lam']:.2f})", runs, "s", "m")
     for Phi, lam in rays:
         runs = []
         for dx in dxs:
