@@ -62,7 +62,11 @@ def paper_flux(kL, kR, phL, phR):
     k dQ^p/dphibar(phibar) (k carries B and the sign of q^s). Where the two signs are the same
     (both positive or both negative) the face flux is their mean (the central difference of the
     element fluxes); where they differ, or one is zero (a blocked element, B = 0), it is the
-    smaller of the two in magnitude. Not limited at phibar -> 1 (a diagnostic)."""
+    smaller of the two in magnitude. Not limited at phibar -> 1, and advanced by explicit
+    sub-steps its central branch is linearly unstable at every Courant number (amplification
+    sqrt(1 + nu^2 sin^2 theta) per sub-step): phibar oscillates between elements, goes negative
+    in places, and an oscillation peak reaching 1 is what the paper scheme calls a plug
+    (tests/test_paper_scheme.py). A diagnostic of the paper's text, never a default."""
     qL, dL = Qp_d(phL)
     qR, dR = Qp_d(phR)
     FL = kL * qL

@@ -171,3 +171,35 @@ def test_cli_bad_scheme_exits_2_naming_it(tmp_path):
     assert p.returncode == 2
     assert "scheme" in p.stderr and "paper" in p.stderr
     assert not out.exists()
+
+
+def test_the_printed_rule_is_unstable_explicit_and_plugs_a_free_channel():
+    """Why the paper scheme plugs (notes/README-i13.md): its central difference, advanced by
+    explicit (forward Euler) sub-steps, is linearly unstable at every Courant number nu (the
+    amplification factor of centred fluxes is sqrt(1 + nu^2 sin^2 theta) > 1). On a uniform
+    channel (B = 0.8 everywhere, nothing blocked, g = 1) fed at phibar_0 = 0.2 behind a wall,
+    the printed rule makes phibar oscillate from cell to cell, negative in places, and a cell
+    near the inlet passes phibar = 1 long before the front reaches the wall (measured: after
+    928 sub-steps, at cell 5, min phibar -0.26, the front at cell 262 of 300). The Godunov flux
+    on the same channel stays in [0, 1] (and, run on, carries the front to the wall). Thresholds: a plug
+    within 2000 sub-steps and min phibar < -0.05 (an oscillation, not round-off), against
+    Godunov's bounds to 1e-12."""
+    M = 300
+    V = np.ones(M)
+    k = np.zeros(M + 1)
+    k[1:M] = 0.8
+    out = {}
+    for code in (PAPER_CODE, 0):
+        N = np.zeros(M)
+        lo, hi, steps = 0.0, 0.0, 0
+        while steps < 2000 and hi < 1.0:
+            N, ph, m, phmax, inj = transport_step(N, V, V, k, np.zeros(M + 1), 0.8, 0.2, 0.5, 0.5,
+                                                  PHIB_STAR, DQP_MAX, code, k)
+            steps += m
+            lo, hi = min(lo, ph.min()), max(hi, phmax)
+        front = int(np.nonzero(ph > 1e-3)[0][-1])
+        out[code] = (lo, hi, steps, front)
+    lo, hi, steps, front = out[PAPER_CODE]
+    assert hi >= 1.0 and steps < 2000 and lo < -0.05 and front < M - 1
+    lo, hi, steps, front = out[0]
+    assert lo >= -1e-12 and hi <= 1.0 + 1e-12
