@@ -17,10 +17,11 @@ STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "legend.fonts
          "figure.dpi": 100, "savefig.dpi": 150, "font.family": "DejaVu Sans",
          "svg.hashsalt": "phasemap", "pdf.compression": 6}
 STATE_COLOURS = {"H": "#9ecae1", "transport": "#fdd49e", "entry_plugged": "#31a354",
-                 "tip_plugged": "#d7301f", "O": "#bdbdbd"}
+                 "tip_plugged": "#d7301f", "O": "#bdbdbd", "mid_plugged": "#756bb1"}
 STATE_LABELS = {"O": "O (static)", "H": "H: particles held at the inlet",
                 "transport": "particles transported, no plug yet",
-                "entry_plugged": "entry-plugged", "tip_plugged": "tip-plugged"}
+                "entry_plugged": "entry-plugged", "tip_plugged": "tip-plugged",
+                "mid_plugged": "mid-plugged"}
 FIGURES = ("9", "10", "13", "14")
 
 
@@ -154,8 +155,11 @@ def _state_panel(ax, ds, P, title, legend=True):
                 va="top", fontsize=7)
     if legend:                           # every state, so that one legend serves all panels
         from matplotlib.lines import Line2D
+        names = ["O", "H", "transport", "entry_plugged", "tip_plugged"]
+        names += ["mid_plugged"] if "mid_plugged" in {codes[int(c)] for c in
+                                                      np.unique(ds["state"].values)} else []
         handles = [Line2D([], [], ls="none", marker="s", color=STATE_COLOURS[k], label=STATE_LABELS[k])
-                   for k in ("O", "H", "transport", "entry_plugged", "tip_plugged")]
+                   for k in names]
         if lc is not None:
             handles.append(Line2D([], [], color="k", lw=1.4, label=rf"$\lambda_c$ = {lc:.3g}"))
         ax.legend(handles=handles, loc="lower right", frameon=True)

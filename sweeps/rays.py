@@ -13,8 +13,11 @@ from solver.params import Dimensionless
 from solver.simulate import FAILED, n_tip_max, scheme_options, simulate, tip_graded_faces
 
 # state along a ray (cube variable `state`): integer codes with a not-run code 0
-STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5}
-PLUG_CODES = {"not-run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4}
+# (new codes only ever go at the end, so old cubes decode; "mid" is the solver's plug kind
+# between the inner and outer thirds of the wing, solver.simulate.Options.plug_entry_max/_tip_min)
+STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5,
+               "mid-plugged": 6}
+PLUG_CODES = {"not-run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4, "mid": 5}
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 
 
