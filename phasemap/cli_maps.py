@@ -239,7 +239,8 @@ def cmd_status(args):
     if args.json:
         print(json.dumps(out, allow_nan=False))
         return EXIT_OK
-    print(f"{out['cube']}: {out['rays']} rays: {out['done']} done, {out['failed']} failed, "
+    label = " (paper scheme, diagnostic)" if out["scheme"] == "paper" else ""
+    print(f"{out['cube']}{label}: {out['rays']} rays: {out['done']} done, {out['failed']} failed, "
           f"{out['missing']} missing; plug kinds {out['plug_kinds']}")
     for r in out.get("lambda_c", []):
         lc = "n/a" if r["lambda_c"] is None else f"{r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"

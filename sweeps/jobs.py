@@ -96,7 +96,7 @@ def status(path):
     codes = _cube.decode(ds["plug"])
     plug = ds["plug"].values
     kinds = {codes[c]: int((plug == c).sum()) for c in codes}
-    out = dict(cube=str(path), rays=int(plug.size), done=int(((plug != 0) & (plug != PLUG_CODES["failed"])).sum()),
+    out = dict(cube=str(path), scheme=ds.attrs.get("scheme", "converged"), rays=int(plug.size), done=int(((plug != 0) & (plug != PLUG_CODES["failed"])).sum()),
                failed=kinds.get("failed", 0), missing=kinds.get("not_run", 0),
                plug_kinds={k: v for k, v in kinds.items() if k not in ("not_run", "failed")},
                Phi=ds["Phi"].values.tolist(), lam_range=[float(ds["lam"].min()), float(ds["lam"].max())])

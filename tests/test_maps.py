@@ -455,5 +455,7 @@ def test_reproduce_only_paper_writes_a_labelled_cube(tmp_path):
     for name in FIG_FILES:
         assert (out / "paper" / name).stat().st_size > 0, name
     assert "paper scheme (diagnostic)" in r.stdout
+    st = phasemap("status", out / "paper" / "cube.nc", "--json")
+    assert st.returncode == 0 and json.loads(st.stdout)["scheme"] == "paper"
     bad = phasemap("reproduce", "--only", "nonsense", "--out", out)
     assert bad.returncode == 2 and "only" in bad.stderr
