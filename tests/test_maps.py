@@ -395,7 +395,7 @@ def test_status_of_the_cubes(real, synth):
     assert [r["outcome"] for r in st["lambda_c"]] == ["no_switch", "no_switch"]
     assert all(r["lambda_c"] is None for r in st["lambda_c"])
     st = status(synth[1])
-    assert st["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3}
+    assert st["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3, "mid": 0}
     assert [(r["Phi"], r["lambda_c"], r["lo"], r["hi"], r["err"], r["outcome"])
             for r in st["lambda_c"]] == [(0.2, 3.0, 2.9, 3.1, 0.1, "found"),
                                          (0.6, 70.0, 68.0, 72.0, 2.0, "found")]
@@ -404,7 +404,7 @@ def test_status_of_the_cubes(real, synth):
 def test_cli_status(synth, tmp_path):
     r = phasemap("status", synth[1], "--json")
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3}
+    assert json.loads(r.stdout)["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3, "mid": 0}
     r = phasemap("status", synth[1])
     assert r.returncode == 0 and "lambda_c 3 in [2.9, 3.1]" in r.stdout
     r = phasemap("status", tmp_path / "none.nc")
