@@ -19,6 +19,7 @@ from .rheology import Qp, blocking
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
                         transport_step)
 from .tip import viscous_fraction
+from . import tip_leakoff
 
 SUCCESS = 0          # reached the requested end (t_end or l_end)
 STATIC = 1           # O-regime: K0 >= 4 sqrt 2, Griffith solution returned without stepping
@@ -128,6 +129,9 @@ class Options:
         if not (isinstance(self.n_tip, (int, np.integer)) and 0 <= self.n_tip <= k_max):
             raise InputError("n_tip", f"an integer in [0, {k_max}] for n = {self.n} (the "
                              f"smallest tip cell must stay >= {SMALLEST_CELL:g} of l)", self.n_tip)
+        if not 0.0 < self.cfl <= 1.0:           # before the sub-step budget, which uses it
+            raise InputError("cfl", "in (0, 1]", self.cfl)
+        check_substep_budget(self)
         positive("dx", self.dx)
         if self.mesh == "fixed" and abs(round(1.0 / self.dx) * self.dx - 1.0) > 1e-9:
             raise InputError("dx", "a divisor of l0 (l0/dx an integer)", self.dx)
@@ -141,8 +145,6 @@ class Options:
             raise InputError("transport", " or ".join(TRANSPORTS), self.transport)
         if self.blocking_at not in BLOCKING_AT:
             raise InputError("blocking_at", " or ".join(BLOCKING_AT), self.blocking_at)
-        if not 0.0 < self.cfl <= 1.0:
-            raise InputError("cfl", "in (0, 1]", self.cfl)
         if not 0.0 < self.plug_phib <= 1.0:
             raise InputError("plug_phib", "in (0, 1]", self.plug_phib)
         if not 0.0 <= self.plug_entry_max <= 1.0:
@@ -206,6 +208,8 @@ class Result:
     fallbacks: int = 0      # fixed mesh: steps in which the one-element advance failed and the
                             # front was held for one frozen step (counted, not an arrest)
     leaked: float = 0.0     # fluid lost to leak-off, both wings (solver.leakoff)
+    floor_source: float = 0.0   # fluid the floor rule added where a closing tip pushed the
+                                # last fluid out of a dried cell (solver.flow; both wings)
 
     def event(self, kind):
         """The first event of a kind ("entry", "plug", "arrest", "propagation"), or None."""
@@ -258,11 +262,12 @@ class Result:
 
     @property
     def mass_error(self):
-        """|stored + leaked - injected| relative to the largest of the three (both wings;
+        """|stored + leaked - injected - floor_source| relative to the largest of the terms (both
+        wings; floor_source is reported apart, see Result.floor_source;
         stored counts from the start, so it is negative where leak-off drains the initial
         crack faster than the inlet feeds it)."""
         scale = max(abs(self.injected), abs(self.leaked), abs(self.volume), 1e-300)
-        return abs(self.volume + self.leaked - self.injected) / scale
+        return abs(self.volume + self.leaked - self.injected - self.floor_source) / scale
 
 
 def load_kernels():
@@ -308,11 +313,67 @@ def n_tip_max(n, ratio=1.5):
     return k
 
 
+# The explicit particle transport takes CFL sub-steps inside every implicit step, as many as
+# the smallest cell needs: a fine tip grading costs sub-steps, not implicit steps. Measured on
+# table 5's entry ray (lam = 2.5, Phi = 0.2, Griffith start) to l = 2000 l0 (200 m, the length
+# of the cube's rays), cfl = 0.5, 3813 implicit steps at every resolution (`phasemap bench
+# --substeps` prints this table again with the estimate beside it; 2 cores shared with other jobs):
+#   n + n_tip      12+4  24+4  24+8  48+8  96+8 12+12 24+12  24+16  48+16   24+20   12+22    24+26
+#   l / smallest     69   130   664  1279  2510  1814  3371  17076  32840   86455  104744   984800
+#   sub-steps      3197  5853 22858 34326 61668 41705 64416 256409 489318 1276122 1542945 14212332
+#   wall s         0.22  0.42  0.38  1.00  4.33  0.50  1.08   1.60   2.48    6.16    5.64     97.6
+# Fine gradings: one CFL time of the smallest cell per sub-step, so the count grows like
+# l / smallest (exponent 0.99 from 24+20 to 24+26); coarse ones: the uniform cells' own limit,
+# growing with n. sub-steps = 15.6 l/smallest + 230 n fits all twelve within 31 %, and those
+# with l/smallest >= 17000 (where the budget bites) within 9 %.
+SUBSTEPS_PER_TIP, SUBSTEPS_PER_CELL = 15.6, 230.0
+# At most 3e7 sub-steps: ~3.5 min at the ~7 us each measured for 24+26 (50 cells), more with
+# more cells. A grading beyond it runs for tens of minutes to hours (96 + 32 at ratio 1.5:
+# ~7e8, which did not finish in 11 minutes). The finest ray of the default plan needs ~4e5.
+SUBSTEP_BUDGET = 3e7
+
+
+def transport_substeps(n, n_tip=0, ratio=1.5, cfl=0.5):
+    """Estimated explicit transport sub-steps of a run of table 5's ray length (2000 l0) on
+    the bounded mesh of n uniform and n_tip graded cells: the calibration above, times 0.5/cfl
+    (each sub-step is cfl of a CFL time)."""
+    h = _cell_widths(n, n_tip, ratio)
+    return (SUBSTEPS_PER_TIP * h.sum() / h[-1] + SUBSTEPS_PER_CELL * n) * (0.5 / cfl)
+
+
+def check_substep_budget(opt):
+    """Refuse (InputError naming n_tip) a bounded-mesh grading whose smallest cell would need
+    more explicit transport sub-steps than SUBSTEP_BUDGET. The one place the budget is applied
+    (Options, and through them sweeps.plan.Plan and the CLI): today to every run, since the
+    transports are explicit; a transport without CFL sub-steps would be exempted here."""
+    if opt.mesh != "bounded":
+        return
+    est = transport_substeps(opt.n, opt.n_tip, opt.tip_ratio, opt.cfl)
+    if est <= SUBSTEP_BUDGET:
+        return
+    if transport_substeps(opt.n, 0, opt.tip_ratio, opt.cfl) > SUBSTEP_BUDGET:
+        raise InputError("n", f"fewer cells: even ungraded, the explicit transport would need "
+                         f"about {est:.2g} sub-steps, over the budget of {SUBSTEP_BUDGET:.0e}",
+                         opt.n)
+    k = 0
+    while transport_substeps(opt.n, k + 1, opt.tip_ratio, opt.cfl) <= SUBSTEP_BUDGET:
+        k += 1
+    raise InputError("n_tip", f"an integer in [0, {k}] for n = {opt.n} at tip_ratio "
+                     f"{opt.tip_ratio:g}, cfl {opt.cfl:g}: its smallest cell would need about "
+                     f"{est:.2g} explicit transport sub-steps on a 2000 l0 ray, over the budget "
+                     f"of {SUBSTEP_BUDGET:.0e} (more than a few minutes)", opt.n_tip)
+
+
+def _cell_widths(n, n_tip, ratio):
+    """Relative widths: n uniform cells of 1, then n_tip shrinking by `ratio` toward the front."""
+    return np.concatenate([np.ones(n), ratio ** -np.arange(1.0, n_tip + 1.0)])
+
+
 def tip_graded_faces(n, n_tip=0, ratio=1.5):
     """Faces on xi: n uniform cells, then n_tip cells shrinking by `ratio` toward the front, so
     that the zone behind the tip where w < 6a (a fixed physical size while l grows) stays
     resolved; n_tip = 0 is the uniform mesh."""
-    h = np.concatenate([np.ones(n), ratio ** -np.arange(1.0, n_tip + 1.0)])
+    h = _cell_widths(n, n_tip, ratio)
     faces = np.concatenate([[0.0], np.cumsum(h) / h.sum()])
     faces[-1] = 1.0                      # exactly: the Griffith weight sqrt(1 - xi^2) needs xi <= 1
     return faces
@@ -367,25 +428,23 @@ class _Mesh:
         m0 = (1.0 - theta[0]) * self.m_k[0] + (theta[0] * self.m_m[0] if theta[0] > 0 else 0.0)
         self.m0 = m0
 
-    def blend(self, l, V, K):
-        """Refresh the cell shapes from the front speed V of the last step."""
+    def blend(self, l, V, K, Cp=0.0, T=None):
+        """Refresh the cell shapes from the front speed V of the last step (with leak-off, from
+        the local exponent of the leak-off asymptote: 5/8 in its leak-off layer)."""
         if not self.blend_tip:
             return
-        self._apply(viscous_fraction(l * (1.0 - self.xi_c), V, K))
+        s = l * (1.0 - self.xi_c)
+        self._apply(viscous_fraction(s, V, K) if Cp == 0.0 else
+                    tip_leakoff.viscous_fraction_leak(s, V, K, Cp, T))
 
-    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak):
+    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak, packed):
         """Newton solve of one step from (w, l) on this mesh; faces scale with l."""
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
         out = flow.newton_solve(w.copy(), l, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0,
                                 inlet, inlet_value, self.tip_scale, self.row0, phib, A,
-                                opt.newton_tol, opt.max_newton, leak, leak_cap(phib))
+                                opt.newton_tol, opt.max_newton, leak, packed)
         return out, x_old, V_old
-
-
-def leak_cap(phib):
-    """The most a cell may leak over a step (solver.leakoff's rule): nothing once packed."""
-    return np.where(phib >= 1.0 - 1e-12, 0.0, 1e300)
 
 
 def _inflow(mesh, w, l, dt, x_old, V_old, inlet, inlet_value, phib, A, loss0):
@@ -502,7 +561,9 @@ def simulate(params, options=None):
     fallbacks = 0
     V_front = 0.0
     history = FrontHistory()
-    leaked = 0.0
+    leaked = floor_source = 0.0
+    # the leak-off tip asymptote's tables are built (once per process) only when they are used
+    tables = tip_leakoff.tables() if prm.C0 > 0.0 else tip_leakoff.NO_TABLES
 
     def record(q_in, propagating):
         rec["t"].append(t)
@@ -537,12 +598,12 @@ def simulate(params, options=None):
         dt = min(dt, opt.t_end - t)
         if pending and not fixed:
             dt = min(dt, max(pending[0] - t, 1e-12 * max(t, 1.0)))
-        mesh.blend(l, V_front, prm.K0)
-        V_tip = (flow.front_speed(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0)[0]
-                 if fixed else 0.0)
+        mesh.blend(l, V_front, prm.K0, prm.C0, tables)
+        V_tip = (tip_leakoff.front_speed_leak(l * mesh.dxi[-1], mesh.tip_scale * w[-1], prm.K0,
+                                              prm.C0, tables)[0] if fixed else 0.0)
         advance = V_tip > 0.0
         front_free = advance            # K_I > K_Ic at the fixed mesh's tip: not an arrest
-        leak = (prm.C0, t) + history.arrays()
+        leak = (prm.C0, t) + history.arrays() + (tables,)
         switched = False
         for _ in range(30):
             inlet, inlet_value = pump.inlet() if pump is not None else (inlet, inlet_value)
@@ -552,7 +613,8 @@ def simulate(params, options=None):
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code, loss), x_old, V_old = mesh.stepper(
-                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A, leak)
+                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A, leak,
+                    part.N)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
@@ -576,7 +638,8 @@ def simulate(params, options=None):
             part.grow(new_mesh.n)
         if l - 1e-12 * l < l_new < l:    # a front at rest, converged to round-off below l
             l_new = l
-        leaked += 2.0 * float(np.sum(loss))
+        leaked += 2.0 * float(np.sum(np.maximum(loss, 0.0)))
+        floor_source -= 2.0 * float(np.sum(np.minimum(loss, 0.0)))
         dw = np.max(np.abs(w_new[: w.size] - w) / w)
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
@@ -628,7 +691,7 @@ def simulate(params, options=None):
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, profiles=profiles, fallbacks=int(fallbacks),
-                  leaked=leaked)
+                  leaked=leaked, floor_source=floor_source)
 
 
 class _PumpLimit:
@@ -671,5 +734,5 @@ def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part, leak):
     w_new, l_out, dt_new, it, code, loss = flow.newton_solve(
         w_guess, l_new, opt.dx / V_tip, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
         prm.K0, inlet, inlet_value, new.tip_scale, new.row0, phib, part.A, opt.newton_tol,
-        opt.max_newton, leak, leak_cap(phib))
+        opt.max_newton, leak, np.append(part.N, 0.0))
     return w_new, l_new, dt_new, it, code, loss, x_old, V_old, new
