@@ -33,8 +33,10 @@ def sweep_specs(plan):
 
 
 def coarser(plan):
-    """The next coarser resolution (half the cells, a twice larger smallest tip cell), for the
-    resolution error bar."""
+    """The next coarser resolution (half the cells, a twice larger smallest tip cell; on the
+    paper scheme twice larger elements, at most l0/4), for the resolution error bar."""
+    if plan.scheme == "paper":
+        return replace(plan, dx=1.0 / max(4, round(0.5 / plan.dx)))
     return replace(plan, n=max(4, plan.n // 2), n_tip=plan.n_tip // 2, tip_cell=2.0 * plan.tip_cell)
 
 
@@ -99,7 +101,7 @@ def status(path):
     codes = _cube.decode(ds["plug"])
     plug = ds["plug"].values
     kinds = {codes[c]: int((plug == c).sum()) for c in codes}
-    out = dict(cube=str(path), rays=int(plug.size), done=int(((plug != 0) & (plug != PLUG_CODES["failed"])).sum()),
+    out = dict(cube=str(path), scheme=ds.attrs.get("scheme", "converged"), rays=int(plug.size), done=int(((plug != 0) & (plug != PLUG_CODES["failed"])).sum()),
                failed=kinds.get("failed", 0), missing=kinds.get("not_run", 0),
                plug_kinds={k: v for k, v in kinds.items() if k not in ("not_run", "failed")},
                Phi=ds["Phi"].values.tolist(), lam_range=[float(ds["lam"].min()), float(ds["lam"].max())])

@@ -395,7 +395,7 @@ def test_status_of_the_cubes(real, synth):
     assert [r["outcome"] for r in st["lambda_c"]] == ["no_switch", "no_switch"]
     assert all(r["lambda_c"] is None for r in st["lambda_c"])
     st = status(synth[1])
-    assert st["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3}
+    assert st["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3, "mid": 0}
     assert [(r["Phi"], r["lambda_c"], r["lo"], r["hi"], r["err"], r["outcome"])
             for r in st["lambda_c"]] == [(0.2, 3.0, 2.9, 3.1, 0.1, "found"),
                                          (0.6, 70.0, 68.0, 72.0, 2.0, "found")]
@@ -404,7 +404,7 @@ def test_status_of_the_cubes(real, synth):
 def test_cli_status(synth, tmp_path):
     r = phasemap("status", synth[1], "--json")
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3}
+    assert json.loads(r.stdout)["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3, "mid": 0}
     r = phasemap("status", synth[1])
     assert r.returncode == 0 and "lambda_c 3 in [2.9, 3.1]" in r.stdout
     r = phasemap("status", tmp_path / "none.nc")
@@ -416,7 +416,7 @@ def test_cli_status(synth, tmp_path):
 def test_reproduce_main_job_and_resume(tmp_path):
     out = tmp_path / "out"
     args = ("reproduce", "n=8", "n_tip=2", "l_max=20", "positions=8", "Phi=[0.2]",
-            "lam=[1.0,10.0]", "bisect_Phi=[0.2]", "--out", out)
+            "lam=[1.0,10.0]", "bisect_Phi=[0.2]", "--only", "converged", "--out", out)
     r = phasemap(*args, timeout=240)
     assert r.returncode == 0, r.stderr[-2000:]
     assert (out / "cube.nc").is_file()
@@ -438,3 +438,24 @@ def test_reproduce_main_job_and_resume(tmp_path):
     assert "0 computed now" in again.stdout
     for name in FIG_FILES:
         assert (out / name).stat().st_size > 0, name
+
+
+@pytest.mark.slow
+def test_reproduce_only_paper_writes_a_labelled_cube(tmp_path):
+    """`reproduce --only paper`: the paper scheme's cube and figures in DIR/paper, the cube
+    labelled (attribute scheme = "paper"), nothing of the converged part written."""
+    out = tmp_path / "out"
+    r = phasemap("reproduce", "--only", "paper", "l_max=12", "positions=8", "Phi=[0.2]",
+                 "lam=[10.0,100.0]", "bisect_Phi=[]", "--out", out, timeout=240)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert not (out / "cube.nc").exists()
+    ds = _cube.read(out / "paper" / "cube.nc")
+    assert ds.attrs["scheme"] == "paper" and "paper scheme (diagnostic)" in ds.attrs["title"]
+    assert json.loads(ds.attrs["plan"])["scheme"] == "paper"
+    for name in FIG_FILES:
+        assert (out / "paper" / name).stat().st_size > 0, name
+    assert "paper scheme (diagnostic)" in r.stdout
+    st = phasemap("status", out / "paper" / "cube.nc", "--json")
+    assert st.returncode == 0 and json.loads(st.stdout)["scheme"] == "paper"
+    bad = phasemap("reproduce", "--only", "nonsense", "--out", out)
+    assert bad.returncode == 2 and "only" in bad.stderr
