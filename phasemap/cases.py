@@ -6,7 +6,8 @@ CASES maps a case name to a dict with
     params       the values, keyed by the `run` flag they fill (dest names: t_end, l_end, ...),
                  in SI units: E [Pa], nu [-], KIc [Pa m^0.5], mu [Pa s], Pw [Pa], l0 [m],
                  a [m], Phi [-], inlet "pressure" | "rate", Q0 [m^2/s, total into both wings],
-                 t_end [s], l_end [m]; optionally n, dx [m], mesh, start.
+                 CL [m/s^0.5], Qmax [m^2/s], t_end [s], l_end [m]; optionally n, dx [m], mesh,
+                 start.
 Explicit command-line flags override a case's values. Later issues add table4-s, table5-entry,
 table5-tip, fig6-mesh here: a new case is one more entry, no code change.
 """
@@ -73,6 +74,30 @@ CASES = {
         table="Fig. 6",
         params=dict(E=24e9, nu=0.2, KIc=1e6, mu=0.1, Pw=2e6, l0=0.1, a=1e-5, Phi=0.2,
                     inlet="pressure", t_end=70.1, dx=0.01),
+    ),
+    "table5-leakoff": dict(
+        description="table 5's entry case (lambda = 2.50, Phi = 0.2) with Carter leak-off "
+                    "C_L = 5e-6 m/s^0.5 and a pump limit of 1e-4 m^2/s on the pressure inlet; "
+                    "Griffith start (a closed crack cannot hold what Carter's law takes at "
+                    "t -> 0); to t = 12000 s",
+        table="Table 5 + leak-off (issue 12)",
+        params=dict(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2,
+                    inlet="pressure", CL=5e-6, Qmax=1e-4, start="griffith", t_end=12000.0),
+    ),
+    "table2-screenout": dict(
+        description="table 2's constant-rate KGD with particles (a = 50 um, lambda = 5.96, "
+                    "Phi = 0.2) and Carter leak-off C_L = 3e-5 m/s^0.5: a tip screen-out; to "
+                    "t = 2000 s",
+        table="Table 2 + particles + leak-off (issue 12)",
+        params=dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, a=5e-5, Phi=0.2,
+                    inlet="rate", Q0=5e-4, CL=3e-5, t_end=2000.0),
+    ),
+    "table2-midplug": dict(
+        description="the same with C_L = 1e-4 m/s^0.5 (efficiency ~0.27): the slurry "
+                    "dehydrates half-way along the fracture, a mid plug; to t = 2000 s",
+        table="Table 2 + particles + leak-off (issue 12)",
+        params=dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, a=5e-5, Phi=0.2,
+                    inlet="rate", Q0=5e-4, CL=1e-4, t_end=2000.0),
     ),
 }
 
