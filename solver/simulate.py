@@ -16,6 +16,7 @@ from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
 from .transport import DQP_MAX, PHIB_STAR, face_coefficients, transport_step
+from .transport_implicit import transport_implicit
 from .tip import viscous_fraction
 
 SUCCESS = 0          # reached the requested end (t_end or l_end)
@@ -27,6 +28,9 @@ MESHES = ("bounded", "fixed")
 STARTS = ("closed", "griffith")
 TRANSPORTS = ("godunov", "donor")
 BLOCKING_AT = ("face", "upwind")
+TRANSPORT_STEPPING = ("implicit", "explicit")
+IMPLICIT_MAX_NEWTON = 30     # Newton iterations of one backward-Euler transport piece before
+IMPLICIT_MIN_FRACTION = 1.0 / 1024   # it is split; below this fraction of dt: explicit
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,10 @@ class Options:
     solver.transport.face_coefficients).
     transport: "godunov" (default, bounded by construction) or "donor" (the paper's upwind rule
     read literally, a diagnostic; see solver.transport.transport_step).
+    transport_stepping: "implicit" (default): one backward-Euler transport update per fluid
+    step, monotone at any Courant number (solver.transport_implicit); "explicit": CFL
+    sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)). transport="donor"
+    is always explicit (its flux is not monotone, so the implicit argument does not hold).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).
@@ -73,6 +81,7 @@ class Options:
     profile_times: tuple = ()
     blocking_at: str = "face"
     transport: str = "godunov"
+    transport_stepping: str = "implicit"
     cfl: float = 0.5
     plug_phib: float = 0.99
 
@@ -100,6 +109,9 @@ class Options:
             raise InputError("profile_times", "finite times >= 0", self.profile_times)
         if self.transport not in TRANSPORTS:
             raise InputError("transport", " or ".join(TRANSPORTS), self.transport)
+        if self.transport_stepping not in TRANSPORT_STEPPING:
+            raise InputError("transport_stepping", " or ".join(TRANSPORT_STEPPING),
+                             self.transport_stepping)
         if self.blocking_at not in BLOCKING_AT:
             raise InputError("blocking_at", " or ".join(BLOCKING_AT), self.blocking_at)
         if not 0.0 < self.cfl <= 1.0:
@@ -149,7 +161,9 @@ class Result:
     particles_in: float = 0.0
     particles_injected: float = 0.0
     phib_max: float = 0.0
-    substeps: int = 0
+    substeps: int = 0       # transport updates: explicit CFL sub-steps, or backward-Euler
+                            # pieces of the implicit transport (one per step unless split)
+    transport_work: int = 0  # cells x flux (explicit) or residual (implicit) evaluations
     profiles: list = field(default_factory=list)
     fallbacks: int = 0      # fixed mesh: steps in which the one-element advance failed and the
                             # front was held for one frozen step (counted, not an arrest)
@@ -332,6 +346,8 @@ class _Particles:
         self.phib = np.zeros(n)
         self.injected = 0.0
         self.substeps = 0
+        self.work = 0
+        self.implicit = opt.transport_stepping == "implicit" and opt.transport != "donor"
         self.phib_max = 0.0
         self.event_entry = None
         self.event_plug = None
@@ -368,11 +384,18 @@ class _Particles:
         kappa, swept = face_coefficients(w, flow.pressures(mesh.C, w, l), l, mesh.xi_f, x_old,
                                          self.A, self.opt.blocking_at == "upwind")
         V_new = w * l * mesh.dxi
-        self.N, self.phib, m, phmax, injected = transport_step(
-            self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl, PHIB_STAR,
-            DQP_MAX, self.opt.transport == "donor")
+        if self.implicit:
+            self.N, self.phib, m, phmax, injected, work, _ = transport_implicit(
+                self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
+                IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX)
+        else:
+            self.N, self.phib, m, phmax, injected = transport_step(
+                self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,
+                PHIB_STAR, DQP_MAX, self.opt.transport == "donor")
+            work = m * self.N.size
         self.injected += injected
         self.substeps += m
+        self.work += work
         self.phib_max = max(self.phib_max, phmax)
         return injected
 
@@ -517,7 +540,7 @@ def simulate(params, options=None):
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
-                  substeps=part.substeps, profiles=profiles, fallbacks=int(fallbacks))
+                  substeps=part.substeps, transport_work=part.work, profiles=profiles, fallbacks=int(fallbacks))
 
 
 def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part):

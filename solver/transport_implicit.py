@@ -1,0 +1,266 @@
+"""Implicit monotone particle transport (eq. 2.4): backward Euler over the whole implicit step.
+
+The explicit update (solver.transport.transport_step) sub-steps every cell at the CFL limit of
+the smallest tip cell, so its work grows like 1/(smallest cell). Here one backward-Euler
+update spans the fluid step dt: with the unknown concentrations phibar_i at the end of the step
+(slurry volumes V_i = V_new_i, contents N_i = N_old_i at its start), cell i's balance is
+
+    H_i(phibar) = V_i phibar_i - N_old_i - F_i(phibar_{i-1}, phibar_i) + F_{i+1}(phibar_i, phibar_{i+1}) = 0,
+
+    F_f(L, R) = dt G_f(L, R) - s_f (R if s_f > 0 else L),
+
+with G_f the Godunov flux of f = kappa_f Q^p(phibar) (solver.transport.godunov: the paper's
+rule 4.2), s_f the slurry volume face f sweeps over the step (ALE: the content of the cell
+ahead of a moving face passes to the one behind, the upwind value, as in the explicit kernel),
+F_0 = dt G_in(Phi, phibar_0) the inlet's Godunov face (kappa_in, eq. 2.12) and F_n = 0 (tip).
+
+Why it is monotone, conservative and bounded (the argument the code relies on)
+------------------------------------------------------------------------------
+- Monotone flux: a Godunov flux is nondecreasing in its left state and nonincreasing in its
+  right state, for either sign of kappa; the ALE term -s_f R (s_f > 0) or -s_f L (s_f < 0) is
+  too. Both are Lipschitz (piecewise smooth: the min/max of the Riemann problem switches).
+- So H is an M-function: dH_i/dphibar_j <= 0 for j != i (almost everywhere), and the column
+  sums of dH/dphibar are V_i (interior faces appear with opposite signs in the two cells they
+  join; the inlet face adds -dF_0/dR >= 0 to column 0; the tip face is shut): a Z-matrix with
+  positive column sums, i.e. a nonsingular M-matrix with a nonnegative inverse. The same holds
+  for the mean-value matrix  int_0^1 H'(u + t(v - u)) dt  between any two states, since each
+  entry is an average of entries of one sign. Hence H(v) - H(u) >= 0 implies v >= u
+  (comparison), the solution exists and is unique, and Newton's linear systems are
+  tridiagonal M-matrices (Gaussian elimination without pivoting is stable on them).
+- Order preserving: H(phibar; N_old) = J(phibar) - N_old, so N_old <= N_old' gives
+  phibar <= phibar' (the update is monotone at any Courant number).
+- phibar >= 0: H(0) = -N_old - (F_0(Phi, 0) at cell 0) <= 0 = H(phibar), since G(., 0) and the ALE
+  terms vanish at 0 and F_0(Phi, 0) = dt kappa_in max Q^p on [0, Phi] >= 0.
+- phibar <= 1 whenever the cell's slurry balance does not squeeze it: G(1, 1) = 0 (Q^p(1) = 0)
+  and the inlet face G_in(Phi, 1) = kappa_in min Q^p on [Phi, 1] = 0, so
+  H_i(1) = V_i - N_old_i + s_i - s_{i+1} >= V_i - V_old_i + s_i - s_{i+1}, which is >= 0 unless
+  the slurry volume a cell keeps over the step falls below its old one (a packed cell whose
+  fluid is filtered out by the pressure gradient). What such a cell cannot hold is pushed to
+  the inlet-side neighbour by the conservative compaction flux (solver.transport.squeeze) after
+  the solve, exactly as after each explicit sub-step.
+- Conservative to round-off whatever the Newton residual: the new contents are formed from the
+  fluxes of the final iterate, N_i = N_old_i + F_i - F_{i+1}, which telescope (sum of N changes
+  by the inlet flux F_0 exactly), not from V_i phibar_i.
+
+Solving it. Newton on the tridiagonal Jacobian (Thomas algorithm, O(n) per iteration), iterates
+projected onto phibar >= 0 (the solution lies there), with backtracking on the L1 norm of H:
+the flux is only piecewise smooth, so a full Newton step can overshoot across a min/max
+switch. If Newton does not converge in max_newton iterations the step is split in two
+(recursively, down to min_fraction of dt; below that the explicit kernel finishes the piece:
+never a failure). The work is counted as cells x residual evaluations, the measure bench
+compares with explicit sub-steps x cells.
+
+Pinched cells (V ~ 0): their volume is floored at 1e-30 of the largest for the solve, which
+keeps the M-matrix nonsingular; the content they cannot hold is squeezed out afterwards.
+Accuracy: first order in time; with huge local Courant numbers in the small tip cells it is
+diffusive where the solution changes in the cells' frame, but the tip pile is near-steady in the
+front's frame (the mesh's), where backward Euler is exact for a steady state (a fixed point of
+H). README "Particles and plugging" has the measured distance to the explicit scheme.
+"""
+import numpy as np
+from numba import njit
+
+from .rheology import Qp, Qp_d
+from .transport import squeeze, transport_step
+
+V_FLOOR = 1e-30          # of the largest cell volume: the pinched cells' volume in the solve
+
+
+@njit(cache=True, nogil=True)
+def godunov_d(kappa, phL, phR, phstar):
+    """(G, dG/dphL, dG/dphR): solver.transport.godunov with its one-sided derivatives (the
+    piece that is active; 0 on the transonic constant kappa Q^p(phstar))."""
+    qL, dqL = Qp_d(phL)
+    qR, dqR = Qp_d(phR)
+    if (phL <= phR) == (kappa >= 0.0):               # the minimum of f on [lo, hi]
+        if qL <= qR:
+            return kappa * qL, kappa * dqL, 0.0
+        return kappa * qR, 0.0, kappa * dqR
+    if min(phL, phR) <= phstar <= max(phL, phR):     # the maximum: interior (transonic)
+        return kappa * Qp(phstar), 0.0, 0.0
+    if qL >= qR:
+        return kappa * qL, kappa * dqL, 0.0
+    return kappa * qR, 0.0, kappa * dqR
+
+
+@njit(cache=True, nogil=True)
+def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR, H):
+    """H(phibar) of the module docstring, the face fluxes F (n + 1) with their derivatives in
+    the left (dL) and right (dR) states; returns the L1 norm of H."""
+    n = ph.size
+    g, a, b = godunov_d(kappa_in, phi_in, ph[0], phstar)
+    F[0] = dt * g
+    dL[0] = 0.0
+    dR[0] = dt * b
+    for f in range(1, n):
+        g, a, b = godunov_d(kappa[f], ph[f - 1], ph[f], phstar)
+        s = swept[f]
+        if s > 0.0:                      # ALE upwind: the cell ahead of the face (right)
+            F[f] = dt * g - s * ph[f]
+            dL[f] = dt * a
+            dR[f] = dt * b - s
+        else:
+            F[f] = dt * g - s * ph[f - 1]
+            dL[f] = dt * a - s
+            dR[f] = dt * b
+    F[n] = 0.0
+    dL[n] = 0.0
+    dR[n] = 0.0
+    norm = 0.0
+    for i in range(n):
+        H[i] = V[i] * ph[i] - N_old[i] - F[i] + F[i + 1]
+        norm += abs(H[i])
+    return norm
+
+
+@njit(cache=True, nogil=True)
+def thomas(lo, di, up, rhs, x, c):
+    """Solve the tridiagonal system lo_i x_{i-1} + di_i x_i + up_i x_{i+1} = rhs_i (no
+    pivoting: the Jacobian is a column-diagonally-dominant M-matrix); c is workspace."""
+    n = di.size
+    beta = di[0]
+    x[0] = rhs[0] / beta
+    for i in range(1, n):
+        c[i] = up[i - 1] / beta
+        beta = di[i] - lo[i] * c[i]
+        x[i] = (rhs[i] - lo[i] * x[i - 1]) / beta
+    for i in range(n - 2, -1, -1):
+        x[i] -= c[i + 1] * x[i + 1]
+
+
+@njit(cache=True, nogil=True)
+def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton, F):
+    """Newton solve of H(phibar) = 0 from the guess in ph (overwritten with the last iterate);
+    F receives the face fluxes of that iterate. Returns (converged, residual evaluations)."""
+    n = ph.size
+    dL = np.empty(n + 1)
+    dR = np.empty(n + 1)
+    H = np.empty(n)
+    lo = np.empty(n)
+    di = np.empty(n)
+    up = np.empty(n)
+    rhs = np.empty(n)
+    dx = np.empty(n)
+    c = np.empty(n)
+    trial = np.empty(n)
+    Ft = np.empty(n + 1)
+    dLt = np.empty(n + 1)
+    dRt = np.empty(n + 1)
+    Ht = np.empty(n)
+    scale = 0.0
+    for i in range(n):
+        scale += V[i] + N_old[i]
+    norm = residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR, H)
+    evals = 1
+    for _ in range(max_newton):
+        if norm <= 1e-15 * scale:
+            return True, evals
+        for i in range(n):
+            lo[i] = -dL[i]
+            di[i] = V[i] - dR[i] + dL[i + 1]
+            up[i] = dR[i + 1]
+            rhs[i] = -H[i]
+        thomas(lo, di, up, rhs, dx, c)
+        step = 0.0
+        for i in range(n):
+            step = max(step, abs(dx[i]) / max(1.0, ph[i]))
+        alpha = 1.0
+        accepted = False
+        for _ in range(12):              # backtracking on |H|_1 (Armijo, factor 1/2)
+            for i in range(n):
+                trial[i] = max(ph[i] + alpha * dx[i], 0.0)
+            nt = residual(trial, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, Ft, dLt,
+                          dRt, Ht)
+            evals += 1
+            if nt <= (1.0 - 1e-4 * alpha) * norm or nt == 0.0:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            if step <= 1e-13:            # at round-off: no decrease is measurable any more
+                return True, evals
+            return False, evals
+        for i in range(n):
+            ph[i] = trial[i]
+            H[i] = Ht[i]
+        for f in range(n + 1):
+            F[f] = Ft[f]
+            dL[f] = dLt[f]
+            dR[f] = dRt[f]
+        norm = nt
+        if alpha == 1.0 and step <= 1e-12:   # a full step this small: quadratic convergence
+            return True, evals
+    return norm <= 1e-15 * scale, evals
+
+
+@njit(cache=True, nogil=True)
+def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton,
+                       min_fraction, cfl, dqp_max):
+    """Advance the particle contents N over one implicit fluid step of length dt by backward
+    Euler (module docstring); the arguments are those of solver.transport.transport_step.
+
+    A piece of the step that Newton cannot converge is split in two (the volumes vary linearly
+    over the step, as in the explicit kernel); below min_fraction of dt the explicit kernel
+    (CFL number cfl) finishes it.
+    Returns (N, phibar at the end, backward-Euler sub-steps, max phibar, particles injected,
+    work = cells x residual evaluations, explicit sub-steps of the pieces it finished).
+    """
+    n = N.size
+    ph = np.empty(n)
+    F = np.empty(n + 1)
+    V = np.empty(n)
+    Va = np.empty(n)
+    sw = np.empty(n + 1)
+    N0 = np.empty(n)
+    injected = 0.0
+    work = 0
+    pieces = 0
+    explicit = 0
+    phmax = 0.0
+    theta = 0.0
+    frac = 1.0
+    while theta < 1.0:
+        frac = min(frac, 1.0 - theta)
+        tb = theta + frac if theta + frac < 1.0 - 1e-14 else 1.0
+        f = tb - theta
+        vmax = 0.0
+        for i in range(n):
+            V[i] = V_old[i] + tb * (V_new[i] - V_old[i])
+            vmax = max(vmax, V[i])
+        for i in range(n):
+            V[i] = max(V[i], V_FLOOR * vmax)
+            ph[i] = N[i] / V[i]
+            N0[i] = N[i]
+        for fc in range(n + 1):
+            sw[fc] = f * swept[fc]
+        ok, evals = backward_euler(ph, N0, V, kappa, sw, kappa_in, phi_in, f * dt, phstar,
+                                   max_newton, F)
+        work += evals * n
+        if ok:
+            for i in range(n):
+                N[i] = max(N0[i] + F[i] - F[i + 1], 0.0)   # telescoping; max only at round-off
+            injected += F[0]
+        elif f > min_fraction:
+            frac = 0.5 * f                                   # split this piece in two
+            continue
+        else:                                                # the explicit kernel finishes it
+            for i in range(n):
+                Va[i] = V_old[i] + theta * (V_new[i] - V_old[i])
+                V[i] = V_old[i] + tb * (V_new[i] - V_old[i])
+            N, _, m, pm, inj = transport_step(N, Va, V, kappa, sw, kappa_in, phi_in, f * dt, cfl,
+                                              phstar, dqp_max, False)
+            injected += inj
+            explicit += m
+            work += m * n
+            phmax = max(phmax, pm)
+        injected -= squeeze(N, V_old, V_new, tb)
+        pieces += 1
+        for i in range(n):
+            Vb = V_old[i] + tb * (V_new[i] - V_old[i])
+            if Vb > 0.0 and N[i] / Vb > phmax:
+                phmax = N[i] / Vb
+        theta = tb
+        frac = min(1.0, 2.0 * frac)                          # let the pieces grow back
+    for i in range(n):
+        ph[i] = N[i] / V_new[i] if V_new[i] > 0.0 else 0.0
+    return N, ph, pieces, phmax, injected, work, explicit
