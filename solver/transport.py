@@ -162,7 +162,8 @@ def squeeze(N, V_old, V_new, theta):
     n = N.size
     returned = 0.0
     for i in range(n - 1, -1, -1):               # inward sweep: excess moves toward the inlet
-        V = V_old[i] + theta * (V_new[i] - V_old[i])
+        # at the end of the step exactly V_new (the interpolation is off by an ulp there)
+        V = V_new[i] if theta >= 1.0 else V_old[i] + theta * (V_new[i] - V_old[i])
         e = N[i] - V
         if e > 0.0:
             N[i] = V

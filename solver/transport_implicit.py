@@ -7,7 +7,7 @@ update spans the fluid step dt: with the unknown concentrations phibar_i at the 
 
     H_i(phibar) = V_i phibar_i - N_old_i - F_i(phibar_{i-1}, phibar_i) + F_{i+1}(phibar_i, phibar_{i+1}) = 0,
 
-    F_f(L, R) = dt G_f(L, R) - s_f (R if s_f > 0 else L),
+    F_f(L, R) = dt G_f(L, R) - s_f min(R if s_f > 0 else L, 1),
 
 with G_f the Godunov flux of f = kappa_f Q^p(phibar) (solver.transport.godunov: the paper's
 rule 4.2), s_f the slurry volume face f sweeps over the step (ALE: the content of the cell
@@ -50,8 +50,11 @@ switch. If Newton does not converge in max_newton iterations the step is split i
 never a failure). The work is counted as cells x residual evaluations, the measure bench
 compares with explicit sub-steps x cells.
 
-Pinched cells (V ~ 0): their volume is floored at 1e-30 of the largest for the solve, which
-keeps the M-matrix nonsingular; the content they cannot hold is squeezed out afterwards.
+Pinched cells (V <= 1e-12 of the largest, a cell shutting): held at phibar = 0 in the solve, as
+the explicit kernel does, so they receive particles but emit none (a monotone sink; the other
+cells' system keeps its M-matrix form); their content, from the fluxes, is squeezed out into
+the inlet-side neighbour afterwards. Without this a near-zero volume puts a kink of slope ratio
+~1e12 at phibar = 1 into H, which Newton does not get across.
 Accuracy: first order in time; with huge local Courant numbers in the small tip cells it is
 diffusive where the solution changes in the cells' frame, but the tip pile is near-steady in the
 front's frame (the mesh's), where backward Euler is exact for a steady state (a fixed point of
@@ -63,24 +66,28 @@ from numba import njit
 from .rheology import Qp, Qp_d
 from .transport import squeeze, transport_step
 
-V_FLOOR = 1e-30          # of the largest cell volume: the pinched cells' volume in the solve
+V_PINCH = 1e-12          # of the largest cell volume: a cell this small counts as pinched shut
 
 
 @njit(cache=True, nogil=True)
 def godunov_d(kappa, phL, phR, phstar):
-    """(G, dG/dphL, dG/dphR): solver.transport.godunov with its one-sided derivatives (the
-    piece that is active; 0 on the transonic constant kappa Q^p(phstar))."""
+    """(G, dG/dphL, dG/dphR): solver.transport.godunov with the one-sided derivatives of the
+    piece that is active (0 on the transonic constant kappa Q^p(phstar)). Where both ends tie
+    (phL = phR) the upwind end is taken, the one whose derivative has the monotone sign
+    (dG/dphL >= 0, dG/dphR <= 0); the clamps only guard against table round-off."""
     qL, dqL = Qp_d(phL)
     qR, dqR = Qp_d(phR)
-    if (phL <= phR) == (kappa >= 0.0):               # the minimum of f on [lo, hi]
-        if qL <= qR:
-            return kappa * qL, kappa * dqL, 0.0
-        return kappa * qR, 0.0, kappa * dqR
-    if min(phL, phR) <= phstar <= max(phL, phR):     # the maximum: interior (transonic)
-        return kappa * Qp(phstar), 0.0, 0.0
-    if qL >= qR:
-        return kappa * qL, kappa * dqL, 0.0
-    return kappa * qR, 0.0, kappa * dqR
+    if (phL <= phR) != (kappa >= 0.0) and min(phL, phR) <= phstar <= max(phL, phR):
+        return kappa * Qp(phstar), 0.0, 0.0          # the maximum is interior (transonic)
+    # otherwise G is kappa Q^p at one end: the smaller (min branch) or larger (max branch)
+    take_min = (phL <= phR) == (kappa >= 0.0)
+    if qL == qR:
+        left = kappa * dqL >= 0.0
+    else:
+        left = (qL < qR) == take_min
+    if left:
+        return kappa * qL, max(kappa * dqL, 0.0), 0.0
+    return kappa * qR, 0.0, min(kappa * dqR, 0.0)
 
 
 @njit(cache=True, nogil=True)
@@ -95,20 +102,25 @@ def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR
     for f in range(1, n):
         g, a, b = godunov_d(kappa[f], ph[f - 1], ph[f], phstar)
         s = swept[f]
-        if s > 0.0:                      # ALE upwind: the cell ahead of the face (right)
-            F[f] = dt * g - s * ph[f]
+        # ALE upwind: the cell ahead of the face (right) if it moves forward, else the one
+        # behind; a cell's state enters as min(phibar, 1), as Q^p(phibar) does (clamped): a
+        # squeezed cell (phibar > 1 in the solve, put right by `squeeze` after it) or a pinched
+        # one (V ~ 0) hands over at most packed slurry
+        if s > 0.0:
+            F[f] = dt * g - s * min(ph[f], 1.0)
             dL[f] = dt * a
-            dR[f] = dt * b - s
+            dR[f] = dt * b - (s if ph[f] < 1.0 else 0.0)
         else:
-            F[f] = dt * g - s * ph[f - 1]
-            dL[f] = dt * a - s
+            F[f] = dt * g - s * min(ph[f - 1], 1.0)
+            dL[f] = dt * a - (s if ph[f - 1] < 1.0 else 0.0)
             dR[f] = dt * b
     F[n] = 0.0
     dL[n] = 0.0
     dR[n] = 0.0
     norm = 0.0
     for i in range(n):
-        H[i] = V[i] * ph[i] - N_old[i] - F[i] + F[i + 1]
+        # a pinched cell (V = 0 here) is held at phibar = 0: a sink that emits nothing
+        H[i] = V[i] * ph[i] - N_old[i] - F[i] + F[i + 1] if V[i] > 0.0 else 0.0
         norm += abs(H[i])
     return norm
 
@@ -152,17 +164,31 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
         scale += V[i] + N_old[i]
     norm = residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR, H)
     evals = 1
+    last = np.inf                        # the last Newton update (relative, phibar units)
     for _ in range(max_newton):
-        if norm <= 1e-15 * scale:
+        # converged: residual at the round-off of the totals and the last update small (the
+        # first alone would leave the smallest tip cells, ~1e-8 of the crack, unconverged)
+        if norm == 0.0 or (norm <= 1e-15 * scale and last <= 1e-10):
             return True, evals
         for i in range(n):
             lo[i] = -dL[i]
             di[i] = V[i] - dR[i] + dL[i + 1]
             up[i] = dR[i + 1]
             rhs[i] = -H[i]
+        for i in range(n):
+            if V[i] == 0.0:              # pinched: its update is 0, decoupled from the rest
+                lo[i] = 0.0
+                up[i] = 0.0
+                di[i] = 1.0
+                if i > 0:
+                    up[i - 1] = 0.0
+                if i < n - 1:
+                    lo[i + 1] = 0.0
         thomas(lo, di, up, rhs, dx, c)
         step = 0.0
         for i in range(n):
+            if not np.isfinite(dx[i]):   # a zero pivot: cannot happen on an M-matrix, but
+                return False, evals      # never let NaN through (it would pass as converged)
             step = max(step, abs(dx[i]) / max(1.0, ph[i]))
         alpha = 1.0
         accepted = False
@@ -177,8 +203,8 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
                 break
             alpha *= 0.5
         if not accepted:
-            if step <= 1e-13:            # at round-off: no decrease is measurable any more
-                return True, evals
+            if step <= 1e-13 and norm <= 1e-11 * scale:   # at round-off: no decrease is
+                return True, evals                       # measurable any more
             return False, evals
         for i in range(n):
             ph[i] = trial[i]
@@ -188,9 +214,10 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
             dL[f] = dLt[f]
             dR[f] = dRt[f]
         norm = nt
+        last = alpha * step
         if alpha == 1.0 and step <= 1e-12:   # a full step this small: quadratic convergence
             return True, evals
-    return norm <= 1e-15 * scale, evals
+    return norm <= 1e-15 * scale and last <= 1e-10, evals
 
 
 @njit(cache=True, nogil=True)
@@ -225,11 +252,12 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
         f = tb - theta
         vmax = 0.0
         for i in range(n):
-            V[i] = V_old[i] + tb * (V_new[i] - V_old[i])
+            V[i] = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
             vmax = max(vmax, V[i])
         for i in range(n):
-            V[i] = max(V[i], V_FLOOR * vmax)
-            ph[i] = N[i] / V[i]
+            if V[i] <= V_PINCH * vmax:
+                V[i] = 0.0
+            ph[i] = N[i] / V[i] if V[i] > 0.0 else 0.0
             N0[i] = N[i]
         for fc in range(n + 1):
             sw[fc] = f * swept[fc]
@@ -246,7 +274,7 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
         else:                                                # the explicit kernel finishes it
             for i in range(n):
                 Va[i] = V_old[i] + theta * (V_new[i] - V_old[i])
-                V[i] = V_old[i] + tb * (V_new[i] - V_old[i])
+                V[i] = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
             N, _, m, pm, inj = transport_step(N, Va, V, kappa, sw, kappa_in, phi_in, f * dt, cfl,
                                               phstar, dqp_max, False)
             injected += inj
@@ -256,7 +284,7 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
         injected -= squeeze(N, V_old, V_new, tb)
         pieces += 1
         for i in range(n):
-            Vb = V_old[i] + tb * (V_new[i] - V_old[i])
+            Vb = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
             if Vb > 0.0 and N[i] / Vb > phmax:
                 phmax = N[i] / Vb
         theta = tb

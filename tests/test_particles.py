@@ -181,3 +181,32 @@ def test_tip_pile_stays_below_the_co_moving_concentration():
     bound = [(phib[k], _co_moving_phib(x_over_a[k])) for k in range(w.size) if x_over_a[k] >= 8.0]
     assert all(b is not None and f < b for f, b in bound)
     assert phib.max() < 0.99
+
+
+def test_transport_stepping_implicit_against_explicit():
+    """The implicit transport (the default) against the explicit CFL sub-steps on table 5's
+    ray to 40 m (n = 24 + 8, Griffith start): the same entry (the fluid step is the same
+    before particles enter: 1e-12), the peak phibar within 0.005 (the issue's tolerance;
+    measured 5.3e-4, since the pile is near-steady in the mesh's frame, where backward Euler is
+    exact), particle mass to 1e-8 in both, and less transport work implicitly. The donor flux
+    is not monotone, so it always steps explicitly: the same run whichever stepping is asked.
+    A bad value is an InputError naming transport_stepping."""
+    from solver.params import InputError
+    ph = Physical(**TABLE5)
+    runs = {}
+    for mode in ("implicit", "explicit"):
+        runs[mode] = simulate(ph, Options(n=24, n_tip=8, start="griffith", l_end=400.0,
+                                          transport_stepping=mode))
+    imp, exp = runs["implicit"], runs["explicit"]
+    assert imp.event("entry")["t"] == pytest.approx(exp.event("entry")["t"], rel=1e-12)
+    assert abs(imp.phib_max - exp.phib_max) < 0.005
+    assert imp.particle_mass_error < 1e-8 and exp.particle_mass_error < 1e-8
+    assert imp.transport_work < exp.transport_work
+    donor = [simulate(ph, Options(n=16, n_tip=4, start="griffith", transport="donor",
+                                  blocking_at="upwind", t_end=60.0 / ph.T_star,
+                                  transport_stepping=mode)) for mode in ("implicit", "explicit")]
+    assert donor[0].substeps == donor[1].substeps > 0
+    assert np.array_equal(donor[0].phib, donor[1].phib)
+    with pytest.raises(InputError) as e:
+        Options(transport_stepping="crank-nicolson")
+    assert e.value.param == "transport_stepping"

@@ -156,3 +156,190 @@ def test_donor_cell_reading_overfills_a_blocked_cell_godunov_does_not():
         out[donor] = peak
     assert out[False] <= 1.0 + 1e-12
     assert out[True] > 1.0
+
+
+# --- the implicit (backward-Euler) update, solver.transport_implicit ---------------------------
+
+from solver.transport_implicit import godunov_d, transport_implicit  # noqa: E402
+
+MAX_NEWTON, MIN_FRACTION = 30, 1.0 / 1024          # solver.simulate's values
+
+
+def implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt):
+    return transport_implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt, PHIB_STAR,
+                              MAX_NEWTON, MIN_FRACTION, 0.5, DQP_MAX)
+
+
+def run_implicit(uL, uR, M, T, courant, kappa=1.0, wall=None, L=2.0, x0=1.0):
+    """As `run`, with the implicit update at a fixed Courant number kappa max|Q^p'| dt/dx."""
+    dx = L / M
+    xc = (np.arange(M) + 0.5) * dx
+    ph = np.where(xc < x0, uL, uR)
+    V = np.full(M, dx)
+    N = ph * V
+    kap = np.full(M + 1, kappa)
+    if wall is not None:
+        kap[wall] = 0.0
+    steps = int(np.ceil(T / (courant * dx / (kappa * DQP_MAX))))
+    total_in = 0.0
+    for _ in range(steps):
+        N, ph, m, phmax, inj, work, expl = implicit(N, V, V, kap, np.zeros(M + 1), kappa, uL,
+                                                    T / steps)
+        assert expl == 0                     # Newton converged: no explicit fallback
+        total_in += inj
+    return xc, ph, N, total_in
+
+
+def test_godunov_derivatives():
+    """godunov_d returns godunov's value, one-sided derivatives equal to central differences
+    where the flux is smooth (1e-6 relative: the step is 1e-7, the Hermite table is C^1), and
+    the monotone signs dG/dL >= 0, dG/dR <= 0 everywhere, ties phL = phR included."""
+    rng = np.random.default_rng(3)
+    h = 1e-7
+    for _ in range(2000):
+        k = rng.choice([-1.0, 1.0]) * rng.uniform(0.1, 3.0)
+        L, R = rng.uniform(0.0, 1.0, 2)
+        if rng.random() < 0.2:
+            R = L
+        g, dL, dR = godunov_d(k, L, R, PHIB_STAR)
+        assert g == godunov(k, L, R, PHIB_STAR)
+        assert dL >= 0.0 and dR <= 0.0
+        if min(abs(L - R), abs(L - PHIB_STAR), abs(R - PHIB_STAR), L, R, 1 - L, 1 - R) > 1e-3:
+            fdL = (godunov(k, L + h, R, PHIB_STAR) - godunov(k, L - h, R, PHIB_STAR)) / (2 * h)
+            fdR = (godunov(k, L, R + h, PHIB_STAR) - godunov(k, L, R - h, PHIB_STAR)) / (2 * h)
+            if abs(Qp(L) - Qp(R)) > 1e-3:      # away from the min/max switch qL = qR
+                assert dL == pytest.approx(fdL, rel=1e-6, abs=1e-9)
+                assert dR == pytest.approx(fdR, rel=1e-6, abs=1e-9)
+
+
+def _hard_case(rng, M):
+    """Random coefficients: both flow directions, blocked faces (B = 0), ALE sweeps of either
+    sign up to 40 % of a cell, volumes changing by a factor up to 3 (packed cells squeezed),
+    pinched cells (V_new = 0), and a step at Courant numbers up to ~1e3."""
+    V_old = rng.uniform(0.2, 2.0, M) / M
+    V_new = V_old * rng.uniform(0.3, 1.7, M)
+    V_new[rng.random(M) < 0.05] = 0.0
+    ph = rng.uniform(0.0, 1.0, M)
+    ph[rng.random(M) < 0.3] = 1.0
+    ph[rng.random(M) < 0.2] = 0.0
+    kap = rng.normal(0.0, 1.0, M + 1) * 10.0 ** rng.uniform(-2, 2, M + 1)
+    kap[rng.random(M + 1) < 0.2] = 0.0
+    swept = rng.uniform(-0.4, 0.4, M + 1) * np.minimum(np.r_[V_old, 1.0], np.r_[1.0, V_old])
+    swept[0] = swept[-1] = 0.0
+    return ph * V_old, V_old, V_new, kap, swept, abs(rng.normal(0, 3)), rng.uniform(0, 1)
+
+
+def test_implicit_conserves_and_stays_bounded_on_hard_inputs():
+    """On 300 random hard steps: particle content changes by the injected amount to round-off
+    (1e-14 of the content: the new contents are built from the fluxes, which telescope), and
+    0 <= phibar <= 1, N >= 0, with no explicit fallback needed."""
+    rng = np.random.default_rng(7)
+    fallbacks = 0
+    for _ in range(300):
+        M = int(rng.integers(2, 60))
+        N, V_old, V_new, kap, swept, kin, phi_in = _hard_case(rng, M)
+        N0 = N.sum()
+        dt = 10.0 ** rng.uniform(-3, 1)
+        N1, ph, m, phmax, inj, work, expl = implicit(N.copy(), V_old, V_new, kap, swept, kin,
+                                                     phi_in, dt)
+        fallbacks += expl > 0
+        assert abs(N1.sum() - N0 - inj) <= 1e-14 * max(N0 + abs(inj), 1e-300)
+        assert N1.min() >= 0.0 and ph.min() >= 0.0 and ph.max() <= 1.0 and phmax <= 1.0
+        assert work >= M
+    assert fallbacks == 0
+
+
+def test_implicit_is_order_preserving():
+    """Two initial states N_u <= N_v under the same coefficients stay ordered after one
+    backward-Euler step at any Courant number (the update is monotone; so is the compaction
+    flux), to round-off (1e-13 of a cell volume). Compared where both states took the step
+    in one piece: a piece that Newton cannot converge is split in two, and two half steps
+    are a different (also monotone) map. Measured: 185 of 200 pairs compared, none out of order."""
+    rng = np.random.default_rng(11)
+    compared = 0
+    for _ in range(200):
+        M = int(rng.integers(2, 40))
+        N, V_old, V_new, kap, swept, kin, phi_in = _hard_case(rng, M)
+        Nv = np.minimum(N + rng.uniform(0, 0.5, M) * V_old * (rng.random(M) < 0.5), V_old)
+        dt = 10.0 ** rng.uniform(-3, 1)
+        u = implicit(N.copy(), V_old, V_new, kap, swept, kin, phi_in, dt)
+        v = implicit(Nv.copy(), V_old, V_new, kap, swept, kin, phi_in, dt)
+        if u[2] == v[2] == 1:
+            compared += 1
+            assert np.all(u[0] <= v[0] + 1e-13 * np.r_[V_old, V_new].max())
+    assert compared >= 180
+
+
+@pytest.mark.parametrize("uL,uR", [(0.2, 0.0), (0.0, 0.6), (0.3, 0.9), (0.9, 0.2), (0.6, 0.1)])
+def test_implicit_riemann_converges_at_fixed_large_courant(uL, uR):
+    """At Courant number 4 (8x the explicit default, 3x the explicit stability limit 1 after
+    halving), the implicit update converges to the exact entropy solution as dx -> 0 with the
+    time step refined in proportion: L1 order >= 0.4 per halving (measured 0.49-1.0; a
+    monotone first-order scheme gives 1/2 to 1) and, on 1200 cells, below 8 % of |u_L - u_R|
+    over the band (measured at most 7.1 %, the 0.2 | 0 rarefaction-shock pair; the
+    backward-Euler smearing is ~(1 + C) times the explicit one's, 2.3 % there); content
+    changes exactly by the inflow; 0 <= phibar <= 1."""
+    T, L, x0 = 2.0, 6.0, 3.0
+    errs = []
+    for M in (300, 600, 1200):
+        xc, ph, N, total_in = run_implicit(uL, uR, M, T, 4.0, L=L, x0=x0)
+        ex = exact_riemann(uL, uR, 1.0, (xc - x0) / T)
+        band = np.abs(xc - x0) < 1.5
+        errs.append(np.sum(np.abs(ph - ex)[band]) * (L / M))
+        assert ph.min() >= 0.0 and ph.max() <= 1.0
+        assert abs(N.sum() - (np.where(xc < x0, uL, uR).sum() * (L / M) + total_in)) < 1e-12
+    order = np.log2(errs[0] / errs[1]), np.log2(errs[1] / errs[2])
+    assert min(order) > 0.4, (errs, order)
+    assert errs[-1] < 0.08 * abs(uL - uR)
+
+
+def test_implicit_blocked_face_pile_at_large_courant():
+    """The blocked-face pile of test_shock_forms_at_a_blocked_face_and_runs_upstream, stepped
+    implicitly at Courant number 8: packed behind the face, bounded, all particles accounted
+    for, and the front upstream at the hull speed within the same window plus the extra
+    smearing of the larger step (8 dx)."""
+    uL, M, T = 0.2, 800, 3.0
+    dx = 2.0 / M
+    wall = int(round(1.5 / dx))
+    xc, ph, N, total_in = run_implicit(uL, uL, M, T, 8.0, wall=wall)
+    assert ph.max() <= 1.0 and ph.min() >= 0.0
+    assert abs(N.sum() - (uL * 2.0 + total_in)) < 1e-10
+    assert (ph[:wall] > 0.99)[-5:].all()
+    front = xc[:wall][np.argmax(ph[:wall] > 0.6)]
+    u = np.linspace(uL, 1.0, 20001)
+    f = np.array([Qp(v) for v in u])
+    h = _hull(u, f, lower=True)
+    s1 = (f[h[1]] - f[h[0]]) / (u[h[1]] - u[h[0]])
+    assert abs(front - (1.5 + s1 * T)) < 0.05 * abs(s1 * T) + 8 * dx
+
+
+def test_steady_travelling_pile_is_a_fixed_point():
+    """A discrete steady state is a fixed point of the update at any Courant number: a pile
+    rising from phibar 0.2 to 0.93 (through the sonic point, so both the min and the max
+    branches of the Godunov flux and downwind dependence occur) on cells that the faces sweep
+    backwards (ALE, s > 0: the mesh moves with the pile, as the tip cells do), with kappa_f
+    chosen so that every face carries the same flux F, and the tip cell growing by F/phibar
+    so that it keeps its concentration. Both updates must return the pile to 1e-12 (round-off
+    of the Newton solve; explicit: of its sub-steps), the implicit one at Courant ~ 50."""
+    M = 40
+    ph = 0.2 + 0.73 * (np.arange(M) / (M - 1)) ** 2
+    V = np.full(M, 1.0 / M)
+    dt, s, F = 1.0, 0.3 / M, 0.01
+    kap = np.zeros(M + 1)
+    swept = np.zeros(M + 1)
+    for f in range(1, M):
+        kap[f] = (F + s * ph[f]) / (dt * min(Qp(ph[f - 1]), Qp(ph[f])))
+        swept[f] = s
+    kin = F / (dt * Qp(ph[0]))                   # inlet state Phi = phibar_0: G_in = kin Q^p
+    V_new = V.copy()
+    V_new[-1] += F / ph[-1]                       # the tip face is shut: the last cell grows
+    courant = dt * np.max(kap) * DQP_MAX / V[0]
+    assert courant > 20
+    for kernel in ("implicit", "explicit"):
+        N = ph * V
+        if kernel == "implicit":
+            N1, ph1 = implicit(N, V, V_new, kap, swept, kin, ph[0], dt)[:2]
+        else:
+            N1, ph1 = transport_step(N, V, V_new, kap, swept, kin, ph[0], dt, 0.5, PHIB_STAR,
+                                     DQP_MAX, False)[:2]
+        assert np.max(np.abs(ph1 - ph)) < 1e-12, (kernel, np.max(np.abs(ph1 - ph)))
