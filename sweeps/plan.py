@@ -22,6 +22,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     transport   "godunov" (default) or "donor" (the paper's upwind rule read literally, a
                 diagnostic: README "Particles and plugging")
     blocking_at "face" (default) or "upwind" (where B(w/a) is evaluated)
+    transport_stepping  "implicit" (default: one monotone backward-Euler transport update per
+                step, solver.transport_implicit) or "explicit" (CFL sub-steps, whose work
+                grows like 1/(smallest tip cell)); transport=donor always steps explicitly
     plug_phib   the jamming concentration that marks a plug (solver.simulate.Options)
     positions   number of sample points along each ray in the cube
     bisect_Phi  Phi values whose lam_c is bisected (empty: none)
@@ -35,7 +38,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from solver.params import InputError
-from solver.simulate import BLOCKING_AT, TRANSPORTS, n_tip_max
+from solver.simulate import BLOCKING_AT, TRANSPORT_STEPPING, TRANSPORTS, n_tip_max
 
 DEFAULT_START_LK = 1.04 / 32.0
 
@@ -59,6 +62,7 @@ class Plan:
     inlet: str = "blocked"
     transport: str = "godunov"
     blocking_at: str = "face"
+    transport_stepping: str = "implicit"
     plug_phib: float = 0.99
     positions: int = 64
     bisect_Phi: tuple = ()
@@ -154,6 +158,9 @@ def _check(p):
         raise InputError("transport", " or ".join(TRANSPORTS), p.transport)
     if p.blocking_at not in BLOCKING_AT:
         raise InputError("blocking_at", " or ".join(BLOCKING_AT), p.blocking_at)
+    if p.transport_stepping not in TRANSPORT_STEPPING:
+        raise InputError("transport_stepping", " or ".join(TRANSPORT_STEPPING),
+                         p.transport_stepping)
 
 
 FIELDS = {f.name: f for f in fields(Plan)}

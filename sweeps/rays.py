@@ -40,7 +40,7 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
     return dict(lam=float(lam), Phi=float(Phi), K0=K0, A0=A0,
                 l_end=l_end, n=plan.n, n_tip=n_tip,
                 inlet=plan.inlet, plug_phib=plan.plug_phib, transport=plan.transport,
-                blocking_at=plan.blocking_at,
+                blocking_at=plan.blocking_at, transport_stepping=plan.transport_stepping,
                 positions=plan.positions if what == "trajectory" else 0,
                 logl_max=math.log10(plan.l_max))
 
@@ -94,6 +94,7 @@ def run_ray(spec):
     opt = Options(n=spec["n"], n_tip=spec["n_tip"], l_end=spec["l_end"],
                   inlet_blocking=spec["inlet"] == "blocked", plug_phib=spec["plug_phib"],
                   transport=spec["transport"], blocking_at=spec["blocking_at"],
+                  transport_stepping=spec.get("transport_stepping", "explicit"),
                   stop_at_plug=True, max_steps=400_000)
     res = simulate(prm, opt)
     plug, entry, arrest = res.event("plug"), res.event("entry"), res.event("arrest")

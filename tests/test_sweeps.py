@@ -259,6 +259,7 @@ def test_plan_lams_merge_the_KA_grid():
     (["bisect_lo=20"], "bisect_lo"),
     (["bisect_tol=1.5"], "bisect_tol"),
     (["inlet=sideways"], "inlet"),
+    (["transport_stepping=leapfrog"], "transport_stepping"),
     (["l_max=1"], "l_max"),
     (["start_Lk=0.01"], "start_Lk"),
     (["K=[1.0]"], "K"),

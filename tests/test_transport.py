@@ -6,12 +6,17 @@ solution is built from the convex hull of the flux (Oleinik): for u_L < u_R the 
 envelope on [u_L, u_R], for u_L > u_R the upper concave one on [u_R, u_L]; u(x/t) is where the
 envelope's slope equals x/t. Errors are L1 over the wave region; a monotone first-order scheme
 converges at order 1/2 to 1 in L1 (shocks: 1, rarefactions: about 1 with log factors).
+The explicit kernel (CFL sub-steps) and the implicit one (backward Euler, solver.transport_implicit,
+at Courant numbers far past the explicit limit) are both tested; the implicit one also for
+conservation, bounds and order preservation on random hard steps and for steady states.
 """
 import numpy as np
 import pytest
 
 from solver.rheology import Qp
+from solver.simulate import IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION
 from solver.transport import DQP_MAX, PHIB_STAR, godunov, transport_step
+from solver.transport_implicit import godunov_d, transport_implicit
 
 
 def _hull(u, f, lower):
@@ -51,8 +56,16 @@ def exact_riemann(uL, uR, kappa, xi):
     return out
 
 
-def run(uL, uR, M, T, kappa=1.0, wall=None, L=2.0, x0=1.0):
-    """March cells of width dx = L/M (w = 1, so V = dx) to time T with the project's kernel."""
+def implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt):
+    """One implicit transport step with the solver's Newton controls."""
+    return transport_implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt, PHIB_STAR,
+                              IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, 0.5, DQP_MAX)
+
+
+def run(uL, uR, M, T, kappa=1.0, wall=None, L=2.0, x0=1.0, implicit_courant=None):
+    """March cells of width dx = L/M (w = 1, so V = dx) to time T with the project's kernel:
+    the explicit one at Courant number 0.4, or, with implicit_courant, the implicit one
+    (solver.transport_implicit) at that Courant number kappa max|Q^p'| dt/dx."""
     dx = L / M
     xc = (np.arange(M) + 0.5) * dx
     ph = np.where(xc < x0, uL, uR)
@@ -62,15 +75,28 @@ def run(uL, uR, M, T, kappa=1.0, wall=None, L=2.0, x0=1.0):
     if wall is not None:
         kap[wall] = 0.0                                 # a blocked face, B = 0
     swept = np.zeros(M + 1)
-    dt = 0.4 * dx / (kappa * DQP_MAX)
+    dt = (implicit_courant or 0.4) * dx / (kappa * DQP_MAX)
     steps = int(np.ceil(T / dt))
     dt = T / steps
     total_in = 0.0
     for _ in range(steps):
-        N, ph, m, phmax, inj = transport_step(N, V, V, kap, swept, kappa, uL, dt, 0.9,
-                                              PHIB_STAR, DQP_MAX, False)
+        if implicit_courant is None:
+            N, ph, m, phmax, inj = transport_step(N, V, V, kap, swept, kappa, uL, dt, 0.9,
+                                                  PHIB_STAR, DQP_MAX, False)
+        else:
+            N, ph, m, phmax, inj, work, expl = implicit(N, V, V, kap, swept, kappa, uL, dt)
+            assert expl == 0                 # Newton converged: no explicit fallback
         total_in += inj
     return xc, ph, N, total_in
+
+
+def pile_front_speed(uL):
+    """The exact speed of the front of a pile growing from inflow u_L against a blocked face:
+    the slope of the first segment of the lower hull of Q^p between u_L and 1."""
+    u = np.linspace(uL, 1.0, 20001)
+    f = np.array([Qp(v) for v in u])
+    h = _hull(u, f, lower=True)
+    return (f[h[1]] - f[h[0]]) / (u[h[1]] - u[h[0]])
 
 
 @pytest.mark.parametrize("uL,uR", [(0.2, 0.0), (0.0, 0.6), (0.3, 0.9), (0.9, 0.2), (0.6, 0.1)])
@@ -112,10 +138,7 @@ def test_shock_forms_at_a_blocked_face_and_runs_upstream():
     front = xc[:wall][np.argmax(ph[:wall] > 0.6)]
     # exact: envelope of Q^p between u_L and 1; the front where the solution leaves u_L moves
     # at the slope of the first hull segment from u_L (negative: upstream)
-    u = np.linspace(uL, 1.0, 20001)
-    f = np.array([Qp(v) for v in u])
-    h = _hull(u, f, lower=True)
-    s1 = (f[h[1]] - f[h[0]]) / (u[h[1]] - u[h[0]])
+    s1 = pile_front_speed(uL)
     assert s1 < 0
     x_front = 1.5 + s1 * T
     assert abs(front - x_front) < 0.05 * abs(s1 * T) + 4 * dx
@@ -159,36 +182,6 @@ def test_donor_cell_reading_overfills_a_blocked_cell_godunov_does_not():
 
 
 # --- the implicit (backward-Euler) update, solver.transport_implicit ---------------------------
-
-from solver.transport_implicit import godunov_d, transport_implicit  # noqa: E402
-
-MAX_NEWTON, MIN_FRACTION = 30, 1.0 / 1024          # solver.simulate's values
-
-
-def implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt):
-    return transport_implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt, PHIB_STAR,
-                              MAX_NEWTON, MIN_FRACTION, 0.5, DQP_MAX)
-
-
-def run_implicit(uL, uR, M, T, courant, kappa=1.0, wall=None, L=2.0, x0=1.0):
-    """As `run`, with the implicit update at a fixed Courant number kappa max|Q^p'| dt/dx."""
-    dx = L / M
-    xc = (np.arange(M) + 0.5) * dx
-    ph = np.where(xc < x0, uL, uR)
-    V = np.full(M, dx)
-    N = ph * V
-    kap = np.full(M + 1, kappa)
-    if wall is not None:
-        kap[wall] = 0.0
-    steps = int(np.ceil(T / (courant * dx / (kappa * DQP_MAX))))
-    total_in = 0.0
-    for _ in range(steps):
-        N, ph, m, phmax, inj, work, expl = implicit(N, V, V, kap, np.zeros(M + 1), kappa, uL,
-                                                    T / steps)
-        assert expl == 0                     # Newton converged: no explicit fallback
-        total_in += inj
-    return xc, ph, N, total_in
-
 
 def test_godunov_derivatives():
     """godunov_d returns godunov's value, one-sided derivatives equal to central differences
@@ -282,7 +275,7 @@ def test_implicit_riemann_converges_at_fixed_large_courant(uL, uR):
     T, L, x0 = 2.0, 6.0, 3.0
     errs = []
     for M in (300, 600, 1200):
-        xc, ph, N, total_in = run_implicit(uL, uR, M, T, 4.0, L=L, x0=x0)
+        xc, ph, N, total_in = run(uL, uR, M, T, L=L, x0=x0, implicit_courant=4.0)
         ex = exact_riemann(uL, uR, 1.0, (xc - x0) / T)
         band = np.abs(xc - x0) < 1.5
         errs.append(np.sum(np.abs(ph - ex)[band]) * (L / M))
@@ -301,15 +294,12 @@ def test_implicit_blocked_face_pile_at_large_courant():
     uL, M, T = 0.2, 800, 3.0
     dx = 2.0 / M
     wall = int(round(1.5 / dx))
-    xc, ph, N, total_in = run_implicit(uL, uL, M, T, 8.0, wall=wall)
+    xc, ph, N, total_in = run(uL, uL, M, T, wall=wall, implicit_courant=8.0)
     assert ph.max() <= 1.0 and ph.min() >= 0.0
     assert abs(N.sum() - (uL * 2.0 + total_in)) < 1e-10
     assert (ph[:wall] > 0.99)[-5:].all()
     front = xc[:wall][np.argmax(ph[:wall] > 0.6)]
-    u = np.linspace(uL, 1.0, 20001)
-    f = np.array([Qp(v) for v in u])
-    h = _hull(u, f, lower=True)
-    s1 = (f[h[1]] - f[h[0]]) / (u[h[1]] - u[h[0]])
+    s1 = pile_front_speed(uL)
     assert abs(front - (1.5 + s1 * T)) < 0.05 * abs(s1 * T) + 8 * dx
 
 
