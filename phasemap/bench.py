@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from solver.params import Physical
-from solver.simulate import Options, simulate
+from solver.simulate import Options, simulate, tip_graded_faces
 
 TABLE4 = dict(E=50e9, nu=0.2, KIc=2.4e6, mu=0.05, Pw=16e6, l0=0.1)
 GROWTH = 100.0          # l_end / l0
@@ -46,15 +46,16 @@ def _timed(prm, opt, repeat):
     return r, best
 
 
-def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md"):
-    """Print the table (and write it to `path`, atomically); return its rows."""
+def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md", plug_case="dense-entry"):
+    """Print the table (and write it to `path`, atomically); return its rows. plug_case: the
+    plugged ray of the fixed-against-bounded t_plug comparison (a key of PLUG_CASES)."""
     lines = []
 
     def emit(text):
         lines.append(text)
         print(text, flush=True)
 
-    rows = _bench(quick, paper, out or emit)
+    rows = _bench(quick, paper, out or emit, plug_case)
     if path and out is None:
         from sweeps.atomic import atomic_text
         with atomic_text(path) as fh:
@@ -63,7 +64,7 @@ def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md"):
     return rows
 
 
-def _bench(quick, paper, out):
+def _bench(quick, paper, out, plug_case="dense-entry"):
     """The measurements (dx in metres; lengths otherwise in units of l0)."""
     prm = Physical(**TABLE4)
     start = "griffith"      # time the propagation, not the closed crack's filling transient
@@ -102,36 +103,132 @@ def _bench(quick, paper, out):
         row("fixed", f"dx={dx} m (to {l_end:g} l0)", r.n_steps, r.w.size,
             l_error(r.t, r.l, t_ref, l_ref), wall, r.mass_error)
     rows += _bench_table5(quick, out)
+    if not quick:
+        rows += _bench_plug(plug_case, out)
     return rows
 
 
-def _bench_table5(quick, out):
+# the explicit transport sub-steps every cell at the smallest tip cell's CFL limit: at n = 96 + 32
+# (tip_ratio 1.5, smallest cell 2e-8 l) that is hours per run, so the bench does not run it
+EXPLICIT_MAX_N = 64
+
+
+def halving_ladder(n, n_tip, ratio, levels):
+    """Meshes (n, n_tip, tip_ratio) on which every cell, uniform or graded, halves per level:
+    n and n_tip double and ratio -> sqrt(ratio), which keeps the graded zone's span (in uniform
+    cells) and ratio^-n_tip fixed. At a fixed ratio, doubling n_tip instead shrinks the zone
+    with the uniform cell and makes the smallest cell fall like ratio^-n_tip (past the 1e-9 l
+    floor of solver.simulate.n_tip_max by 192 + 64 at 1.5): not a refinement of one mesh."""
+    return tuple((n * 2 ** k, n_tip * 2 ** k, ratio ** (0.5 ** k)) for k in range(levels))
+
+
+LADDER = ((12, 4, 1.5), (24, 8, 1.5), (48, 16, 1.5), (96, 32, 1.5))     # the issue's meshes
+# from 48 + 16 (whose smallest cell, 6 mm at 200 m, resolves the tip pile ~0.2 m behind the
+# front) on by halving every cell: 96 + 32 at 1.5^(1/2), 192 + 64 at 1.5^(1/4)
+RATIO_LADDER = halving_ladder(48, 16, 1.5, 3)
+
+
+def _bench_table5(quick, out, ladder=None, repeat=3):
     """The issue's speed case: table 5's entry case (lam = 2.5, Phi = 0.2, Griffith start) on
     the bounded mesh, run to its plug or, when none forms, to the end of its ray (l = 200 m, as
-    in the cube), stopping at the plug as a bisection does. The error of the event times is
-    against the finest run of the ladder."""
+    in the cube), stopping at the plug as a bisection does; implicit (default) and explicit
+    transport side by side on each mesh (n, n_tip, tip_ratio). Errors of t_entry, peak phibar
+    and t_plug against the finest implicit run. Wall: best of `repeat` (after compilation)."""
     from .convergence import TABLE5, event_si
     ph = Physical(**TABLE5)
-    ladder = ((12, 4), (24, 8)) if quick else ((12, 4), (24, 8), (48, 16))
+    ladder = ladder or (LADDER[:2] if quick else LADDER)
     runs = []
-    for n, nt in ladder:
-        opt = Options(n=n, n_tip=nt, start="griffith", l_end=2000.0, stop_at_plug=True)
-        r, wall = _timed(ph, opt, 1)
-        runs.append((n, nt, r, wall))
+    for n, nt, ratio in ladder:
+        for stepping in ("implicit", "explicit"):
+            res = f"n={n}+{nt}" + ("" if ratio == 1.5 else f" r={ratio:.4g}")
+            if stepping == "explicit" and n > EXPLICIT_MAX_N:
+                out(f"# {res} explicit: not run (CFL sub-steps of its smallest tip cell, "
+                    f"{1.0 - tip_graded_faces(n, nt, ratio)[-2]:.1e} l, take hours)")
+                continue
+            opt = Options(n=n, n_tip=nt, tip_ratio=ratio, start="griffith", l_end=2000.0,
+                          stop_at_plug=True, transport_stepping=stepping)
+            r, wall = _timed(ph, opt, repeat if n <= 48 else 1)
+            runs.append((res, stepping, r, wall))
     out("")
     out("# table 5 entry case (lam = 2.5, Phi = 0.2, Griffith start) to its plug or to l = 200 m; "
-        "errors against the finest run")
-    out(f"| {'resolution':14s} | {'steps':>6s} | {'substeps':>8s} | {'t_entry s':>9s} | "
-        f"{'err':>6s} | {'plug':5s} | {'t_plug s':>8s} | {'end l m':>7s} | {'wall s':>6s} |")
-    out("|---|---:|---:|---:|---:|---|---:|---:|---:|")
-    te_fin = event_si(runs[-1][2], ph, "entry")
+        f"errors against the finest implicit run; wall: best of {repeat} (1 above n = 48)")
+    out(f"| {'resolution':18s} | {'transport':9s} | {'steps':>5s} | {'substeps':>8s} | "
+        f"{'work':>9s} | {'t_entry s':>9s} | {'err':>7s} | {'peak phib':>9s} | {'err':>6s} | "
+        f"{'plug':5s} | {'t_plug s':>8s} | {'wall s':>6s} |")
+    out("|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|")
+    fin = [r for _, st, r, _ in runs if st == "implicit"][-1]
+    te_fin, pk_fin, tp_fin = event_si(fin, ph, "entry"), fin.phib_max, event_si(fin, ph, "plug")
     rows = []
-    for n, nt, r, wall in runs:
+    for res, stepping, r, wall in runs:
         te, tp = event_si(r, ph, "entry"), event_si(r, ph, "plug")
-        err = abs(te / te_fin - 1.0)
-        rows.append(dict(mesh="bounded", resolution=f"table5 n={n}+{nt}", steps=r.n_steps,
-                         t_entry=te, err_t_entry=err, plug=r.plug, t_plug=tp, wall_s=wall))
+        row = dict(mesh="bounded", resolution=f"table5 {res}", transport=stepping,
+                   steps=r.n_steps, substeps=r.substeps, work=r.transport_work, t_entry=te,
+                   err_t_entry=abs(te / te_fin - 1.0), phib_max=r.phib_max,
+                   err_phib_max=abs(r.phib_max - pk_fin), plug=r.plug, t_plug=tp,
+                   err_t_plug=abs(tp / tp_fin - 1.0) if np.isfinite(tp_fin) else np.nan,
+                   wall_s=wall)
+        rows.append(row)
         tp_s = "-" if not np.isfinite(tp) else f"{tp:8.2f}"
-        out(f"| {f'n={n}+{nt}':14s} | {r.n_steps:6d} | {r.substeps:8d} | {te:9.2f} | "
-            f"{100 * err:5.2f}% | {r.plug:5s} | {tp_s:>8s} | {r.l[-1] * ph.l0:7.1f} | {wall:6.2f} |")
+        out(f"| {res:18s} | {stepping:9s} | {r.n_steps:5d} | {r.substeps:8d} | "
+            f"{r.transport_work:9d} | {te:9.3f} | {100 * row['err_t_entry']:6.3f}% | "
+            f"{r.phib_max:9.5f} | {row['err_phib_max']:6.4f} | {r.plug:5s} | {tp_s:>8s} | "
+            f"{wall:6.3f} |")
+    by = {(row["resolution"], row["transport"]): row for row in rows}
+    for row in rows:
+        e = by.get((row["resolution"], "explicit"))
+        if row["transport"] == "implicit" and e is not None:
+            out(f"# {row['resolution']}: implicit - explicit: t_entry "
+                f"{100 * abs(row['t_entry'] / e['t_entry'] - 1):.2e} %, peak phibar "
+                f"{row['phib_max'] - e['phib_max']:+.2e}; explicit/implicit: transport work "
+                f"{e['work'] / max(row['work'], 1):.3g}x, wall {e['wall_s'] / row['wall_s']:.2g}x")
+    return rows
+
+
+# Plugged rays for the t_plug comparison, in the solver's units (lengths in l0). Without leak-off
+# the converged model does not plug on table 5 (README), so the default is a dense slurry that
+# entry-plugs with the Godunov flux (phasemap stress case #60, closed start); a leak-off case can
+# be added here. paper_dx: the paper's element size (0.01 m on l0 = 0.1 m, §6).
+PLUG_CASES = {
+    "dense-entry": dict(prm=dict(K0=0.1262789179401319, A0=0.05481467450925798,
+                                 Phi=0.9897146955263355),
+                        options=dict(l_end=1.346151, t_end=10.958012), paper_dx=0.1),
+}
+
+
+def _bench_plug(case, out, bounded=((12, 4), (24, 8), (48, 16), (96, 32)), halvings=4):
+    """t_plug of a plugged ray on the paper's fixed elements (paper_dx, halved `halvings` - 1
+    times) beside the bounded mesh (implicit transport), errors against the finest bounded run;
+    then the cheapest run of each mesh within 1 % (or that it was not reached)."""
+    from solver.params import Dimensionless
+    spec = PLUG_CASES[case]
+    prm = Dimensionless(**spec["prm"])
+    configs = [("bounded", f"n={n}+{nt}", dict(n=n, n_tip=nt)) for n, nt in bounded]
+    configs += [("fixed", f"dx={spec['paper_dx'] / 2 ** k:g} l0",
+                 dict(mesh="fixed", dx=spec["paper_dx"] / 2 ** k)) for k in range(halvings)]
+    runs = []
+    for mesh, res, kw in configs:
+        r, wall = _timed(prm, Options(stop_at_plug=True, **spec["options"], **kw), 1)
+        p = r.event("plug")
+        runs.append((mesh, res, r, p["t"] if p else np.nan, p["where"] if p else r.plug, wall))
+    ref = [t for mesh, _, _, t, _, _ in runs if mesh == "bounded"][-1]
+    out("")
+    out(f"# plugged ray '{case}' ({spec['prm']}): t_plug on the paper's fixed elements and the "
+        "bounded mesh, errors against the finest bounded run; wall: one run")
+    out(f"| {'mesh':7s} | {'resolution':14s} | {'steps':>5s} | {'plug':5s} | {'t_plug T*':>9s} | "
+        f"{'err':>7s} | {'wall s':>6s} |")
+    out("|---|---|---:|---|---:|---:|---:|")
+    rows = []
+    for mesh, res, r, t, kind, wall in runs:
+        err = abs(t / ref - 1.0) if np.isfinite(t) else np.nan
+        rows.append(dict(mesh=mesh, resolution=f"plug {case} {res}", steps=r.n_steps, plug=kind,
+                         t_plug=t, err_t_plug=err, wall_s=wall))
+        out(f"| {mesh:7s} | {res:14s} | {r.n_steps:5d} | {kind:5s} | {t:9.5f} | "
+            f"{100 * err:6.2f}% | {wall:6.3f} |")
+    finest = [row for row in rows if row["mesh"] == "bounded"][-1]
+    for mesh in ("bounded", "fixed"):
+        ok = [row for row in rows if row is not finest and row["mesh"] == mesh
+              and row["err_t_plug"] <= 0.01]
+        best = min(ok, key=lambda row: row["wall_s"]) if ok else None
+        out(f"# {mesh}: t_plug within 1 % " + (f"at {best['resolution']} in {best['wall_s']:.3f} s"
+                                                if best else "not reached on this ladder"))
     return rows

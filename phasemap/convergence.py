@@ -9,7 +9,10 @@ the finest run with a Richardson estimate where the observed order is clear):
                mesh; the fixed one needs 240 elements by then and is compared on table 4);
   exponential  growth rate c of l ~ exp(c t/T*) at K = 0 vs solver.reference (c = 3.579107);
   table4       l(t) from l0 to 10 l0, bounded and fixed meshes, vs a Richardson reference;
-  table5       t_entry (and t_plug / l_plug when a plug forms) vs the finest run;
+  table5       t_entry (and t_plug / l_plug when a plug forms) and the tip pile's peak phibar vs
+               the finest run: closed start to 40 m up to n = 96 + 32 at tip_ratio 1.5, and
+               table 5's ray to 200 m (Griffith start) from 48 + 16 on by halving every cell
+               (96 + 32, 192 + 64 with tip_ratio -> sqrt(tip_ratio): bench.RATIO_LADDER);
   fig6         the paper's mesh study (table 3, Pw = 2 MPa, a = 0.01 mm, Griffith start):
                l and w(0) at t = 70.1 s on its fixed elements 0.02 / 0.01 / 0.005 m and on the
                bounded mesh, vs the finest bounded run;
@@ -178,20 +181,24 @@ def _plot_fig6(runs, ph, t_s, path):
         plt.close(fig)
 
 
-def table5_rows(ladder=((12, 4), (24, 8), (48, 16)), l_end=400.0):
-    """Table 5 (the paper's entry case): entry, plug, and the tip pile, vs the finest run."""
+def table5_rows(ladder=((12, 4, 1.5), (24, 8, 1.5), (48, 16, 1.5), (96, 32, 1.5)), l_end=400.0,
+                start="closed", label="table5"):
+    """Table 5 (the paper's entry case): entry, plug, and the tip pile, vs the finest run.
+    ladder: (n, n_tip, tip_ratio) triples (bench.RATIO_LADDER halves every cell per level);
+    implicit transport (the default)."""
     ph = Physical(**TABLE5)
     runs = []
-    for n, nt in ladder:
-        r, wall = _timed(simulate, ph, Options(n=n, n_tip=nt, l_end=l_end, stop_at_plug=True))
-        runs.append((f"n={n}, n_tip={nt}", r, wall))
+    for n, nt, ratio in ladder:
+        r, wall = _timed(simulate, ph, Options(n=n, n_tip=nt, tip_ratio=ratio, l_end=l_end,
+                                               start=start, stop_at_plug=True))
+        runs.append((f"n={n}, n_tip={nt}" + ("" if ratio == 1.5 else f", r={ratio:.4g}"), r, wall))
     fin = runs[-1][1]
     rows = []
 
-    quantities = (("table5 t_entry [s]", lambda r: event_si(r, ph, "entry", "t")),
-                  ("table5 t_plug [s]", lambda r: event_si(r, ph, "plug", "t")),
-                  ("table5 l_plug [m]", lambda r: event_si(r, ph, "plug", "l")),
-                  ("table5 tip pile phibar_max", lambda r: r.phib_max))
+    quantities = ((f"{label} t_entry [s]", lambda r: event_si(r, ph, "entry", "t")),
+                  (f"{label} t_plug [s]", lambda r: event_si(r, ph, "plug", "t")),
+                  (f"{label} l_plug [m]", lambda r: event_si(r, ph, "plug", "l")),
+                  (f"{label} tip pile phibar_max", lambda r: r.phib_max))
     for name, f in quantities:
         vals = [f(r) for _, r, _ in runs]
         ref = vals[-1]
@@ -260,14 +267,18 @@ def run(quick=False, out="outputs"):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     fig6 = out / "fig6_mesh.png"
+    from .bench import RATIO_LADDER
     parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows,
-             lambda: fig6_rows(plot_path=fig6), table5_rows, plug_threshold_rows, lambda_c_rows]
+             lambda: fig6_rows(plot_path=fig6), table5_rows,
+             lambda: table5_rows(RATIO_LADDER, l_end=2000.0, start="griffith",
+                                 label="table5 200 m (halving)"),
+             plug_threshold_rows, lambda_c_rows]
     if quick:
         parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
                  lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)), dxs=(0.02, 0.01)),
                  lambda: fig6_rows(dxs=(0.02, 0.01), ladder=((24, 8), (48, 16)), plot_path=fig6),
-                 lambda: table5_rows(ladder=((12, 4), (24, 8)), l_end=200.0),
+                 lambda: table5_rows(ladder=((12, 4, 1.5), (24, 8, 1.5)), l_end=200.0),
                  plug_threshold_rows,
                  lambda: lambda_c_rows(ladder=((8, 2), (12, 4)))]
     rows = []

@@ -317,11 +317,13 @@ class _Mesh:
             return
         self._apply(viscous_fraction(l * (1.0 - self.xi_c), V, K))
 
-    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A):
-        """Newton solve of one step from (w, l) on this mesh; faces scale with l."""
+    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, guess=None):
+        """Newton solve of one step from (w, l) on this mesh; faces scale with l. guess: the
+        starting iterate (w, l) (default: the old state)."""
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
-        out = flow.newton_solve(w.copy(), l, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0,
+        w0, l0 = guess if guess is not None else (w.copy(), l)
+        out = flow.newton_solve(w0, l0, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0,
                                 inlet, inlet_value, self.tip_scale, self.row0, phib, A,
                                 opt.newton_tol, opt.max_newton)
         return out, x_old, V_old
@@ -441,6 +443,7 @@ def simulate(params, options=None):
     steps = 0
     fallbacks = 0
     V_front = 0.0
+    w_prev, dt_prev = None, 0.0
 
     def record(q_in, propagating):
         rec["t"].append(t)
@@ -487,7 +490,8 @@ def simulate(params, options=None):
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code), x_old, V_old = mesh.stepper(
-                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A)
+                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A,
+                    _predictor(w, w_prev, l, dt, dt_prev, V_front) if not fixed else None)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
@@ -506,6 +510,7 @@ def simulate(params, options=None):
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0)
+        w_prev, dt_prev = (w, dt_new) if w_new.size == w.size else (None, 0.0)
         w, l, t = w_new, l_new, t + dt_new
         injected += dt_new * 2.0 * q_in
         steps += 1
@@ -541,6 +546,17 @@ def simulate(params, options=None):
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, transport_work=part.work, profiles=profiles, fallbacks=int(fallbacks))
+
+
+def _predictor(w, w_prev, l, dt, dt_prev, V_front):
+    """Newton's starting iterate on the bounded mesh: w extrapolated linearly in time from
+    the last two states (kept >= half the old opening) and l advanced at the last front
+    speed; None (start from the old state) before there are two states. It saves about a
+    Newton iteration per step; the converged step does not depend on it."""
+    if w_prev is None or dt_prev <= 0.0:
+        return None
+    guess = w + (dt / dt_prev) * (w - w_prev)
+    return np.maximum(guess, 0.5 * w), l + V_front * dt
 
 
 def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part):

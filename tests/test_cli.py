@@ -409,14 +409,16 @@ def test_csv_from_a_real_run(tmp_path):
 def test_bench_quick_measures_both_cases():
     """`phasemap bench --quick` prints measured figures (never asserted as timings): the table 4
     ladder with finite l(t) errors below 5 % on the bounded mesh (measured 0.2-1.5 %), and
-    table 5's entry case with its entry time and plug kind at two resolutions."""
+    table 5's entry case with its entry time and plug kind at two resolutions, with the
+    implicit and the explicit transport."""
     from phasemap.bench import run_bench
     lines = []
     rows = run_bench(quick=True, out=lines.append)
     t4 = [r for r in rows if "err_l" in r]
     t5 = [r for r in rows if r["resolution"].startswith("table5")]
     assert len(t4) == 6 and all(0.0 <= r["err_l"] < 0.05 for r in t4)
-    assert len(t5) == 2 and all(r["plug"] in ("none", "entry", "tip") for r in t5)
+    assert len(t5) == 4 and all(r["plug"] in ("none", "entry", "tip") for r in t5)
+    assert sorted(r["transport"] for r in t5) == ["explicit", "explicit", "implicit", "implicit"]
     assert all(np.isfinite(r["t_entry"]) and r["wall_s"] > 0.0 for r in t5)
     assert any(line.startswith("# table 5 entry case") for line in lines)
 
