@@ -1,5 +1,7 @@
-"""`phasemap bench`: the table 4 fracture from l0 to 100 l0, fixed-element against bounded mesh,
-and table 5's entry case to its plug (or its ray's end when none forms).
+"""`phasemap bench`: the table 4 fracture from l0 to 100 l0, fixed-element against bounded mesh;
+table 5's entry case to its plug (or its ray's end when none forms) with the implicit and the
+explicit particle transport side by side; and a plugged ray's t_plug on the paper's fixed
+elements beside the bounded mesh (PLUG_CASES; not with --quick).
 
 Each configuration is timed after compilation (a warm-up run first; best of three for the
 bounded ones) and its error in l(t) is measured against a reference: bounded n = 64 runs at

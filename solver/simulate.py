@@ -31,6 +31,8 @@ BLOCKING_AT = ("face", "upwind")
 TRANSPORT_STEPPING = ("implicit", "explicit")
 IMPLICIT_MAX_NEWTON = 30     # Newton iterations of one backward-Euler transport piece before
 IMPLICIT_MIN_FRACTION = 1.0 / 1024   # it is split; below this fraction of dt: explicit
+IMPLICIT_EXPLICIT_UPTO = 4   # a step the explicit kernel does in <= 4 CFL sub-steps stays
+                             # explicit (a Newton solve costs ~4-5 residual evaluations)
 
 
 @dataclass(frozen=True)
@@ -55,7 +57,8 @@ class Options:
     transport: "godunov" (default, bounded by construction) or "donor" (the paper's upwind rule
     read literally, a diagnostic; see solver.transport.transport_step).
     transport_stepping: "implicit" (default): one backward-Euler transport update per fluid
-    step, monotone at any Courant number (solver.transport_implicit); "explicit": CFL
+    step, monotone at any Courant number (solver.transport_implicit), except in steps that
+    the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps; "explicit": CFL
     sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)). transport="donor"
     is always explicit (its flux is not monotone, so the implicit argument does not hold).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
@@ -161,7 +164,7 @@ class Result:
     particles_in: float = 0.0
     particles_injected: float = 0.0
     phib_max: float = 0.0
-    substeps: int = 0       # transport updates: explicit CFL sub-steps, or backward-Euler
+    substeps: int = 0       # transport updates: explicit CFL sub-steps and backward-Euler
                             # pieces of the implicit transport (one per step unless split)
     transport_work: int = 0  # cells x flux (explicit) or residual (implicit) evaluations
     profiles: list = field(default_factory=list)
@@ -389,7 +392,8 @@ class _Particles:
         if self.implicit:
             self.N, self.phib, m, phmax, injected, work, _ = transport_implicit(
                 self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
-                IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX)
+                IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX,
+                IMPLICIT_EXPLICIT_UPTO)
         else:
             self.N, self.phib, m, phmax, injected = transport_step(
                 self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,

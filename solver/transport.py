@@ -84,6 +84,24 @@ def face_coefficients(w, p, l, xi_f, x_old, A, upwind_blocking):
 
 
 @njit(cache=True, nogil=True)
+def cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max):
+    """The explicit sub-steps over one step at Courant number cfl: every cell may exchange at
+    most cfl of its smallest volume per sub-step (at most 1e7)."""
+    rate = 0.0
+    for i in range(V_new.size):
+        vmin = min(V_old[i], V_new[i]) if V_old[i] > 0.0 else V_new[i]
+        if not vmin > 0.0:
+            vmin = 1e-300                # a cell pinched shut: the CFL count saturates below
+        out = dt * dqp_max * (abs(kappa[i]) + abs(kappa[i + 1])) + abs(swept[i]) + abs(swept[i + 1])
+        if i == 0:
+            out += dt * dqp_max * abs(kappa_in)
+        r = out / vmin
+        if r > rate:
+            rate = r
+    return max(1, int(np.ceil(min(rate / cfl, 1e7))))
+
+
+@njit(cache=True, nogil=True)
 def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phstar, dqp_max,
                    donor):
     """Advance the particle contents N over one implicit step of length dt.
@@ -102,19 +120,7 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     Returns (N, phibar at the end, sub-steps, max phibar seen, particles injected).
     """
     n = N.size
-    # CFL: every cell may exchange at most cfl of its smallest volume per sub-step
-    rate = 0.0
-    for i in range(n):
-        vmin = min(V_old[i], V_new[i]) if V_old[i] > 0.0 else V_new[i]
-        if not vmin > 0.0:
-            vmin = 1e-300                # a cell pinched shut: the CFL count saturates below
-        out = dt * dqp_max * (abs(kappa[i]) + abs(kappa[i + 1])) + abs(swept[i]) + abs(swept[i + 1])
-        if i == 0:
-            out += dt * dqp_max * abs(kappa_in)
-        r = out / vmin
-        if r > rate:
-            rate = r
-    m = max(1, int(np.ceil(min(rate / cfl, 1e7))))
+    m = cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max)
     dth = 1.0 / m
     ph = np.empty(n)
     flux = np.zeros(n + 1)

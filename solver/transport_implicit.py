@@ -50,6 +50,10 @@ switch. If Newton does not converge in max_newton iterations the step is split i
 never a failure). The work is counted as cells x residual evaluations, the measure bench
 compares with explicit sub-steps x cells.
 
+Where the explicit kernel would need only a few CFL sub-steps (explicit_upto, 4 in
+solver.simulate) the step is left to it: there it is cheaper than a Newton solve and less
+diffusive, and, being monotone under its CFL limit, the composition of steps stays monotone.
+
 Pinched cells (V <= 1e-12 of the largest, a cell shutting): held at phibar = 0 in the solve, as
 the explicit kernel does, so they receive particles but emit none (a monotone sink; the other
 cells' system keeps its M-matrix form); their content, from the fluxes, is squeezed out into
@@ -64,7 +68,7 @@ import numpy as np
 from numba import njit
 
 from .rheology import Qp, Qp_d
-from .transport import squeeze, transport_step
+from .transport import cfl_substeps, squeeze, transport_step
 
 V_PINCH = 1e-12          # of the largest cell volume: a cell this small counts as pinched shut
 
@@ -222,9 +226,11 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
 
 @njit(cache=True, nogil=True)
 def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton,
-                       min_fraction, cfl, dqp_max):
+                       min_fraction, cfl, dqp_max, explicit_upto=0):
     """Advance the particle contents N over one implicit fluid step of length dt by backward
     Euler (module docstring); the arguments are those of solver.transport.transport_step.
+    explicit_upto: a step that the explicit kernel covers in at most this many CFL sub-steps
+    is left to it (cheaper than a Newton solve there, and less diffusive; monotone too).
 
     A piece of the step that Newton cannot converge is split in two (the volumes vary linearly
     over the step, as in the explicit kernel); below min_fraction of dt the explicit kernel
@@ -233,6 +239,12 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
     work = cells x residual evaluations, explicit sub-steps of the pieces it finished).
     """
     n = N.size
+    if explicit_upto > 0:
+        m = cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max)
+        if m <= explicit_upto:
+            N, ph, m, phmax, injected = transport_step(N, V_old, V_new, kappa, swept, kappa_in,
+                                                       phi_in, dt, cfl, phstar, dqp_max, False)
+            return N, ph, m, phmax, injected, m * n, m
     ph = np.empty(n)
     F = np.empty(n + 1)
     V = np.empty(n)
