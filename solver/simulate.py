@@ -167,6 +167,8 @@ class Result:
     substeps: int = 0       # transport updates: explicit CFL sub-steps and backward-Euler
                             # pieces of the implicit transport (one per step unless split)
     transport_work: int = 0  # cells x flux (explicit) or residual (implicit) evaluations
+    transport_fallbacks: int = 0  # explicit sub-steps finishing implicit transport pieces that
+                                  # Newton could not converge (expected 0)
     profiles: list = field(default_factory=list)
     fallbacks: int = 0      # fixed mesh: steps in which the one-element advance failed and the
                             # front was held for one frozen step (counted, not an arrest)
@@ -352,6 +354,7 @@ class _Particles:
         self.injected = 0.0
         self.substeps = 0
         self.work = 0
+        self.fallbacks = 0
         self.implicit = opt.transport_stepping == "implicit" and opt.transport != "donor"
         self.phib_max = 0.0
         self.event_entry = None
@@ -390,10 +393,11 @@ class _Particles:
                                          self.A, self.opt.blocking_at == "upwind")
         V_new = w * l * mesh.dxi
         if self.implicit:
-            self.N, self.phib, m, phmax, injected, work, _ = transport_implicit(
+            self.N, self.phib, m, phmax, injected, work, fallback = transport_implicit(
                 self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
                 IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX,
                 IMPLICIT_EXPLICIT_UPTO)
+            self.fallbacks += fallback
         else:
             self.N, self.phib, m, phmax, injected = transport_step(
                 self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,
@@ -549,7 +553,8 @@ def simulate(params, options=None):
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
-                  substeps=part.substeps, transport_work=part.work, profiles=profiles, fallbacks=int(fallbacks))
+                  substeps=part.substeps, transport_work=part.work,
+                  transport_fallbacks=part.fallbacks, profiles=profiles, fallbacks=int(fallbacks))
 
 
 def _predictor(w, w_prev, l, dt, dt_prev, V_front):

@@ -235,8 +235,10 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
     A piece of the step that Newton cannot converge is split in two (the volumes vary linearly
     over the step, as in the explicit kernel); below min_fraction of dt the explicit kernel
     (CFL number cfl) finishes it.
-    Returns (N, phibar at the end, backward-Euler sub-steps, max phibar, particles injected,
-    work = cells x residual evaluations, explicit sub-steps of the pieces it finished).
+    Returns (N, phibar at the end, transport updates (backward-Euler pieces, or the explicit
+    sub-steps of a step left to the explicit kernel), max phibar, particles injected,
+    work = cells x residual or flux evaluations, explicit sub-steps of the fallback: pieces
+    Newton could not converge at min_fraction).
     """
     n = N.size
     if explicit_upto > 0:
@@ -244,7 +246,7 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
         if m <= explicit_upto:
             N, ph, m, phmax, injected = transport_step(N, V_old, V_new, kappa, swept, kappa_in,
                                                        phi_in, dt, cfl, phstar, dqp_max, False)
-            return N, ph, m, phmax, injected, m * n, m
+            return N, ph, m, phmax, injected, m * n, 0
     ph = np.empty(n)
     F = np.empty(n + 1)
     V = np.empty(n)

@@ -202,6 +202,7 @@ def test_transport_stepping_implicit_against_explicit():
     assert abs(imp.phib_max - exp.phib_max) < 0.005
     assert imp.particle_mass_error < 1e-8 and exp.particle_mass_error < 1e-8
     assert imp.transport_work < exp.transport_work
+    assert imp.transport_fallbacks == 0               # every Newton solve converged
     donor = [simulate(ph, Options(n=16, n_tip=4, start="griffith", transport="donor",
                                   blocking_at="upwind", t_end=60.0 / ph.T_star,
                                   transport_stepping=mode)) for mode in ("implicit", "explicit")]
