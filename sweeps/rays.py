@@ -109,6 +109,8 @@ def run_ray(spec):
                t_entry=entry["t"] if entry else None, l_entry=entry["l"] if entry else None,
                t_arrest=arrest["t"] if arrest else None,
                phib_max=float(res.phib_max), n_steps=int(res.n_steps), substeps=int(res.substeps),
+               transport_work=int(res.transport_work),
+               transport_fallbacks=int(res.transport_fallbacks),
                mass_error=float(res.mass_error), particle_mass_error=float(res.particle_mass_error),
                wall_s=time.perf_counter() - t0)
     if spec["positions"]:
