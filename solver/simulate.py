@@ -491,6 +491,7 @@ def simulate(params, options=None):
                  if fixed else 0.0)
         advance = V_tip > 0.0
         front_free = advance            # K_I > K_Ic at the fixed mesh's tip: not an arrest
+        guess = not fixed               # start Newton from the predictor (bounded mesh)
         for _ in range(30):
             if advance:
                 w_new, l_new, dt_new, iters, code, x_old, V_old, new_mesh = _fixed_advance(
@@ -499,11 +500,14 @@ def simulate(params, options=None):
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code), x_old, V_old = mesh.stepper(
                     w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A,
-                    _predictor(w, w_prev, l, dt, dt_prev, V_front) if not fixed else None)
+                    _predictor(w, w_prev, l, dt, dt_prev, V_front) if guess else None)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
                 break
+            if guess and w_prev is not None:
+                guess = False           # retry from the old state before cutting the step, so
+                continue                # that the predictor never changes the step sequence
             advance = False             # could not advance one element: step in time instead
             dt *= 0.5
         else:
