@@ -88,3 +88,30 @@ def test_tip_row_stays_regular_below_the_lefm_opening():
     assert flow.front_speed(l * (args[1][-1] - args[1][-2]), args[8] * w[-1], K0)[0] == 0.0
     _, J = flow.residual_jacobian(w, l, dt, flow.PROPAGATE_DT, *args)
     assert np.linalg.cond(J) < 1e12
+
+
+def test_newton_predictor_does_not_change_the_steps(monkeypatch):
+    """Newton starts each bounded-mesh step from a predictor (solver.simulate._predictor) and,
+    if that fails, from the old state at the same dt: the run is then the one without the
+    predictor, step for step: the same step count, and times, l, w(0) and phibar equal to
+    1e-10 relative (both converge each step to the Newton tolerance 1e-11, and the next step
+    size is computed from the converged openings, so the times carry that difference too;
+    measured <= 1.2e-12 in t, 4e-14 in l, w(0), phibar), in fewer Newton iterations. Table 4 to 3 l0 and table 5 with particles
+    to 5 m."""
+    from solver import simulate as S
+    from solver.params import Physical
+    cases = ((Physical(E=50e9, nu=0.2, KIc=2.4e6, mu=0.05, Pw=16e6, l0=0.1),
+              S.Options(n=24, start="griffith", l_end=3.0)),
+             (Physical(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2),
+              S.Options(n=24, n_tip=8, start="griffith", l_end=50.0)))
+    for prm, opt in cases:
+        with_predictor = S.simulate(prm, opt)
+        with monkeypatch.context() as m:
+            m.setattr(S, "_predictor", lambda *args: None)
+            without = S.simulate(prm, opt)
+        assert with_predictor.n_steps == without.n_steps
+        assert np.allclose(with_predictor.t, without.t, rtol=1e-10, atol=0.0)
+        assert np.allclose(with_predictor.l, without.l, rtol=1e-10)
+        assert np.allclose(with_predictor.w0, without.w0, rtol=1e-10)
+        assert np.allclose(with_predictor.phib, without.phib, rtol=1e-10, atol=1e-12)
+        assert with_predictor.n_newton < without.n_newton
