@@ -18,6 +18,7 @@ from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
                         transport_step)
+from .transport_implicit import transport_implicit
 from .tip import viscous_fraction
 from . import tip_leakoff
 
@@ -38,6 +39,11 @@ SCHEMES = ("converged", "paper")
 # paper_flux) with each element's own B, explicit CFL sub-steps, a plug at phibar = 1.
 PAPER = dict(scheme="paper", mesh="fixed", dx=0.1, start="closed", transport="paper",
              blocking_at="element", plug_phib=1.0)
+TRANSPORT_STEPPING = ("implicit", "explicit")
+IMPLICIT_MAX_NEWTON = 30     # Newton iterations of one backward-Euler transport piece before
+IMPLICIT_MIN_FRACTION = 1.0 / 1024   # it is split; below this fraction of dt: explicit
+IMPLICIT_EXPLICIT_UPTO = 4   # a step the explicit kernel does in <= 4 CFL sub-steps stays
+                             # explicit (a Newton solve costs ~4-5 residual evaluations)
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,11 @@ class Options:
     output: the paper's scheme as §4 describes it, a diagnostic. `Options.paper(**overrides)`
     (or `scheme_options("paper", ...)`) expands the preset PAPER; scheme="paper" requires
     transport="paper" and transport="paper" requires scheme="paper".
+    transport_stepping: "implicit" (default): one backward-Euler transport update per fluid
+    step, monotone at any Courant number (solver.transport_implicit), except in steps that
+    the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps; "explicit": CFL
+    sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)). The donor and paper
+    fluxes always step explicitly (they are not monotone, so the implicit argument fails).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).
@@ -94,6 +105,7 @@ class Options:
     profile_times: tuple = ()
     blocking_at: str = "face"
     transport: str = "godunov"
+    transport_stepping: str = "implicit"
     cfl: float = 0.5
     plug_phib: float = 0.99
     plug_entry_max: float = 1.0 / 3.0
@@ -143,6 +155,9 @@ class Options:
             raise InputError("profile_times", "finite times >= 0", self.profile_times)
         if self.transport not in TRANSPORTS:
             raise InputError("transport", " or ".join(TRANSPORTS), self.transport)
+        if self.transport_stepping not in TRANSPORT_STEPPING:
+            raise InputError("transport_stepping", " or ".join(TRANSPORT_STEPPING),
+                             self.transport_stepping)
         if self.blocking_at not in BLOCKING_AT:
             raise InputError("blocking_at", " or ".join(BLOCKING_AT), self.blocking_at)
         if not 0.0 < self.plug_phib <= 1.0:
@@ -203,7 +218,11 @@ class Result:
     particles_in: float = 0.0
     particles_injected: float = 0.0
     phib_max: float = 0.0
-    substeps: int = 0
+    substeps: int = 0       # transport updates: explicit CFL sub-steps and backward-Euler
+                            # pieces of the implicit transport (one per step unless split)
+    transport_work: int = 0  # cells x flux (explicit) or residual (implicit) evaluations
+    transport_fallbacks: int = 0  # explicit sub-steps finishing implicit transport pieces that
+                                  # Newton could not converge (expected 0)
     profiles: list = field(default_factory=list)
     fallbacks: int = 0      # fixed mesh: steps in which the one-element advance failed and the
                             # front was held for one frozen step (counted, not an arrest)
@@ -344,9 +363,10 @@ def transport_substeps(n, n_tip=0, ratio=1.5, cfl=0.5):
 def check_substep_budget(opt):
     """Refuse (InputError naming n_tip) a bounded-mesh grading whose smallest cell would need
     more explicit transport sub-steps than SUBSTEP_BUDGET. The one place the budget is applied
-    (Options, and through them sweeps.plan.Plan and the CLI): today to every run, since the
-    transports are explicit; a transport without CFL sub-steps would be exempted here."""
-    if opt.mesh != "bounded":
+    (Options, and through them sweeps.plan.Plan and the CLI), to runs whose transport steps
+    explicitly: the implicit (default) godunov transport has no CFL sub-steps."""
+    if opt.mesh != "bounded" or (opt.transport_stepping == "implicit" and
+                                 opt.transport == "godunov"):
         return
     est = transport_substeps(opt.n, opt.n_tip, opt.tip_ratio, opt.cfl)
     if est <= SUBSTEP_BUDGET:
@@ -437,11 +457,14 @@ class _Mesh:
         self._apply(viscous_fraction(s, V, K) if Cp == 0.0 else
                     tip_leakoff.viscous_fraction_leak(s, V, K, Cp, T))
 
-    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak, packed):
-        """Newton solve of one step from (w, l) on this mesh; faces scale with l."""
+    def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak, packed,
+                guess=None):
+        """Newton solve of one step from (w, l) on this mesh; faces scale with l. guess: the
+        starting iterate (w, l) (default: the old state)."""
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
-        out = flow.newton_solve(w.copy(), l, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0,
+        w0, l0 = guess if guess is not None else (w.copy(), l)
+        out = flow.newton_solve(w0, l0, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0,
                                 inlet, inlet_value, self.tip_scale, self.row0, phib, A,
                                 opt.newton_tol, opt.max_newton, leak, packed)
         return out, x_old, V_old
@@ -466,6 +489,9 @@ class _Particles:
         self.phib = np.zeros(n)
         self.injected = 0.0
         self.substeps = 0
+        self.work = 0
+        self.fallbacks = 0
+        self.implicit = opt.transport_stepping == "implicit" and opt.transport == "godunov"
         self.phib_max = 0.0
         self.event_entry = None
         self.event_plug = None
@@ -509,11 +535,20 @@ class _Particles:
         if self.opt.blocking_at == "element":       # the paper flux, each element's own B
             kappa, kappa_r = element_coefficients(w, p, l, mesh.xi_f, self.A)
         V_new = w * l * mesh.dxi
-        self.N, self.phib, m, phmax, injected = transport_step(
-            self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl, PHIB_STAR,
-            DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r)
+        if self.implicit:
+            self.N, self.phib, m, phmax, injected, work, fallback = transport_implicit(
+                self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
+                IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX,
+                IMPLICIT_EXPLICIT_UPTO)
+            self.fallbacks += fallback
+        else:
+            self.N, self.phib, m, phmax, injected = transport_step(
+                self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,
+                PHIB_STAR, DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r)
+            work = m * self.N.size
         self.injected += injected
         self.substeps += m
+        self.work += work
         self.phib_max = max(self.phib_max, phmax)
         return injected
 
@@ -564,6 +599,7 @@ def simulate(params, options=None):
     leaked = floor_source = 0.0
     # the leak-off tip asymptote's tables are built (once per process) only when they are used
     tables = tip_leakoff.tables() if prm.C0 > 0.0 else tip_leakoff.NO_TABLES
+    w_prev, dt_prev = None, 0.0
 
     def record(q_in, propagating):
         rec["t"].append(t)
@@ -605,6 +641,7 @@ def simulate(params, options=None):
         front_free = advance            # K_I > K_Ic at the fixed mesh's tip: not an arrest
         leak = (prm.C0, t) + history.arrays() + (tables,)
         switched = False
+        guess = not fixed               # start Newton from the predictor (bounded mesh)
         for _ in range(30):
             inlet, inlet_value = pump.inlet() if pump is not None else (inlet, inlet_value)
             if advance:
@@ -614,7 +651,7 @@ def simulate(params, options=None):
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code, loss), x_old, V_old = mesh.stepper(
                     w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A, leak,
-                    part.N)
+                    part.N, _predictor(w, w_prev, l, dt, dt_prev, V_front) if guess else None)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
@@ -629,6 +666,9 @@ def simulate(params, options=None):
                     events.append(dict(kind="pump_limit", t=t, l=l, on=pump.on))
                     continue
                 break
+            if guess and w_prev is not None:
+                guess = False           # retry from the old state before cutting the step, so
+                continue                # that the predictor never changes the step sequence
             advance = False             # could not advance one element: step in time instead
             dt *= 0.5
         else:
@@ -646,6 +686,7 @@ def simulate(params, options=None):
         mesh = new_mesh
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0)
         history.advance(l, t, l_new, t + dt_new)
+        w_prev, dt_prev = (w, dt_new) if w_new.size == w.size else (None, 0.0)
         w, l, t = w_new, l_new, t + dt_new
         injected += dt_new * 2.0 * q_in
         steps += 1
@@ -690,8 +731,20 @@ def simulate(params, options=None):
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
-                  substeps=part.substeps, profiles=profiles, fallbacks=int(fallbacks),
+                  substeps=part.substeps, transport_work=part.work,
+                  transport_fallbacks=part.fallbacks, profiles=profiles, fallbacks=int(fallbacks),
                   leaked=leaked, floor_source=floor_source)
+
+
+def _predictor(w, w_prev, l, dt, dt_prev, V_front):
+    """Newton's starting iterate on the bounded mesh: w extrapolated linearly in time from
+    the last two states (kept >= half the old opening) and l advanced at the last front
+    speed; None (start from the old state) before there are two states. It saves about a
+    Newton iteration per step; the converged step does not depend on it."""
+    if w_prev is None or dt_prev <= 0.0:
+        return None
+    guess = w + (dt / dt_prev) * (w - w_prev)
+    return np.maximum(guess, 0.5 * w), l + V_front * dt
 
 
 class _PumpLimit:

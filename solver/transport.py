@@ -136,6 +136,24 @@ def element_coefficients(w, p, l, xi_f, A):
 
 
 @njit(cache=True, nogil=True)
+def cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max):
+    """The explicit sub-steps over one step at Courant number cfl: every cell may exchange at
+    most cfl of its smallest volume per sub-step (at most 1e7)."""
+    rate = 0.0
+    for i in range(V_new.size):
+        vmin = min(V_old[i], V_new[i]) if V_old[i] > 0.0 else V_new[i]
+        if not vmin > 0.0:
+            vmin = 1e-300                # a cell pinched shut: the CFL count saturates below
+        out = dt * dqp_max * (abs(kappa[i]) + abs(kappa[i + 1])) + abs(swept[i]) + abs(swept[i + 1])
+        if i == 0:
+            out += dt * dqp_max * abs(kappa_in)
+        r = out / vmin
+        if r > rate:
+            rate = r
+    return max(1, int(np.ceil(min(rate / cfl, 1e7))))
+
+
+@njit(cache=True, nogil=True)
 def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phstar, dqp_max,
                    flux_code, kappa_r):
     """Advance the particle contents N over one implicit step of length dt.
@@ -160,21 +178,8 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     Returns (N, phibar at the end, sub-steps, max phibar seen, particles injected).
     """
     n = N.size
-    # CFL: every cell may exchange at most cfl of its smallest volume per sub-step
-    rate = 0.0
-    for i in range(n):
-        vmin = min(V_old[i], V_new[i]) if V_old[i] > 0.0 else V_new[i]
-        if not vmin > 0.0:
-            vmin = 1e-300                # a cell pinched shut: the CFL count saturates below
-        k0 = max(abs(kappa[i]), abs(kappa_r[i]))
-        k1 = max(abs(kappa[i + 1]), abs(kappa_r[i + 1]))
-        out = dt * dqp_max * (k0 + k1) + abs(swept[i]) + abs(swept[i + 1])
-        if i == 0:
-            out += dt * dqp_max * abs(kappa_in)
-        r = out / vmin
-        if r > rate:
-            rate = r
-    m = max(1, int(np.ceil(min(rate / cfl, 1e7))))
+    kmax = np.maximum(np.abs(kappa), np.abs(kappa_r))
+    m = cfl_substeps(V_old, V_new, kmax, swept, kappa_in, dt, cfl, dqp_max)
     dth = 1.0 / m
     ph = np.empty(n)
     flux = np.zeros(n + 1)
@@ -224,7 +229,8 @@ def squeeze(N, V_old, V_new, theta):
     n = N.size
     returned = 0.0
     for i in range(n - 1, -1, -1):               # inward sweep: excess moves toward the inlet
-        V = V_old[i] + theta * (V_new[i] - V_old[i])
+        # at the end of the step exactly V_new (the interpolation is off by an ulp there)
+        V = V_new[i] if theta >= 1.0 else V_old[i] + theta * (V_new[i] - V_old[i])
         e = N[i] - V
         if e > 0.0:
             N[i] = V

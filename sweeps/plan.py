@@ -37,6 +37,10 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
                 with scheme "paper" also "element" (its default: each element's own B)
     plug_phib   [scheme] the jamming concentration that marks a plug (solver.simulate.Options;
                 0.99 converged, 1.0 paper)
+    transport_stepping  "implicit" (default: one monotone backward-Euler transport update per
+                step, solver.transport_implicit) or "explicit" (CFL sub-steps, whose work
+                grows like 1/(smallest tip cell)); the donor and paper fluxes always step
+                explicitly
     positions   number of sample points along each ray in the cube
     bisect_Phi  Phi values whose lam_c is bisected (empty: none)
     bisect_lo, bisect_hi, bisect_tol, bisect_lam_min, bisect_lam_max   the bisection controls
@@ -49,7 +53,8 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from solver.params import InputError
-from solver.simulate import BLOCKING_AT, PAPER, SCHEMES, TRANSPORTS, Options, n_tip_max
+from solver.simulate import (BLOCKING_AT, PAPER, SCHEMES, TRANSPORT_STEPPING, TRANSPORTS, Options,
+                             n_tip_max)
 
 DEFAULT_START_LK = 1.04 / 32.0
 # the [scheme] keys' defaults (a plan's own value wins); see the module docstring
@@ -82,6 +87,7 @@ class Plan:
     transport: str = None
     blocking_at: str = None
     plug_phib: float = None
+    transport_stepping: str = "implicit"
     positions: int = 64
     bisect_Phi: tuple = ()
     bisect_lo: float = 1.0
@@ -181,6 +187,9 @@ def _check(p):
         raise InputError("transport", " or ".join(TRANSPORTS), p.transport)
     if p.blocking_at not in BLOCKING_AT:
         raise InputError("blocking_at", " or ".join(BLOCKING_AT), p.blocking_at)
+    if p.transport_stepping not in TRANSPORT_STEPPING:
+        raise InputError("transport_stepping", " or ".join(TRANSPORT_STEPPING),
+                         p.transport_stepping)
     _floats("dx", p.dx, 0.0, 0.25, hi_open=False)
     object.__setattr__(p, "dx", float(p.dx))
     # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0)

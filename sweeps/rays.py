@@ -51,7 +51,7 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
     l_end = ray_end(plan, lam)
     spec = dict(lam=float(lam), Phi=float(Phi), K0=K0, A0=A0, l_end=l_end,
                 inlet=plan.inlet, plug_phib=plan.plug_phib, transport=plan.transport,
-                blocking_at=plan.blocking_at,
+                blocking_at=plan.blocking_at, transport_stepping=plan.transport_stepping,
                 positions=plan.positions if what == "trajectory" else 0,
                 logl_max=math.log10(plan.l_max))
     if plan.scheme == "paper":           # the paper's fixed elements: no n, n_tip
@@ -109,10 +109,11 @@ def run_ray(spec):
     prm = Dimensionless(K0=spec["K0"], A0=spec["A0"], Phi=spec["Phi"])
     scheme = spec.get("scheme", "converged")
     mesh = dict(dx=spec["dx"]) if scheme == "paper" else dict(n=spec["n"], n_tip=spec["n_tip"])
+    # old specs, from before the implicit transport, ran explicitly
     opt = scheme_options(scheme, l_end=spec["l_end"], inlet_blocking=spec["inlet"] == "blocked",
                          plug_phib=spec["plug_phib"], transport=spec["transport"],
                          blocking_at=spec["blocking_at"], stop_at_plug=True, max_steps=400_000,
-                         **mesh)
+                         transport_stepping=spec.get("transport_stepping", "explicit"), **mesh)
     res = simulate(prm, opt)
     plug, entry, arrest = res.event("plug"), res.event("entry"), res.event("arrest")
     finite = all(np.all(np.isfinite(getattr(res, k))) for k in ("t", "l", "w0", "p0", "q0"))
@@ -126,6 +127,8 @@ def run_ray(spec):
                t_entry=entry["t"] if entry else None, l_entry=entry["l"] if entry else None,
                t_arrest=arrest["t"] if arrest else None,
                phib_max=float(res.phib_max), n_steps=int(res.n_steps), substeps=int(res.substeps),
+               transport_work=int(res.transport_work),
+               transport_fallbacks=int(res.transport_fallbacks),
                mass_error=float(res.mass_error), particle_mass_error=float(res.particle_mass_error),
                wall_s=time.perf_counter() - t0)
     if spec["positions"]:

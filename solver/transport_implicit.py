@@ -1,0 +1,309 @@
+"""Implicit monotone particle transport (eq. 2.4): backward Euler over the whole implicit step.
+
+The explicit update (solver.transport.transport_step) sub-steps every cell at the CFL limit of
+the smallest tip cell, so its work grows like 1/(smallest cell). Here one backward-Euler
+update spans the fluid step dt: with the unknown concentrations phibar_i at the end of the step
+(slurry volumes V_i = V_new_i, contents N_i = N_old_i at its start), cell i's balance is
+
+    H_i(phibar) = V_i phibar_i - N_old_i - F_i(phibar_{i-1}, phibar_i) + F_{i+1}(phibar_i, phibar_{i+1}) = 0,
+
+    F_f(L, R) = dt G_f(L, R) - s_f min(R if s_f > 0 else L, 1),
+
+with G_f the Godunov flux of f = kappa_f Q^p(phibar) (solver.transport.godunov: the paper's
+rule 4.2), s_f the slurry volume face f sweeps over the step (ALE: the content of the cell
+ahead of a moving face passes to the one behind, the upwind value, as in the explicit kernel),
+F_0 = dt G_in(Phi, phibar_0) the inlet's Godunov face (kappa_in, eq. 2.12) and F_n = 0 (tip).
+
+Why it is monotone, conservative and bounded (the argument the code relies on)
+------------------------------------------------------------------------------
+- Monotone flux: a Godunov flux is nondecreasing in its left state and nonincreasing in its
+  right state, for either sign of kappa; the ALE term -s_f R (s_f > 0) or -s_f L (s_f < 0) is
+  too. Both are Lipschitz (piecewise smooth: the min/max of the Riemann problem switches).
+- So H is an M-function: dH_i/dphibar_j <= 0 for j != i (almost everywhere), and the column
+  sums of dH/dphibar are V_i (interior faces appear with opposite signs in the two cells they
+  join; the inlet face adds -dF_0/dR >= 0 to column 0; the tip face is shut): a Z-matrix with
+  positive column sums, i.e. a nonsingular M-matrix with a nonnegative inverse. The same holds
+  for the mean-value matrix  int_0^1 H'(u + t(v - u)) dt  between any two states, since each
+  entry is an average of entries of one sign. Hence H(v) - H(u) >= 0 implies v >= u
+  (comparison), the solution exists and is unique, and Newton's linear systems are
+  tridiagonal M-matrices (Gaussian elimination without pivoting is stable on them).
+- Order preserving: H(phibar; N_old) = J(phibar) - N_old, so N_old <= N_old' gives
+  phibar <= phibar' (the update is monotone at any Courant number).
+- phibar >= 0: H(0) = -N_old - (F_0(Phi, 0) at cell 0) <= 0 = H(phibar), since G(., 0) and the ALE
+  terms vanish at 0 and F_0(Phi, 0) = dt kappa_in max Q^p on [0, Phi] >= 0.
+- phibar <= 1 whenever the cell's slurry balance does not squeeze it: G(1, 1) = 0 (Q^p(1) = 0)
+  and the inlet face G_in(Phi, 1) = kappa_in min Q^p on [Phi, 1] = 0, so
+  H_i(1) = V_i - N_old_i + s_i - s_{i+1} >= V_i - V_old_i + s_i - s_{i+1}, which is >= 0 unless
+  the slurry volume a cell keeps over the step falls below its old one (a packed cell whose
+  fluid is filtered out by the pressure gradient). What such a cell cannot hold is pushed to
+  the inlet-side neighbour by the conservative compaction flux (solver.transport.squeeze) after
+  the solve, exactly as after each explicit sub-step.
+- Conservative to round-off whatever the Newton residual: the new contents are formed from the
+  fluxes of the final iterate, N_i = N_old_i + F_i - F_{i+1}, which telescope (sum of N changes
+  by the inlet flux F_0 exactly), not from V_i phibar_i.
+
+Solving it. Newton on the tridiagonal Jacobian (Thomas algorithm, O(n) per iteration), iterates
+projected onto phibar >= 0 (the solution lies there), with backtracking on the L1 norm of H:
+the flux is only piecewise smooth, so a full Newton step can overshoot across a min/max
+switch. If Newton does not converge in max_newton iterations the step is split in two
+(recursively, down to min_fraction of dt; below that the explicit kernel finishes the piece:
+never a failure). The work is counted as cells x residual evaluations, the measure bench
+compares with explicit sub-steps x cells.
+
+Where the explicit kernel would need only a few CFL sub-steps (explicit_upto, 4 in
+solver.simulate) the step is left to it: there it is cheaper than a Newton solve and less
+diffusive, and, being monotone under its CFL limit, the composition of steps stays monotone.
+
+Pinched cells (V <= 1e-12 of the largest, a cell shutting): held at phibar = 0 in the solve, as
+the explicit kernel does, so they receive particles but emit none (a monotone sink; the other
+cells' system keeps its M-matrix form); their content, from the fluxes, is squeezed out into
+the inlet-side neighbour afterwards. Without this a near-zero volume puts a kink of slope ratio
+~1e12 at phibar = 1 into H, which Newton does not get across.
+Accuracy: first order in time; with huge local Courant numbers in the small tip cells it is
+diffusive where the solution changes in the cells' frame, but the tip pile is near-steady in the
+front's frame (the mesh's), where backward Euler is exact for a steady state (a fixed point of
+H). README "Particles and plugging" has the measured distance to the explicit scheme.
+"""
+import numpy as np
+from numba import njit
+
+from .rheology import Qp, Qp_d
+from .transport import GODUNOV, cfl_substeps, squeeze, transport_step
+
+V_PINCH = 1e-12          # of the largest cell volume: a cell this small counts as pinched shut
+
+
+@njit(cache=True, nogil=True)
+def godunov_d(kappa, phL, phR, phstar):
+    """(G, dG/dphL, dG/dphR): solver.transport.godunov with the one-sided derivatives of the
+    piece that is active (0 on the transonic constant kappa Q^p(phstar)). Where both ends tie
+    (phL = phR) the upwind end is taken, the one whose derivative has the monotone sign
+    (dG/dphL >= 0, dG/dphR <= 0); the clamps only guard against table round-off."""
+    qL, dqL = Qp_d(phL)
+    qR, dqR = Qp_d(phR)
+    if (phL <= phR) != (kappa >= 0.0) and min(phL, phR) <= phstar <= max(phL, phR):
+        return kappa * Qp(phstar), 0.0, 0.0          # the maximum is interior (transonic)
+    # otherwise G is kappa Q^p at one end: the smaller (min branch) or larger (max branch)
+    take_min = (phL <= phR) == (kappa >= 0.0)
+    if qL == qR:
+        left = kappa * dqL >= 0.0
+    else:
+        left = (qL < qR) == take_min
+    if left:
+        return kappa * qL, max(kappa * dqL, 0.0), 0.0
+    return kappa * qR, 0.0, min(kappa * dqR, 0.0)
+
+
+@njit(cache=True, nogil=True)
+def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR, H):
+    """H(phibar) of the module docstring, the face fluxes F (n + 1) with their derivatives in
+    the left (dL) and right (dR) states; returns the L1 norm of H."""
+    n = ph.size
+    g, a, b = godunov_d(kappa_in, phi_in, ph[0], phstar)
+    F[0] = dt * g
+    dL[0] = 0.0
+    dR[0] = dt * b
+    for f in range(1, n):
+        g, a, b = godunov_d(kappa[f], ph[f - 1], ph[f], phstar)
+        s = swept[f]
+        # ALE upwind: the cell ahead of the face (right) if it moves forward, else the one
+        # behind; a cell's state enters as min(phibar, 1), as Q^p(phibar) does (clamped): a
+        # squeezed cell (phibar > 1 in the solve, put right by `squeeze` after it) or a pinched
+        # one (V ~ 0) hands over at most packed slurry
+        if s > 0.0:
+            F[f] = dt * g - s * min(ph[f], 1.0)
+            dL[f] = dt * a
+            dR[f] = dt * b - (s if ph[f] < 1.0 else 0.0)
+        else:
+            F[f] = dt * g - s * min(ph[f - 1], 1.0)
+            dL[f] = dt * a - (s if ph[f - 1] < 1.0 else 0.0)
+            dR[f] = dt * b
+    F[n] = 0.0
+    dL[n] = 0.0
+    dR[n] = 0.0
+    norm = 0.0
+    for i in range(n):
+        # a pinched cell (V = 0 here) is held at phibar = 0: a sink that emits nothing
+        H[i] = V[i] * ph[i] - N_old[i] - F[i] + F[i + 1] if V[i] > 0.0 else 0.0
+        norm += abs(H[i])
+    return norm
+
+
+@njit(cache=True, nogil=True)
+def thomas(lo, di, up, rhs, x, c):
+    """Solve the tridiagonal system lo_i x_{i-1} + di_i x_i + up_i x_{i+1} = rhs_i (no
+    pivoting: the Jacobian is a column-diagonally-dominant M-matrix); c is workspace."""
+    n = di.size
+    beta = di[0]
+    x[0] = rhs[0] / beta
+    for i in range(1, n):
+        c[i] = up[i - 1] / beta
+        beta = di[i] - lo[i] * c[i]
+        x[i] = (rhs[i] - lo[i] * x[i - 1]) / beta
+    for i in range(n - 2, -1, -1):
+        x[i] -= c[i + 1] * x[i + 1]
+
+
+@njit(cache=True, nogil=True)
+def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton, F):
+    """Newton solve of H(phibar) = 0 from the guess in ph (overwritten with the last iterate);
+    F receives the face fluxes of that iterate. Returns (converged, residual evaluations)."""
+    n = ph.size
+    dL = np.empty(n + 1)
+    dR = np.empty(n + 1)
+    H = np.empty(n)
+    lo = np.empty(n)
+    di = np.empty(n)
+    up = np.empty(n)
+    rhs = np.empty(n)
+    dx = np.empty(n)
+    c = np.empty(n)
+    trial = np.empty(n)
+    Ft = np.empty(n + 1)
+    dLt = np.empty(n + 1)
+    dRt = np.empty(n + 1)
+    Ht = np.empty(n)
+    scale = 0.0
+    for i in range(n):
+        scale += V[i] + N_old[i]
+    norm = residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR, H)
+    evals = 1
+    last = np.inf                        # the last Newton update (relative, phibar units)
+    for _ in range(max_newton):
+        # converged: residual at the round-off of the totals and the last update small (the
+        # first alone would leave the smallest tip cells, ~1e-8 of the crack, unconverged)
+        if norm == 0.0 or (norm <= 1e-15 * scale and last <= 1e-10):
+            return True, evals
+        for i in range(n):
+            lo[i] = -dL[i]
+            di[i] = V[i] - dR[i] + dL[i + 1]
+            up[i] = dR[i + 1]
+            rhs[i] = -H[i]
+        for i in range(n):
+            if V[i] == 0.0:              # pinched: its update is 0, decoupled from the rest
+                lo[i] = 0.0
+                up[i] = 0.0
+                di[i] = 1.0
+                if i > 0:
+                    up[i - 1] = 0.0
+                if i < n - 1:
+                    lo[i + 1] = 0.0
+        thomas(lo, di, up, rhs, dx, c)
+        step = 0.0
+        for i in range(n):
+            if not np.isfinite(dx[i]):   # a zero pivot: cannot happen on an M-matrix, but
+                return False, evals      # never let NaN through (it would pass as converged)
+            step = max(step, abs(dx[i]) / max(1.0, ph[i]))
+        alpha = 1.0
+        accepted = False
+        for _ in range(12):              # backtracking on |H|_1 (Armijo, factor 1/2)
+            for i in range(n):
+                trial[i] = max(ph[i] + alpha * dx[i], 0.0)
+            nt = residual(trial, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, Ft, dLt,
+                          dRt, Ht)
+            evals += 1
+            if nt <= (1.0 - 1e-4 * alpha) * norm or nt == 0.0:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            if step <= 1e-13 and norm <= 1e-11 * scale:   # at round-off: no decrease is
+                return True, evals                       # measurable any more
+            return False, evals
+        for i in range(n):
+            ph[i] = trial[i]
+            H[i] = Ht[i]
+        for f in range(n + 1):
+            F[f] = Ft[f]
+            dL[f] = dLt[f]
+            dR[f] = dRt[f]
+        norm = nt
+        last = alpha * step
+        if alpha == 1.0 and step <= 1e-12:   # a full step this small: quadratic convergence
+            return True, evals
+    return norm <= 1e-15 * scale and last <= 1e-10, evals
+
+
+@njit(cache=True, nogil=True)
+def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton,
+                       min_fraction, cfl, dqp_max, explicit_upto=0):
+    """Advance the particle contents N over one implicit fluid step of length dt by backward
+    Euler (module docstring); the arguments are those of solver.transport.transport_step.
+    explicit_upto: a step that the explicit kernel covers in at most this many CFL sub-steps
+    is left to it (cheaper than a Newton solve there, and less diffusive; monotone too).
+
+    A piece of the step that Newton cannot converge is split in two (the volumes vary linearly
+    over the step, as in the explicit kernel); below min_fraction of dt the explicit kernel
+    (CFL number cfl) finishes it.
+    Returns (N, phibar at the end, transport updates (backward-Euler pieces, or the explicit
+    sub-steps of a step left to the explicit kernel), max phibar, particles injected,
+    work = cells x residual or flux evaluations, explicit sub-steps of the fallback: pieces
+    Newton could not converge at min_fraction).
+    """
+    n = N.size
+    if explicit_upto > 0:
+        m = cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max)
+        if m <= explicit_upto:
+            N, ph, m, phmax, injected = transport_step(N, V_old, V_new, kappa, swept, kappa_in,
+                                                       phi_in, dt, cfl, phstar, dqp_max, GODUNOV,
+                                                       kappa)
+            return N, ph, m, phmax, injected, m * n, 0
+    ph = np.empty(n)
+    F = np.empty(n + 1)
+    V = np.empty(n)
+    Va = np.empty(n)
+    sw = np.empty(n + 1)
+    N0 = np.empty(n)
+    injected = 0.0
+    work = 0
+    pieces = 0
+    explicit = 0
+    phmax = 0.0
+    theta = 0.0
+    frac = 1.0
+    while theta < 1.0:
+        frac = min(frac, 1.0 - theta)
+        tb = theta + frac if theta + frac < 1.0 - 1e-14 else 1.0
+        f = tb - theta
+        vmax = 0.0
+        for i in range(n):
+            V[i] = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
+            vmax = max(vmax, V[i])
+        for i in range(n):
+            if V[i] <= V_PINCH * vmax:
+                V[i] = 0.0
+            ph[i] = N[i] / V[i] if V[i] > 0.0 else 0.0
+            N0[i] = N[i]
+        for fc in range(n + 1):
+            sw[fc] = f * swept[fc]
+        ok, evals = backward_euler(ph, N0, V, kappa, sw, kappa_in, phi_in, f * dt, phstar,
+                                   max_newton, F)
+        work += evals * n
+        if ok:
+            for i in range(n):
+                N[i] = max(N0[i] + F[i] - F[i + 1], 0.0)   # telescoping; max only at round-off
+            injected += F[0]
+        elif f > min_fraction:
+            frac = 0.5 * f                                   # split this piece in two
+            continue
+        else:                                                # the explicit kernel finishes it
+            for i in range(n):
+                Va[i] = V_old[i] + theta * (V_new[i] - V_old[i])
+                V[i] = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
+            N, _, m, pm, inj = transport_step(N, Va, V, kappa, sw, kappa_in, phi_in, f * dt, cfl,
+                                              phstar, dqp_max, GODUNOV, kappa)
+            injected += inj
+            explicit += m
+            work += m * n
+            phmax = max(phmax, pm)
+        injected -= squeeze(N, V_old, V_new, tb)
+        pieces += 1
+        for i in range(n):
+            Vb = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
+            if Vb > 0.0 and N[i] / Vb > phmax:
+                phmax = N[i] / Vb
+        theta = tb
+        frac = min(1.0, 2.0 * frac)                          # let the pieces grow back
+    for i in range(n):
+        ph[i] = N[i] / V_new[i] if V_new[i] > 0.0 else 0.0
+    return N, ph, pieces, phmax, injected, work, explicit
