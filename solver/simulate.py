@@ -39,7 +39,7 @@ SCHEMES = ("converged", "paper")
 # paper_flux) with each element's own B, explicit CFL sub-steps, a plug at phibar = 1.
 PAPER = dict(scheme="paper", mesh="fixed", dx=0.1, start="closed", transport="paper",
              blocking_at="element", plug_phib=1.0)
-TRANSPORT_STEPPING = ("implicit", "explicit")
+TRANSPORT_STEPPING = ("auto", "implicit", "explicit")
 IMPLICIT_MAX_NEWTON = 30     # Newton iterations of one backward-Euler transport piece before
 IMPLICIT_MIN_FRACTION = 1.0 / 1024   # it is split; below this fraction of dt: explicit
 IMPLICIT_EXPLICIT_UPTO = 4   # a step the explicit kernel does in <= 4 CFL sub-steps stays
@@ -73,9 +73,13 @@ class Options:
     output: the paper's scheme as §4 describes it, a diagnostic. `Options.paper(**overrides)`
     (or `scheme_options("paper", ...)`) expands the preset PAPER; scheme="paper" requires
     transport="paper" and transport="paper" requires scheme="paper".
-    transport_stepping: "implicit" (default): one backward-Euler transport update per fluid
+    transport_stepping: "auto" (default): "implicit" without leak-off, "explicit" with it;
+    "implicit": one backward-Euler transport update per fluid
     step, monotone at any Courant number (solver.transport_implicit), except in steps that
-    the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps; "explicit": CFL
+    the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps (its first-order time
+    error is negligible for the near-steady tip pile without leak-off, but a dehydrating pile
+    is not steady: table2-screenout's tip plug comes at 20.5 s implicit, 12.1 s explicit, 12.0
+    s implicit at a quarter of the step, so leak-off runs step explicitly); "explicit": CFL
     sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)). The donor and paper
     fluxes always step explicitly (they are not monotone, so the implicit argument fails).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
@@ -105,7 +109,7 @@ class Options:
     profile_times: tuple = ()
     blocking_at: str = "face"
     transport: str = "godunov"
-    transport_stepping: str = "implicit"
+    transport_stepping: str = "auto"
     cfl: float = 0.5
     plug_phib: float = 0.99
     plug_entry_max: float = 1.0 / 3.0
@@ -365,7 +369,7 @@ def check_substep_budget(opt):
     more explicit transport sub-steps than SUBSTEP_BUDGET. The one place the budget is applied
     (Options, and through them sweeps.plan.Plan and the CLI), to runs whose transport steps
     explicitly: the implicit (default) godunov transport has no CFL sub-steps."""
-    if opt.mesh != "bounded" or (opt.transport_stepping == "implicit" and
+    if opt.mesh != "bounded" or (opt.transport_stepping != "explicit" and
                                  opt.transport == "godunov"):
         return
     est = transport_substeps(opt.n, opt.n_tip, opt.tip_ratio, opt.cfl)
@@ -491,7 +495,10 @@ class _Particles:
         self.substeps = 0
         self.work = 0
         self.fallbacks = 0
-        self.implicit = opt.transport_stepping == "implicit" and opt.transport == "godunov"
+        stepping = opt.transport_stepping
+        if stepping == "auto":
+            stepping = "explicit" if prm.C0 > 0.0 else "implicit"
+        self.implicit = stepping == "implicit" and opt.transport == "godunov"
         self.phib_max = 0.0
         self.event_entry = None
         self.event_plug = None

@@ -37,7 +37,8 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
                 with scheme "paper" also "element" (its default: each element's own B)
     plug_phib   [scheme] the jamming concentration that marks a plug (solver.simulate.Options;
                 0.99 converged, 1.0 paper)
-    transport_stepping  "implicit" (default: one monotone backward-Euler transport update per
+    transport_stepping  "auto" (default: implicit without leak-off, explicit with it, see
+                solver.simulate.Options), "implicit" (one monotone backward-Euler update per
                 step, solver.transport_implicit) or "explicit" (CFL sub-steps, whose work
                 grows like 1/(smallest tip cell)); the donor and paper fluxes always step
                 explicitly
@@ -87,7 +88,7 @@ class Plan:
     transport: str = None
     blocking_at: str = None
     plug_phib: float = None
-    transport_stepping: str = "implicit"
+    transport_stepping: str = "auto"
     positions: int = 64
     bisect_Phi: tuple = ()
     bisect_lo: float = 1.0
