@@ -1,7 +1,7 @@
 """The mapping commands: sweep, bisect, status (sweeps/ does the work; this parses and prints).
 
     phasemap sweep PLAN.toml [key=value ...] [--out CUBE.nc] [--workers N] [--scheduler ADDR]
-    phasemap bisect --Phi 0.25 [--tol 0.01] [--cube CUBE.nc] [--plan PLAN.toml] [--json]
+    phasemap bisect --Phi 0.25 [--C 0.1] [--tol 0.01] [--cube CUBE.nc] [--plan PLAN.toml] [--json]
     phasemap status CUBE.nc [--json]
 
 Exit status: 0 done; 1 some runs failed (the sweep still finished and recorded them);
@@ -40,6 +40,8 @@ def add_parsers(sub):
                        "from entry to tip at this Phi, with a resolution error bar (the same "
                        "bisection at the next coarser mesh).")
     b.add_argument("--Phi", required=True, metavar="PHI", help="injected concentration, in (0, 1)")
+    b.add_argument("--C", metavar="C", default="0", help="leak-off number Cn = C0/K0^2 >= 0 "
+                   "(default 0; with --cube, one of the cube's C values)")
     b.add_argument("--tol", metavar="TOL", help="relative bracket width to stop at, in (0, 1) (default: the plan's)")
     b.add_argument("--plan", metavar="PLAN.toml", help="resolution and search range (default plan)")
     b.add_argument("overrides", nargs="*", metavar="key=value", help="plan overrides (TOML values)")
@@ -64,7 +66,10 @@ def add_parsers(sub):
                     ("Phi", "injected concentration phibar_0, in (0, 1)"),
                     ("phi0", "injected volume fraction phi_0 (= 0.585 Phi), in (0, 0.585)"),
                     ("E", "[Pa]"), ("nu", ""), ("KIc", "[Pa m^0.5]"), ("mu", "[Pa s]"),
-                    ("Pw", "[Pa]"), ("l0", "[m]"), ("a", "particle radius [m]")):
+                    ("Pw", "[Pa]"), ("l0", "[m]"), ("a", "particle radius [m]"),
+                    ("C", "leak-off number Cn = C0/K0^2 >= 0 (default 0), within the cube's C range"),
+                    ("CL", "Carter leak-off coefficient of each wall [m/s^0.5] >= 0, with the "
+                           "physical flags (converted to Cn)")):
         p.add_argument(f"--{flag}", metavar="X", help=h or None)
     p.add_argument("--cube", metavar="CUBE.nc", default="outputs/cube.nc",
                    help="default: ./outputs/cube.nc, else the cube shipped in phasemap's outputs/")
@@ -151,10 +156,11 @@ def cmd_sweep(args):
 
 
 def _lambda_line(r):
+    at = f"Phi = {r['Phi']:g}" + (f", C = {r['C']:g}" if r.get("C") else "")
     if r["lambda_c"] is None:
-        return f"Phi = {r['Phi']:g}: {r['outcome']}: {r['reason']} ({r['n_runs']} runs)"
+        return f"{at}: {r['outcome']}: {r['reason']} ({r['n_runs']} runs)"
     err = f" +- {r['err']:.3g} (resolution)" if r.get("err") is not None else ""
-    return (f"Phi = {r['Phi']:g}: lambda_c = {r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
+    return (f"{at}: lambda_c = {r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
             f"{err} ({r['n_runs']} runs)")
 
 
@@ -171,6 +177,11 @@ def cmd_bisect(args):
     except ValueError:
         raise InputError("Phi", "a number in (0, 1)", args.Phi) from None
     in_range("Phi", Phi, 0.0, 1.0, lo_open=True)
+    try:
+        C = float(args.C)
+    except ValueError:
+        raise InputError("C", "a leak-off number >= 0", args.C) from None
+    in_range("C", C, 0.0, math.inf)
     tol = None
     if args.tol is not None:
         try:
@@ -200,13 +211,17 @@ def cmd_bisect(args):
                 plan = Plan.from_resolved({**json.loads(plan.to_json()), **changes})
             except TypeError as e:
                 raise InputError("override", "plan keys of the right kind", str(e)) from None
+        cube_C = [float(c) for c in ds["C"].values]
+        if not any(abs(c - C) <= 1e-12 * max(1.0, C) for c in cube_C):
+            raise InputError("C", "one of the cube's leak-off numbers " +
+                             ", ".join(f"{c:g}" for c in cube_C) + " (to merge into it)", args.C)
         store = store_for(cube_path)
     else:
         store = RunStore(default_store())
     with cluster(n, args.scheduler, quiet=args.json) as client:
         slots = len(client.scheduler_info()["workers"])
         rep = bisect_with(client, store, plan, [Phi], tol=tol, slots=slots,
-                          error_bar=not args.no_error_bar)[0]
+                          error_bar=not args.no_error_bar, Cs=[C])[0]
     rep["workers"] = slots
     rep["search_s"] = rep["wall_s"]
     rep["wall_s"] = time.perf_counter() - t_start       # cluster start included
@@ -237,7 +252,7 @@ def cmd_status(args):
           f"{out['missing']} missing; plug kinds {out['plug_kinds']}")
     for r in out.get("lambda_c", []):
         lc = "n/a" if r["lambda_c"] is None else f"{r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
-        print(f"  Phi = {r['Phi']:g}: lambda_c {lc} ({r['outcome']})")
+        print(f"  Phi = {r['Phi']:g}, C = {r['C']:g}: lambda_c {lc} ({r['outcome']})")
     return EXIT_OK
 
 
@@ -306,11 +321,20 @@ def cmd_predict(args):
         vals = {f: _float_flag(args, f, -math.inf) for f in phys_flags}
         if Phi is None:
             raise InputError("Phi", "given (or --phi0)", None)
-        kw["physical"] = Physical(**vals, Phi=Phi)
+        CL = _float_flag(args, "CL", -math.inf)
+        if CL is not None and args.C is not None:
+            raise InputError("CL", "not given together with --C (--CL gives C)", args.CL)
+        kw["physical"] = Physical(**vals, Phi=Phi, CL=0.0 if CL is None else CL)
     else:
+        if args.CL is not None:
+            raise InputError("CL", "given with the physical flags --" + " --".join(phys_flags)
+                             + " (or give the leak-off number --C)", args.CL)
         kw.update(lam=_float_flag(args, "lam", 0.0), K=_float_flag(args, "K", 0.0),
                   A=_float_flag(args, "A", 0.0))
-    kw["Phi"] = Phi
+    C = _float_flag(args, "C", -math.inf)
+    if C is not None and C < 0.0:
+        raise InputError("C", ">= 0 (the leak-off number C0/K0^2)", args.C)
+    kw["Phi"], kw["C"] = Phi, C
     cube = args.cube
     if cube == "outputs/cube.nc" and not Path(cube).exists():
         cube = str(PLANS.parent.parent / "outputs" / "cube.nc")   # the cube shipped with phasemap
@@ -321,7 +345,7 @@ def cmd_predict(args):
         return EXIT_OK
     lc = ("n/a (" + out["lambda_c_outcome"] + ")" if out["lambda_c"] is None else
           f"{out['lambda_c']:.4g} in [{out['lambda_c_lo']:.4g}, {out['lambda_c_hi']:.4g}]")
-    print(f"lam = {out['lam']:.4g}, Phi = {out['Phi']:g}: regime {out['regime']}, lambda_c {lc}; "
+    print(f"lam = {out['lam']:.4g}, Phi = {out['Phi']:g}, C = {out['C']:.4g}: regime {out['regime']}, lambda_c {lc}; "
           f"plug expected: {out['plug']}")
     if out.get("note"):
         print("  " + out["note"])

@@ -1,11 +1,15 @@
 """Plug predictions answered from a cube (never by running the solver, never extrapolated).
 
-Inputs: (lam, Phi), (K, A, Phi) or a physical set (solver.params.Physical, its a and Phi).
-The answer: the paper's region at that state (for K, A), lam against lam_c(Phi) with its
+Inputs: (lam, Phi), (K, A, Phi) or a physical set (solver.params.Physical, its a and Phi),
+and the leak-off number C (C0/K0^2; from a physical set, Physical.groups()["Cn"] of its C_L).
+The answer: the paper's region at that state (for K, A), lam against lam_c(Phi, C) with its
 bracket, the plug kind expected, and, where the cube has a ray there, when and at what
 length the plug forms. lam_c between bisected Phi values is interpolated linearly in Phi
-(brackets too); outside the cube's range the answer is an OutOfRange error that carries the
-`phasemap bisect` / `phasemap run` command which would answer it.
+(brackets too). In C the cube is used only where it is valid: on a C slice of the cube, or
+between the two slices that bracket C when both give the same plug kind (lam_c then linear in
+C between them; otherwise the kind is "uncertain"). Outside the cube's lam, Phi or C range the
+answer is an OutOfRange error that carries the `phasemap bisect` / `phasemap run` command
+which would answer it.
 """
 import math
 
@@ -27,18 +31,29 @@ class OutOfRange(InputError):
         return f"{super().__str__()}; the cube cannot answer it, this would: {self.command}"
 
 
+def _bisect_cmd(ds, Phi):
+    """The bisect command for Phi on this C slice (--C only with leak-off)."""
+    C = float(ds["C"]) if "C" in ds.coords else 0.0
+    return f"phasemap bisect --Phi {Phi:g}" + (f" --C {C:g}" if C else "")
+
+
 def _cube_lambda_c(ds, Phi):
     """(lam_c, lo, hi, outcome) at Phi from the bisected Phi_c (linear between them)."""
     if "Phi_c" not in ds.coords or ds["Phi_c"].size == 0:
         raise OutOfRange("Phi", "a Phi whose lambda_c the cube holds (it holds none)", Phi,
-                         f"phasemap bisect --Phi {Phi:g}")
+                         _bisect_cmd(ds, Phi))
     from sweeps.cube import decode
-    P = ds["Phi_c"].values
     oc = decode(ds["bisect_outcome"])
+    done = [k for k, c in enumerate(ds["bisect_outcome"].values) if oc[int(c)] != "not_run"]
+    if not done:                         # bisected at other C only
+        raise OutOfRange("Phi", "a Phi whose lambda_c the cube holds at this C (it holds none)",
+                         Phi, _bisect_cmd(ds, Phi))
+    ds = ds.isel(Phi_c=done)
+    P = ds["Phi_c"].values
     outcome = [oc[int(c)] for c in ds["bisect_outcome"].values]
     if not (P.min() - 1e-12 <= Phi <= P.max() + 1e-12):
         raise OutOfRange("Phi", f"in the cube's bisected range [{P.min():g}, {P.max():g}]", Phi,
-                         f"phasemap bisect --Phi {Phi:g}")
+                         _bisect_cmd(ds, Phi))
     i = int(np.searchsorted(P, Phi))
     lo_i, hi_i = (i, i) if i < P.size and math.isclose(P[i], Phi) else (max(i - 1, 0), min(i, P.size - 1))
     picks = {outcome[lo_i], outcome[hi_i]}
@@ -64,13 +79,85 @@ def _ray(ds, lam, Phi):
     return ds.isel(Phi=i, lam=j)
 
 
-def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
-    """A prediction (dict) from the cube ds; raises InputError / OutOfRange for bad queries."""
+def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
+    """A prediction (dict) from the cube ds; raises InputError / OutOfRange for bad queries.
+
+    C: the leak-off number (default 0, or that of `physical`'s C_L); it must lie in the cube's
+    C range (sweeps.cube.read gives an old cube a C = 0 axis)."""
     if physical is not None:
         if not isinstance(physical, Physical) or physical.a is None:
             raise InputError("a", "a particle radius > 0 [m] for a physical query", None)
-        d = physical.dimensionless()
-        K, A, Phi = d.K0, d.A0, physical.Phi
+        Cp = physical.groups()["Cn"]
+        if C is not None and not math.isclose(C, Cp, rel_tol=1e-9, abs_tol=1e-300):
+            raise InputError("C", f"equal to the physical set's leak-off number {Cp:.6g} "
+                             "(or left out)", C)
+        C = Cp
+    C = 0.0 if C is None else C
+    if not (isinstance(C, (int, float)) and math.isfinite(C) and C >= 0.0):
+        raise InputError("C", ">= 0 (the leak-off number C0/K0^2)", C)
+    C = float(C)
+    out, slices = None, _C_slices(ds, C, lam, Phi)
+    outs = [_predict_slice(ds.isel(C=c), lam=lam, Phi=Phi, K=K, A=A, physical=physical)
+            for c in slices]
+    Cs = [float(ds["C"].values[c]) for c in slices]
+    if len(outs) == 1:
+        out = outs[0]
+    else:
+        out = _between(outs, Cs, C)
+    out["C"] = C
+    out["C_slices"] = Cs
+    for k, a in (("cube_fluid_inlet", "fluid_inlet"), ("cube_Qn", "pump_number_Qn")):
+        if a in ds.attrs:
+            v = ds.attrs[a]
+            out[k] = v if isinstance(v, str) else (None if math.isinf(float(v)) else float(v))
+    return out
+
+
+def _C_slices(ds, C, lam, Phi):
+    """Indices of the cube's C slices that answer C: the slice itself, or the two around it."""
+    Cs = ds["C"].values
+    near = np.nonzero(np.isclose(Cs, C, rtol=1e-9, atol=1e-15))[0]
+    if near.size:
+        return [int(near[0])]
+    if not Cs.min() < C < Cs.max():
+        where = f"{Cs.min():g}" if Cs.size == 1 else f"[{Cs.min():g}, {Cs.max():g}]"
+        raise OutOfRange("C", f"in the cube's leak-off range {where}", C,
+                         f"phasemap bisect --Phi {_g(Phi)} --C {C:g}  (and phasemap sweep with "
+                         f"C = [{C:g}] for the rays)")
+    i = int(np.searchsorted(Cs, C))
+    return [i - 1, i]
+
+
+def _g(v):
+    return "PHI" if v is None else f"{float(v):g}"
+
+
+def _between(outs, Cs, C):
+    """The answer between two C slices: their common plug kind, else "uncertain"; lam_c linear
+    in C when both slices found one."""
+    a, b = outs
+    f = (C - Cs[0]) / (Cs[1] - Cs[0])
+    out = {k: v for k, v in a.items() if k not in ("ray", "note", "t_plug_s", "l_plug_m")}
+    if a["lambda_c"] is not None and b["lambda_c"] is not None:
+        for k in ("lambda_c", "lambda_c_lo", "lambda_c_hi"):
+            out[k] = (1 - f) * a[k] + f * b[k]
+        out["lambda_c_outcome"] = "found"
+    else:
+        out.update(lambda_c=None, lambda_c_lo=None, lambda_c_hi=None,
+                   lambda_c_outcome=a["lambda_c_outcome"] if a["lambda_c_outcome"] ==
+                   b["lambda_c_outcome"] else "differs_between_C_slices")
+    kinds = (a["plug"], b["plug"])
+    out["plug"] = kinds[0] if kinds[0] == kinds[1] and kinds[0] != "uncertain" else "uncertain"
+    out["plug_at_C_slices"] = list(kinds)
+    out["note"] = (f"C = {C:g} lies between the cube's slices C = {Cs[0]:g} and {Cs[1]:g}, "
+                   f"which give {kinds[0]} and {kinds[1]}" +
+                   ("" if out["plug"] != "uncertain" else
+                    f": uncertain (phasemap bisect --Phi {out['Phi']:g} --C {C:g} would answer)"))
+    return out
+
+
+def _predict_slice(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
+    """The prediction on one C slice of the cube (no C dimension)."""
     if Phi is None:
         raise InputError("Phi", "given, in (0, 1)", Phi)
     Phi = float(Phi)
@@ -91,7 +178,7 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
     Lmin, Lmax = float(ds["lam"].min()), float(ds["lam"].max())
     if not (Lmin * (1 - 1e-9) <= lam <= Lmax * (1 + 1e-9)):
         raise OutOfRange("lam", f"in the cube's range [{Lmin:.4g}, {Lmax:.4g}]", lam,
-                         f"phasemap bisect --Phi {Phi:g}  (and phasemap run for the plug time)")
+                         _bisect_cmd(ds, Phi) + "  (and phasemap run for the plug time)")
     lc, lo, hi, outcome = _cube_lambda_c(ds, Phi)
     out = dict(lam=lam, Phi=Phi, K=K, A=A, lambda_c=lc, lambda_c_lo=lo, lambda_c_hi=hi,
                lambda_c_outcome=outcome)
@@ -107,10 +194,14 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
         if lo <= lam <= hi:
             out["plug"] = "uncertain"
             out["note"] = f"lam lies inside lambda_c's bracket [{lo:.4g}, {hi:.4g}]"
+        elif lam < lc:
+            out["plug"] = "entry"
         else:
-            out["plug"] = "entry" if lam < lc else "tip"
+            out["plug"], note = _above(ds, lam, Phi, hi, ray_plug)
+            if note:
+                out["note"] = note
     else:
-        out["plug"] = ray_plug if ray_plug in ("entry", "tip", "none") else "none"
+        out["plug"] = ray_plug if ray_plug in RAY_KINDS else "none"
         out["note"] = ("the cube's bisection found no entry/tip switch at this Phi; the plug kind "
                        "is that of the cube's ray" + ("" if ray is not None else
                                                      " (no ray here: 'none' seen at every bisected lam)"))
@@ -125,6 +216,31 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
             out["t_plug_s"] = out["ray"]["t_plug_Tstar"] * physical.T_star
             out["l_plug_m"] = out["ray"]["l_plug_over_Lk"] * physical.L_k
     return out
+
+
+RAY_KINDS = ("entry", "mid", "tip", "leakoff_arrest", "none")
+
+
+def _above(ds, lam, Phi, hi, ray_plug):
+    """The kind above lam_c (not entry): the cube's ray there if it has one; else the one kind
+    all the cube's rays above the bracket show at this Phi; without leak-off and no such rays,
+    the paper's tip plug; otherwise uncertain."""
+    from sweeps.cube import decode
+    if ray_plug in RAY_KINDS and ray_plug != "entry":
+        return ray_plug, None
+    codes = decode(ds["plug"])
+    P = ds["Phi"].values
+    i = np.nonzero(np.isclose(P, Phi, rtol=0, atol=1e-9))[0]
+    kinds = set()
+    if i.size:
+        L = ds["lam"].values
+        kinds = {codes[int(c)] for c, x in zip(ds["plug"].values[i[0]], L) if x > hi} & set(RAY_KINDS)
+    if len(kinds) == 1:
+        return kinds.pop(), None
+    if not kinds and float(ds["C"]) == 0.0:
+        return "tip", None
+    return "uncertain", ("above lambda_c: no entry plug, but the cube's rays above it show "
+                         + (", ".join(sorted(kinds)) if kinds else "nothing at this Phi"))
 
 
 def _num(v):

@@ -16,7 +16,8 @@ S_LAMBDA = 60.0
 REGIONS = ("O", "H", "S", "H-S")
 
 # states along a run (Result series); the cube stores the same states with a not-run code 0
-STATES = ("O", "H", "transport", "entry-plugged", "tip-plugged")
+STATES = ("O", "H", "transport", "entry-plugged", "tip-plugged", "mid-plugged",
+          "leakoff-arrested")
 
 
 def region(l_over_Lk, l_over_La, lam=None):

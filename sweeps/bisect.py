@@ -1,4 +1,4 @@
-"""lam_c(Phi): where the plug kind switches from entry (small lam) to not-entry (large lam).
+"""lam_c(Phi, C): where the plug kind switches from entry (small lam) to not-entry (large lam).
 
 `Bracket` is the search for one Phi as a pure state machine (no dask): it says which lam it
 wants evaluated next and takes plug kinds back, so the same logic runs against a synthetic
@@ -7,6 +7,15 @@ bracket geometrically when it does not enclose the switch, then k-sections it (k
 points at once, log-spaced, k = the workers free for it) until hi/lo - 1 <= tol. Above the
 switch the paper sees tip plugs; a run that does not plug within its ray ("none") also counts
 as not-entry, and the kinds seen above lam_c are reported so that a reader can tell the two.
+
+With leak-off (C > 0, one bracket per (Phi, C)) a ray can end in two more ways, and both count
+as not-entry: a mid plug (x_plug/l between the plan's plug_entry_max and plug_tip_min) is not
+at the mouth, so the mouth stays open and the paper's switch is still entry -> not-entry; a
+leak-off arrest ("leakoff_arrest": the front stops with no jammed cell) is no plug at all, so
+it is no entry plug either. lam_c is therefore always "where entry plugs stop", and `above`
+(the kinds seen at and above the bracket's upper end) says what replaces them: tip, mid,
+leakoff_arrest or none. A search whose kinds are not one entry block followed by a not-entry
+block reports monotone = False.
 """
 import math
 import time
@@ -15,8 +24,9 @@ ENTRY = "entry"
 
 
 class Bracket:
-    def __init__(self, Phi, lo, hi, tol, lam_min, lam_max, grow=4.0):
-        self.Phi, self.lo, self.hi, self.tol = Phi, float(lo), float(hi), float(tol)
+    def __init__(self, Phi, lo, hi, tol, lam_min, lam_max, grow=4.0, C=0.0):
+        self.Phi, self.C = Phi, float(C)
+        self.lo, self.hi, self.tol = float(lo), float(hi), float(tol)
         self.lam_min, self.lam_max, self.grow = float(lam_min), float(lam_max), float(grow)
         self.kinds = {}
         self.outcome = None              # None while searching; then "found" | "no-switch" | "failed"
@@ -66,7 +76,9 @@ class Bracket:
             low = other[0]
             if low <= self.lam_min * (1 + 1e-12):
                 self.outcome = "no-switch"
-                self.reason = f"no entry plug down to lam = {low:.4g} ({self.kinds[low]})"
+                seen = ", ".join(sorted(set(self.kinds.values())))
+                self.reason = (f"no entry plug down to lam = {low:.4g} ({self.kinds[low]} there; "
+                               f"kinds seen: {seen})")
                 return
             self.hi, self.lo = low, max(self.lam_min, low / self.grow)
             if self.lo in self.kinds:            # already known (not entry): keep growing
@@ -95,7 +107,7 @@ class Bracket:
         return math.sqrt(self.lo * self.hi) if self.outcome == "found" else None
 
     def above(self):
-        """Plug kinds seen above the switch (tip, none)."""
+        """Kinds seen above the switch (tip, mid, leakoff_arrest, none)."""
         return sorted({k for x, k in self.kinds.items() if x >= self.hi and k != ENTRY})
 
     def monotone(self):
@@ -110,7 +122,7 @@ class Bracket:
         return True
 
     def report(self):
-        return dict(Phi=self.Phi, outcome=self.outcome, reason=self.reason,
+        return dict(Phi=self.Phi, C=self.C, outcome=self.outcome, reason=self.reason,
                     lambda_c=self.lambda_c,
                     lo=self.lo if self.outcome == "found" else None,
                     hi=self.hi if self.outcome == "found" else None,

@@ -13,7 +13,7 @@ import os
 import sys
 import time
 
-from .rays import run_ray
+from .rays import ray_kind, run_ray
 from .store import run_key
 
 THREAD_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -128,8 +128,9 @@ def _n_workers(client):
 
 
 class DaskEvaluator:
-    """Plug kinds for (bracket, lam) asks, from the store or the cluster, one result per call
-    (the `evaluate_many` of sweeps.bisect.search)."""
+    """Ray kinds (sweeps.rays.ray_kind: a plug kind, leakoff_arrest, none or failed) for
+    (bracket, lam) asks, from the store or the cluster, one result per call (the
+    `evaluate_many` of sweeps.bisect.search)."""
 
     def __init__(self, client, store, make_spec, retries=2):
         from distributed import as_completed
@@ -144,7 +145,7 @@ class DaskEvaluator:
             spec = self.make_spec(i, lam)
             rec = self.store.get(spec)
             if rec is not None:
-                self.ready.append(((i, lam), rec["plug"]))
+                self.ready.append(((i, lam), ray_kind(rec)))
                 continue
             fut = self.client.submit(run_ray, spec, key=f"ray-{run_key(spec)}-{i}",
                                      retries=self.retries, pure=False)
@@ -160,4 +161,4 @@ class DaskEvaluator:
             rec = failure_record(spec, e)
         self.store.put(spec, rec, failed=rec["status"] == "failed")
         self.n_computed += 1
-        return (i, lam), rec["plug"]
+        return (i, lam), ray_kind(rec)

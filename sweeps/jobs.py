@@ -1,4 +1,5 @@
 """The jobs the CLI runs: a sweep of rays into a cube, lam_c bisections, a cube's status."""
+import itertools
 import json
 import math
 import time
@@ -29,7 +30,7 @@ def write_plan(plan, out):
 
 
 def sweep_specs(plan):
-    return [ray_spec(plan, lam, Phi) for Phi in plan.Phi for lam in plan.lams()]
+    return [ray_spec(plan, lam, Phi, C) for Phi in plan.Phi for C in plan.C for lam in plan.lams()]
 
 
 def coarser(plan):
@@ -38,16 +39,18 @@ def coarser(plan):
     return replace(plan, n=max(4, plan.n // 2), n_tip=plan.n_tip // 2, tip_cell=2.0 * plan.tip_cell)
 
 
-def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True):
-    """lam_c for each Phi (all advanced concurrently); each report has lambda_c, lo, hi,
-    n_runs, err (the same search at the next coarser resolution) and wall_s."""
+def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True, Cs=(0.0,)):
+    """lam_c for each (Phi, C) of Phis x Cs (all advanced concurrently); each report has Phi, C,
+    lambda_c, lo, hi, n_runs, err (the same search at the next coarser resolution), wall_s."""
     tol = plan.bisect_tol if tol is None else tol
     t0 = time.perf_counter()
+    targets = list(itertools.product(Phis, Cs))
 
     def one(pl):
-        brs = [Bracket(P, pl.bisect_lo, pl.bisect_hi, tol, pl.bisect_lam_min, pl.bisect_lam_max)
-               for P in Phis]
-        ev = DaskEvaluator(client, store, lambda i, lam: ray_spec(pl, lam, Phis[i], what="plug"))
+        brs = [Bracket(P, pl.bisect_lo, pl.bisect_hi, tol, pl.bisect_lam_min, pl.bisect_lam_max,
+                       C=C) for P, C in targets]
+        ev = DaskEvaluator(client, store,
+                           lambda i, lam: ray_spec(pl, lam, *targets[i], what="plug"))
         search(brs, ev, slots)
         return [b.report() for b in brs], ev.n_computed
 
@@ -80,7 +83,8 @@ def sweep(plan, out, workers=2, scheduler=None, quiet=False, bisect=True):
         records, computed = run_specs(client, specs, store, quiet=quiet)
         reports = []
         if bisect and plan.bisect_Phi:
-            reports = bisect_with(client, store, plan, list(plan.bisect_Phi), slots=n_workers)
+            reports = bisect_with(client, store, plan, list(plan.bisect_Phi), slots=n_workers,
+                                  Cs=plan.C)
     ds = _cube.build(plan, records, reports)
     _cube.write(ds, out)
     failed = sum(r["plug"] == "failed" for r in records)
@@ -89,7 +93,7 @@ def sweep(plan, out, workers=2, scheduler=None, quiet=False, bisect=True):
 
 
 def status(path):
-    """What a cube holds: rays done / failed / missing, and lam_c per bisected Phi."""
+    """What a cube holds: rays done / failed / missing, and lam_c per bisected (Phi, C)."""
     ds = _cube.read(path)
     codes = _cube.decode(ds["plug"])
     plug = ds["plug"].values
@@ -97,14 +101,17 @@ def status(path):
     out = dict(cube=str(path), rays=int(plug.size), done=int(((plug != 0) & (plug != PLUG_CODES["failed"])).sum()),
                failed=kinds.get("failed", 0), missing=kinds.get("not_run", 0),
                plug_kinds={k: v for k, v in kinds.items() if k not in ("not_run", "failed")},
-               Phi=ds["Phi"].values.tolist(), lam_range=[float(ds["lam"].min()), float(ds["lam"].max())])
+               Phi=ds["Phi"].values.tolist(), C=ds["C"].values.tolist(),
+               lam_range=[float(ds["lam"].min()), float(ds["lam"].max())])
     if "Phi_c" in ds.coords:
         oc = _cube.decode(ds["bisect_outcome"])
-        out["lambda_c"] = [dict(Phi=float(P), lambda_c=_f(ds["lambda_c"].values[i]),
-                                lo=_f(ds["lambda_c_lo"].values[i]), hi=_f(ds["lambda_c_hi"].values[i]),
-                                err=_f(ds["lambda_c_err"].values[i]),
-                                outcome=oc[int(ds["bisect_outcome"].values[i])])
-                           for i, P in enumerate(ds["Phi_c"].values)]
+        out["lambda_c"] = [dict(Phi=float(P), C=float(C), lambda_c=_f(ds["lambda_c"].values[i, c]),
+                                lo=_f(ds["lambda_c_lo"].values[i, c]), hi=_f(ds["lambda_c_hi"].values[i, c]),
+                                err=_f(ds["lambda_c_err"].values[i, c]),
+                                outcome=oc[int(ds["bisect_outcome"].values[i, c])])
+                           for i, P in enumerate(ds["Phi_c"].values)
+                           for c, C in enumerate(ds["C"].values)
+                           if oc[int(ds["bisect_outcome"].values[i, c])] != "not_run"]
     return out
 
 

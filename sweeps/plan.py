@@ -23,6 +23,24 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
                 diagnostic: README "Particles and plugging")
     blocking_at "face" (default) or "upwind" (where B(w/a) is evaluated)
     plug_phib   the jamming concentration that marks a plug (solver.simulate.Options)
+    plug_entry_max, plug_tip_min   where a plug is entry (x_plug/l < plug_entry_max), tip
+                (x_plug/l > plug_tip_min) or mid (in between), 0 <= entry_max <= tip_min <= 1
+    start       "closed" (default, the paper's closed initial crack) or "griffith" (uniformly
+                pressurised at t = 0; leak-off drains a closed crack at once, so leak-off plans
+                start open)
+    C           list of leak-off numbers Cn = C0/K0^2 = C' E' T*^{1/2}/(P_w L_k) >= 0, C' = 2 C_L
+                (solver.params.Dimensionless.from_ray); every ray is run at every C. Default
+                [0.0]: no leak-off, the paper's model
+    fluid_inlet "pressure" (default: p(0) = P_w, eq. 2.12) or "rate" (a constant inflow)
+    Qr          the rate inlet's rate number Q/K0^4 per wing (Q in P_w^4 l0^2/(E'^3 mu')),
+                > 0; only with fluid_inlet = "rate" (0, the default, otherwise)
+    Qn          the pump number Qmax/K0^4 per wing (pressure inlet only): the inflow is capped
+                at Qmax, p(0) falls below P_w while capped; inf (default): no pump limit
+    t_max       the largest time (in T*, the same for every ray of a plan) a ray is followed
+                to: a leak-off ray may arrest or slow down and never reach l_max; inf: none
+    stop_at_arrest  end a run at its first arrest after a plug or caused by leak-off (true),
+                or follow it to l_max / t_max (false, default: an arrest at the start of a ray
+                can be transient, the fracture refills and propagates again)
     positions   number of sample points along each ray in the cube
     bisect_Phi  Phi values whose lam_c is bisected (empty: none)
     bisect_lo, bisect_hi, bisect_tol, bisect_lam_min, bisect_lam_max   the bisection controls
@@ -35,7 +53,8 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from solver.params import InputError
-from solver.simulate import BLOCKING_AT, TRANSPORTS, n_tip_max
+from solver.params import INLETS
+from solver.simulate import BLOCKING_AT, STARTS, TRANSPORTS, n_tip_max
 
 DEFAULT_START_LK = 1.04 / 32.0
 
@@ -60,6 +79,15 @@ class Plan:
     transport: str = "godunov"
     blocking_at: str = "face"
     plug_phib: float = 0.99
+    plug_entry_max: float = 1.0 / 3.0
+    plug_tip_min: float = 2.0 / 3.0
+    start: str = "closed"
+    C: tuple = (0.0,)
+    fluid_inlet: str = "pressure"
+    Qr: float = 0.0
+    Qn: float = math.inf
+    t_max: float = math.inf
+    stop_at_arrest: bool = False
     positions: int = 64
     bisect_Phi: tuple = ()
     bisect_lo: float = 1.0
@@ -154,6 +182,42 @@ def _check(p):
         raise InputError("transport", " or ".join(TRANSPORTS), p.transport)
     if p.blocking_at not in BLOCKING_AT:
         raise InputError("blocking_at", " or ".join(BLOCKING_AT), p.blocking_at)
+    _check_leakoff(p)
+
+
+def _check_leakoff(p):
+    """The leak-off, inlet and end-rule keys (see the module docstring)."""
+    C = _floats("C", p.C, 0.0, math.inf, lo_open=False)
+    if not C:
+        raise InputError("C", "a non-empty list of leak-off numbers >= 0", list(p.C))
+    object.__setattr__(p, "C", tuple(sorted(set(C))))
+    for name in ("plug_entry_max", "plug_tip_min"):
+        _floats(name, getattr(p, name), 0.0, 1.0, lo_open=False, hi_open=False)
+        object.__setattr__(p, name, float(getattr(p, name)))
+    if p.plug_tip_min < p.plug_entry_max:
+        raise InputError("plug_tip_min", f"in [plug_entry_max = {p.plug_entry_max:g}, 1]",
+                         p.plug_tip_min)
+    if p.start not in STARTS:
+        raise InputError("start", " or ".join(STARTS), p.start)
+    if p.fluid_inlet not in INLETS:
+        raise InputError("fluid_inlet", " or ".join(INLETS), p.fluid_inlet)
+    if p.fluid_inlet == "rate":
+        _floats("Qr", p.Qr, 0.0, math.inf)
+    elif not (isinstance(p.Qr, (int, float)) and p.Qr == 0):
+        raise InputError("Qr", "0 (left out) with fluid_inlet = pressure (a rate number is "
+                         "for the rate inlet)", p.Qr)
+    object.__setattr__(p, "Qr", float(p.Qr))
+    if isinstance(p.Qn, bool) or not isinstance(p.Qn, (int, float)) or not p.Qn > 0:
+        raise InputError("Qn", "> 0 (the pump number Qmax/K0^4; inf: no pump limit)", p.Qn)
+    if p.Qn != math.inf and p.fluid_inlet != "pressure":
+        raise InputError("Qn", "inf (left out) with fluid_inlet = rate (a pump limit is for "
+                         "the pressure inlet; the rate inlet already fixes the inflow)", p.Qn)
+    object.__setattr__(p, "Qn", float(p.Qn))
+    if isinstance(p.t_max, bool) or not isinstance(p.t_max, (int, float)) or not p.t_max > 0:
+        raise InputError("t_max", "> 0 (in T*; inf: no time limit)", p.t_max)
+    object.__setattr__(p, "t_max", float(p.t_max))
+    if not isinstance(p.stop_at_arrest, bool):
+        raise InputError("stop_at_arrest", "true or false", p.stop_at_arrest)
 
 
 FIELDS = {f.name: f for f in fields(Plan)}

@@ -12,9 +12,13 @@ import numpy as np
 from solver.params import Dimensionless
 from solver.simulate import FAILED, Options, n_tip_max, simulate, tip_graded_faces
 
-# state along a ray (cube variable `state`): integer codes with a not-run code 0
-STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5}
-PLUG_CODES = {"not-run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4}
+# state along a ray (cube variable `state`): integer codes with a not-run code 0 (the cube's
+# flag_meanings write "-" as "_"); new codes only ever go at the end, so old cubes decode
+STATE_CODES = {"not-run": 0, "O": 1, "H": 2, "transport": 3, "entry-plugged": 4, "tip-plugged": 5,
+               "mid-plugged": 6, "leakoff-arrested": 7}
+# what a ray ends in (cube variable `plug`): a plug kind, or a leak-off arrest (not a plug)
+PLUG_CODES = {"not-run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4, "mid": 5,
+              "leakoff_arrest": 6}
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 
 
@@ -27,11 +31,13 @@ def tip_cells(n, n_tip, l_end, tip_cell, ratio=1.5):
     return k
 
 
-def ray_spec(plan, lam, Phi, *, what="trajectory"):
-    """The inputs of one run of `plan` on the ray lam at Phi (all that decides its result).
+def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
+    """The inputs of one run of `plan` on the ray lam at Phi and leak-off number C (all that
+    decides its result).
 
     what="trajectory" samples the series along the ray (figures); "plug" keeps only the plug
-    kind, time and place (bisection), and both stop at the plug."""
+    kind, time and place (bisection), and both stop at the plug. A spec written before the
+    leak-off keys existed lacks them: `run_ray` reads it as C = 0 with the paper's inlet."""
     K0 = plan.K0
     A0 = K0 * K0 / lam
     l_end = float(min(plan.l_max, plan.La_max * A0))
@@ -42,13 +48,40 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
                 inlet=plan.inlet, plug_phib=plan.plug_phib, transport=plan.transport,
                 blocking_at=plan.blocking_at,
                 positions=plan.positions if what == "trajectory" else 0,
-                logl_max=math.log10(plan.l_max))
+                logl_max=math.log10(plan.l_max),
+                C=float(C), fluid_inlet=plan.fluid_inlet, Qr=plan.Qr, Qn=plan.Qn,
+                start=plan.start, t_max=plan.t_max, stop_at_arrest=plan.stop_at_arrest,
+                plug_entry_max=plan.plug_entry_max, plug_tip_min=plan.plug_tip_min)
+
+
+# the keys a spec from before leak-off lacks, and what they meant then
+SPEC_DEFAULTS = dict(C=0.0, fluid_inlet="pressure", Qr=0.0, Qn=math.inf, start="closed",
+                     t_max=math.inf, stop_at_arrest=False, plug_entry_max=0.5, plug_tip_min=0.5)
 
 
 def positions(spec):
     """Sample points along the ray, common to every ray of a plan: log10(l/l0) from 0 to
     log10(l_max) (a ray whose l_end is shorter is not-run beyond it)."""
     return np.linspace(0.0, spec["logl_max"], spec["positions"])
+
+
+def final_arrest(res):
+    """The arrest a run ends in (the last arrest with no propagation after it), or None. A run
+    can arrest and propagate again (a crack started at the propagation threshold that leak-off
+    drains, then refills): only an arrest that lasts to the end of the run is its outcome."""
+    last = None
+    for e in res.events:
+        if e["kind"] == "arrest":
+            last = e
+        elif e["kind"] == "propagation":
+            last = None
+    return last
+
+
+def ends_in_leakoff_arrest(res):
+    """The run ends arrested by leak-off, with no plug (solver.simulate: not a plug)."""
+    a = final_arrest(res)
+    return res.event("plug") is None and a is not None and a.get("cause") == "leakoff"
 
 
 def _states(res):
@@ -61,6 +94,8 @@ def _states(res):
         code[t >= entry["t"]] = STATE_CODES["transport"]
     if plug is not None:
         code[t >= plug["t"]] = STATE_CODES[plug["where"] + "-plugged"]
+    elif ends_in_leakoff_arrest(res):
+        code[t >= final_arrest(res)["t"]] = STATE_CODES["leakoff-arrested"]
     return code
 
 
@@ -73,8 +108,8 @@ def _sample(res, spec):
     reached = (pos <= logl[-1] + 1e-12) & (idx >= 0)
     idx = np.clip(idx, 0, logl.size - 1)
     state = _states(res)[idx]
-    plug = res.event("plug")
-    if plug is not None:                 # past the plug, to the ray's end: the plugged region
+    if res.event("plug") is not None or ends_in_leakoff_arrest(res):
+        # past the plug (or the leak-off arrest), to the ray's end: the plugged (arrested) region
         reached = reached | ((pos > logl[-1]) & (pos <= math.log10(spec["l_end"]) + 1e-12))
     state = np.where(reached, state, STATE_CODES["not-run"])
     lp = np.asarray(res.lp)[idx] / np.asarray(res.l)[idx]
@@ -84,19 +119,33 @@ def _sample(res, spec):
 
     return dict(state=[int(s) for s in state],
                 lp_over_l=[float(v) if r else None for v, r in zip(lp, reached)],
-                t=col(res.t), q0=col(res.q0), logl_reached=float(logl[-1]))
+                t=col(res.t), q0=col(res.q0), p0=col(res.p0), logl_reached=float(logl[-1]))
+
+
+def ray_kind(rec):
+    """What a ray record ends in, as a PLUG_CODES name: its plug kind, "leakoff_arrest", "none"
+    or "failed" (a record from before leak-off has no outcome: its plug kind)."""
+    if rec["plug"] != "none":
+        return rec["plug"]
+    return "leakoff_arrest" if rec.get("outcome") == "leakoff_arrest" else "none"
 
 
 def run_ray(spec):
     """Simulate one ray to its plug or its end; a JSON-able record."""
     t0 = time.perf_counter()
-    prm = Dimensionless(K0=spec["K0"], A0=spec["A0"], Phi=spec["Phi"])
-    opt = Options(n=spec["n"], n_tip=spec["n_tip"], l_end=spec["l_end"],
-                  inlet_blocking=spec["inlet"] == "blocked", plug_phib=spec["plug_phib"],
-                  transport=spec["transport"], blocking_at=spec["blocking_at"],
-                  stop_at_plug=True, max_steps=400_000)
+    s = {**SPEC_DEFAULTS, **spec}
+    K0 = s["K0"]
+    prm = Dimensionless.from_ray(K0, s["lam"], s["Phi"], Cn=s["C"], Qn=s["Qn"],
+                                 inlet=s["fluid_inlet"], Q=s["Qr"] * K0 ** 4)
+    opt = Options(n=s["n"], n_tip=s["n_tip"], l_end=s["l_end"], t_end=s["t_max"],
+                  start=s["start"], inlet_blocking=s["inlet"] == "blocked",
+                  plug_phib=s["plug_phib"], plug_entry_max=s["plug_entry_max"],
+                  plug_tip_min=s["plug_tip_min"], transport=s["transport"],
+                  blocking_at=s["blocking_at"], stop_at_plug=True,
+                  stop_at_arrest=s["stop_at_arrest"], max_steps=400_000)
     res = simulate(prm, opt)
-    plug, entry, arrest = res.event("plug"), res.event("entry"), res.event("arrest")
+    plug, entry, arrest = res.event("plug"), res.event("entry"), final_arrest(res)
+    pump = [e for e in res.events if e["kind"] == "pump_limit"]
     finite = all(np.all(np.isfinite(getattr(res, k))) for k in ("t", "l", "w0", "p0", "q0"))
     failed = res.status == FAILED or not finite
     rec = dict(spec=spec, status=STATUS_NAMES.get(res.status, "failed") if finite else "failed",
@@ -106,7 +155,14 @@ def run_ray(spec):
                t_plug=plug["t"] if plug else None, l_plug=plug["l"] if plug else None,
                x_plug=plug["x"] if plug else None,
                t_entry=entry["t"] if entry else None, l_entry=entry["l"] if entry else None,
-               t_arrest=arrest["t"] if arrest else None,
+               t_arrest=arrest["t"] if arrest else None, l_arrest=arrest["l"] if arrest else None,
+               arrest_cause=arrest.get("cause") if arrest else None,
+               outcome=("failed" if failed and plug is None else "plug" if plug else
+                        "leakoff_arrest" if ends_in_leakoff_arrest(res) else "none"),
+               n_arrests=sum(e["kind"] == "arrest" for e in res.events),
+               pump_switches=len(pump), t_pump=pump[0]["t"] if pump else None,
+               efficiency=float(res.efficiency), leaked=float(res.leaked),
+               l_end_reached=float(res.l[-1]), t_end_reached=float(res.t[-1]),
                phib_max=float(res.phib_max), n_steps=int(res.n_steps), substeps=int(res.substeps),
                mass_error=float(res.mass_error), particle_mass_error=float(res.particle_mass_error),
                wall_s=time.perf_counter() - t0)
