@@ -15,6 +15,8 @@ from pathlib import Path
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 PLANS = Path(__file__).resolve().parent.parent / "sweeps" / "plans"
+# reproduce's parts: (name, default plan, sub-directory of --out)
+REPRODUCE_PARTS = ("paper", "leakoff")
 
 
 def default_store():
@@ -51,9 +53,13 @@ def add_parsers(sub):
     b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     b.set_defaults(func=cmd_bisect)
 
-    f = sub.add_parser("figures", allow_abbrev=False, help="draw figs. 9, 10, 13, 14 from a cube",
-                       description="Draw the paper's figures 9, 10, 13, 14 (PNG and PDF) from a cube.")
-    f.add_argument("which", nargs="*", metavar="FIG", help="figure numbers (default: all of 9 10 13 14)")
+    f = sub.add_parser("figures", allow_abbrev=False, help="draw figs. 9, 10, 13, 14 (and the plug map) from a cube",
+                       description="Draw the paper's figures 9, 10, 13, 14 (PNG and PDF) from a cube, "
+                       "one set per leak-off slice C (fig13.png for C = 0 or the only slice, "
+                       "fig13_C0.1.png ...), and the plug map over (lam, C) per Phi "
+                       "(fig_plugmap_Phi0.2.png; by default only for a cube with several C).")
+    f.add_argument("which", nargs="*", metavar="FIG", help="figure names among 9 10 13 14 plugmap "
+                   "(default: 9 10 13 14, and plugmap when the cube has several C)")
     f.add_argument("--cube", metavar="CUBE.nc", default="outputs/cube.nc")
     f.add_argument("--out", metavar="DIR", default="outputs")
     f.set_defaults(func=cmd_figures)
@@ -76,11 +82,17 @@ def add_parsers(sub):
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_predict)
 
-    r = sub.add_parser("reproduce", allow_abbrev=False, help="the main job: cube and figures into outputs/",
+    r = sub.add_parser("reproduce", allow_abbrev=False, help="the main job: cubes and figures into outputs/",
                        description="Run the default plan on the local cluster (resuming if "
-                       "interrupted), write outputs/cube.nc and figures 9, 10, 13, 14.")
+                       "interrupted), write outputs/cube.nc and figures 9, 10, 13, 14; then the "
+                       "leak-off plan into outputs/leakoff/cube.nc with its figures (per C and "
+                       "the plug map).")
     r.add_argument("--plan", metavar="PLAN.toml", help="default: sweeps/plans/default.toml")
-    r.add_argument("overrides", nargs="*", metavar="key=value")
+    r.add_argument("--leakoff-plan", metavar="PLAN.toml", help="default: sweeps/plans/leakoff.toml")
+    r.add_argument("--only", choices=REPRODUCE_PARTS, metavar="PART",
+                   help="run one part only: " + " or ".join(REPRODUCE_PARTS))
+    r.add_argument("overrides", nargs="*", metavar="key=value", help="plan overrides, applied "
+                   "to both parts' plans")
     r.add_argument("--out", metavar="DIR", default="outputs")
     _cluster_args(r)
     r.set_defaults(func=cmd_reproduce)
@@ -273,8 +285,8 @@ def _read_cube(text):
 def cmd_figures(args):
     from solver.params import InputError
     from .figures import FIGURES, draw
-    which = args.which or list(FIGURES)
-    for w in which:
+    which = args.which or None
+    for w in which or ():
         if w not in FIGURES:
             raise InputError("FIG", "figure numbers among " + " ".join(FIGURES), w)
     out = Path(args.out)
@@ -358,29 +370,38 @@ def cmd_predict(args):
 
 
 def cmd_reproduce(args):
+    """The paper's cube (C = 0) in OUT/, the leak-off cube in OUT/leakoff/ (--only: one)."""
     import time
     from solver.params import InputError
     from sweeps.jobs import sweep
     from .figures import draw
     t0 = time.perf_counter()
-    plan = plan_of(args.plan, args.overrides)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError("out", "a directory", args.out)
     n = workers_of(args)
-    cube_path = out / "cube.nc"
-    ds, summary = sweep(plan, cube_path, workers=n, scheduler=args.scheduler)
-    figs = draw(ds, out)
-    wall = time.perf_counter() - t0
-    print(f"cube:    {cube_path}  ({summary['runs']} rays, {summary['computed']} computed now, "
-          f"{summary['failed']} failed)")
-    print(f"plan:    {cube_path.with_suffix('.plan.json')}")
-    print(f"runs:    {cube_path.with_suffix('.runs')}/")
-    print("figures: " + " ".join(str(p) for p in figs))
-    for r in summary["lambda_c"]:
-        print(_lambda_line(r))
-    print(f"wall time {wall:.1f} s on {summary['workers']} workers")
-    return EXIT_FAILED if summary["failed"] else EXIT_OK
+    parts = [p for p in REPRODUCE_PARTS if args.only in (None, p)]
+    plans = {"paper": plan_of(args.plan, args.overrides),
+             "leakoff": plan_of(args.leakoff_plan or PLANS / "leakoff.toml", args.overrides)}
+    dirs = {"paper": out, "leakoff": out / "leakoff"}
+    failed = 0
+    for part in parts:
+        t1 = time.perf_counter()
+        cube_path = dirs[part] / "cube.nc"
+        ds, summary = sweep(plans[part], cube_path, workers=n, scheduler=args.scheduler)
+        figs = draw(ds, dirs[part])
+        failed += summary["failed"]
+        print(f"[{part}]")
+        print(f"cube:    {cube_path}  ({summary['runs']} rays, {summary['computed']} computed now, "
+              f"{summary['failed']} failed)")
+        print(f"plan:    {cube_path.with_suffix('.plan.json')}")
+        print(f"runs:    {cube_path.with_suffix('.runs')}/")
+        print("figures: " + " ".join(str(p) for p in figs))
+        for r in summary["lambda_c"]:
+            print(_lambda_line(r))
+        print(f"{part}: {time.perf_counter() - t1:.1f} s on {summary['workers']} workers")
+    print(f"wall time {time.perf_counter() - t0:.1f} s")
+    return EXIT_FAILED if failed else EXIT_OK
 
 
 def cmd_convergence(args):

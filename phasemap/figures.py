@@ -336,9 +336,12 @@ def slice_suffix(ds, c):
     return "" if C == 0.0 or ds["C"].size == 1 else f"_C{C:g}"
 
 
-def draw(ds, out, which=FIGURES):
+def draw(ds, out, which=None):
     """Draw the named figures from the cube ds into out (figs. 9, 10, 13, 14 for every C slice,
-    the plug map for every Phi); returns the paths written."""
+    the plug map for every Phi); returns the paths written. Default: figs. 9, 10, 13, 14, and
+    the plug map when the cube has more than one C (a one-row map says nothing more)."""
+    if which is None:
+        which = FIGURES if ds["C"].size > 1 else PER_C
     fns = {"9": fig9, "10": fig10, "13": fig13, "14": fig14}
     leak = bool((ds["C"].values > 0).any())
     paths = []

@@ -92,18 +92,17 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
             raise InputError("C", f"equal to the physical set's leak-off number {Cp:.6g} "
                              "(or left out)", C)
         C = Cp
+        d = physical.dimensionless()
+        K, A, Phi = d.K0, d.A0, physical.Phi
     C = 0.0 if C is None else C
     if not (isinstance(C, (int, float)) and math.isfinite(C) and C >= 0.0):
         raise InputError("C", ">= 0 (the leak-off number C0/K0^2)", C)
     C = float(C)
-    out, slices = None, _C_slices(ds, C, lam, Phi)
+    slices = _C_slices(ds, C, lam, Phi)
     outs = [_predict_slice(ds.isel(C=c), lam=lam, Phi=Phi, K=K, A=A, physical=physical)
             for c in slices]
     Cs = [float(ds["C"].values[c]) for c in slices]
-    if len(outs) == 1:
-        out = outs[0]
-    else:
-        out = _between(outs, Cs, C)
+    out = outs[0] if len(outs) == 1 else _between(outs, Cs, C)
     out["C"] = C
     out["C_slices"] = Cs
     for k, a in (("cube_fluid_inlet", "fluid_inlet"), ("cube_Qn", "pump_number_Qn")):

@@ -30,7 +30,7 @@ PLAN = Plan(name="t", Phi=(0.2, 0.6), lam=(1.0, 10.0, 100.0), l_max=20.0, n=8, n
 LAMBDA_C = [dict(Phi=0.2, lambda_c=3.0, lo=2.9, hi=3.1, err=0.1, n_runs=9, outcome="found"),
             dict(Phi=0.6, lambda_c=70.0, lo=68.0, hi=72.0, err=2.0, n_runs=9, outcome="found")]
 PHYS = dict(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2)
-FIG_FILES = [f"fig{n}.{ext}" for n in figures.FIGURES for ext in ("png", "pdf")]
+FIG_FILES = [f"fig{n}.{ext}" for n in figures.PER_C for ext in ("png", "pdf")]
 PREDICT_KEYS = {"plug", "regime", "lam", "Phi", "lambda_c", "lambda_c_lo", "lambda_c_hi"}
 
 
@@ -55,8 +55,8 @@ def _synthetic(ds):
     """Plugs by hand: at Phi = 0.2 lam_c = 3 (lam 1 entry, 10 and 100 tip); at Phi = 0.6
     lam_c = 70 (lam 1 and 10 entry, 100 tip). The last three positions of a ray are plugged."""
     syn = ds.copy(deep=True)
-    plug = syn["plug"].values
-    state = syn["state"].values
+    plug = syn["plug"].values[:, 0]         # the one C slice (C = 0): views into the cube
+    state = syn["state"].values[:, 0]
     lams = syn["lam"].values
     for i, P in enumerate(syn["Phi"].values):
         lc = 3.0 if math.isclose(P, 0.2) else 70.0
@@ -64,8 +64,8 @@ def _synthetic(ds):
             kind = "entry" if lam < lc else "tip"
             plug[i, j] = PLUG_CODES[kind]
             state[i, j, -3:] = STATE_CODES[kind + "-plugged"]
-            syn["t_plug"].values[i, j] = 2.0 + j
-            syn["l_plug"].values[i, j] = 10.0 + j
+            syn["t_plug"].values[i, 0, j] = 2.0 + j
+            syn["l_plug"].values[i, 0, j] = 10.0 + j
     return _cube.with_lambda_c(syn, LAMBDA_C)
 
 
@@ -95,11 +95,11 @@ def test_real_cube_is_what_the_sweep_found(real):
 def test_synthetic_cube_holds_the_hand_set_values(synth):
     ds, _ = synth
     codes = _cube.decode(ds["plug"])
-    assert [[codes[int(c)] for c in row] for row in ds["plug"].values] == [
+    assert [[codes[int(c)] for c in row] for row in ds["plug"].values[:, 0]] == [
         ["entry", "tip", "tip"], ["entry", "entry", "tip"]]
-    assert ds["lambda_c"].values.tolist() == [3.0, 70.0]
+    assert ds["lambda_c"].values.tolist() == [[3.0], [70.0]]
     oc = _cube.decode(ds["bisect_outcome"])
-    assert [oc[int(c)] for c in ds["bisect_outcome"].values] == ["found", "found"]
+    assert [oc[int(c)] for c in ds["bisect_outcome"].values[:, 0]] == ["found", "found"]
 
 
 # ------------------------------------------------------------------------------- figures
@@ -309,7 +309,7 @@ def test_predict_agrees_with_a_direct_run(real, lam):
     assert out["plug"] == rec["plug"]
     assert out["ray"]["plug"] == rec["plug"]
     codes = _cube.decode(ds["plug"])
-    assert codes[int(ds["plug"].sel(Phi=0.2, lam=lam))] == rec["plug"]
+    assert codes[int(ds["plug"].sel(Phi=0.2, C=0.0, lam=lam))] == rec["plug"]
 
 
 # ------------------------------------------------------------------------------- CLI predict
@@ -321,6 +321,7 @@ def test_cli_predict_json(real):
     assert out["lam"] == 3.0 and out["Phi"] == 0.2
     assert out["lambda_c"] is None
     assert out == predict(real[0], lam=3.0, Phi=0.2)
+    assert out["C"] == 0.0 and out["C_slices"] == [0.0]
 
 
 def test_cli_predict_json_synthetic(synth):
@@ -395,7 +396,7 @@ def test_status_of_the_cubes(real, synth):
     assert [r["outcome"] for r in st["lambda_c"]] == ["no_switch", "no_switch"]
     assert all(r["lambda_c"] is None for r in st["lambda_c"])
     st = status(synth[1])
-    assert st["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3}
+    assert st["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3, "mid": 0, "leakoff_arrest": 0}
     assert [(r["Phi"], r["lambda_c"], r["lo"], r["hi"], r["err"], r["outcome"])
             for r in st["lambda_c"]] == [(0.2, 3.0, 2.9, 3.1, 0.1, "found"),
                                          (0.6, 70.0, 68.0, 72.0, 2.0, "found")]
@@ -404,7 +405,8 @@ def test_status_of_the_cubes(real, synth):
 def test_cli_status(synth, tmp_path):
     r = phasemap("status", synth[1], "--json")
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3}
+    assert json.loads(r.stdout)["plug_kinds"] == {"none": 0, "entry": 3, "tip": 3, "mid": 0,
+                                                  "leakoff_arrest": 0}
     r = phasemap("status", synth[1])
     assert r.returncode == 0 and "lambda_c 3 in [2.9, 3.1]" in r.stdout
     r = phasemap("status", tmp_path / "none.nc")
@@ -415,8 +417,8 @@ def test_cli_status(synth, tmp_path):
 @pytest.mark.slow
 def test_reproduce_main_job_and_resume(tmp_path):
     out = tmp_path / "out"
-    args = ("reproduce", "n=8", "n_tip=2", "l_max=20", "positions=8", "Phi=[0.2]",
-            "lam=[1.0,10.0]", "bisect_Phi=[0.2]", "--out", out)
+    args = ("reproduce", "--only", "paper", "n=8", "n_tip=2", "l_max=20", "positions=8",
+            "Phi=[0.2]", "lam=[1.0,10.0]", "bisect_Phi=[0.2]", "--out", out)
     r = phasemap(*args, timeout=240)
     assert r.returncode == 0, r.stderr[-2000:]
     assert (out / "cube.nc").is_file()

@@ -328,6 +328,8 @@ def test_run_key_covers_every_spec_field():
     for name, v in spec.items():
         if isinstance(v, int):
             new = v + 1
+        elif isinstance(v, float) and math.isinf(v):
+            new = 1e300
         elif isinstance(v, float):
             new = v * (1 + 1e-9) if v else 1e-9         # a change in the 10th digit is seen
         else:
@@ -337,6 +339,11 @@ def test_run_key_covers_every_spec_field():
     assert run_key(ray_spec(tiny_plan(), 10.0, 0.2, what="plug")) != k0
     assert run_key(ray_spec(tiny_plan(n=16), 10.0, 0.2)) != k0
     assert run_key(ray_spec(tiny_plan(inlet="printed"), 10.0, 0.2)) != k0
+    # the leak-off keys: the leak-off number, the pump limit, the inlet, the end rules
+    for kw in (dict(), dict(Qn=1.0), dict(t_max=50.0), dict(start="griffith"),
+               dict(stop_at_arrest=True), dict(plug_entry_max=0.25), dict(fluid_inlet="rate", Qr=1.0)):
+        assert run_key(ray_spec(tiny_plan(**kw), 10.0, 0.2, 0.0 if kw else 0.01)) != k0, kw
+    assert ray_spec(tiny_plan(), 10.0, 0.2, 0.0) == spec          # C = 0 is the default
 
 
 def test_store_writes_are_atomic(tmp_path):
@@ -385,10 +392,10 @@ def test_sweep_cube_layout(base_sweep):
     plan = tiny_plan()
     assert summary["runs"] == 4 and summary["computed"] == 4 and summary["failed"] == 0
     assert summary["workers"] == 2
-    assert set(ds["state"].dims) == {"Phi", "lam", "logl"}
-    assert ds["state"].dims == ("Phi", "lam", "logl")
-    assert ds["plug"].dims == ("Phi", "lam")
-    assert ds.sizes == {"Phi": 2, "lam": 2, "logl": 8}
+    assert ds["state"].dims == ("Phi", "C", "lam", "logl")
+    assert ds["plug"].dims == ("Phi", "C", "lam")
+    assert ds.sizes == {"Phi": 2, "C": 1, "lam": 2, "logl": 8}
+    assert ds["C"].values.tolist() == [0.0]             # the default plan: no leak-off
     np.testing.assert_array_equal(ds["Phi"].values, [0.2, 0.4])
     np.testing.assert_array_equal(ds["lam"].values, [1.0, 10.0])
     np.testing.assert_allclose(ds["logl"].values, np.linspace(0, math.log10(20.0), 8), rtol=1e-12)
@@ -427,7 +434,7 @@ def test_sweep_status(base_sweep):
     st = jobs.status(out)
     assert st["rays"] == 4 and st["done"] == 4 and st["failed"] == 0 and st["missing"] == 0
     assert sum(st["plug_kinds"].values()) == 4
-    assert st["Phi"] == [0.2, 0.4] and st["lam_range"] == [1.0, 10.0]
+    assert st["Phi"] == [0.2, 0.4] and st["lam_range"] == [1.0, 10.0] and st["C"] == [0.0]
 
 
 def test_sweep_resumes_from_the_store(base_sweep, tmp_path):
@@ -477,9 +484,10 @@ def test_cube_lambda_c_merge(base_sweep, tmp_path):
     assert lc[0.6]["lambda_c"] is None and lc[0.6]["outcome"] in ("no-switch", "no_switch")
     ds2 = _cube.with_lambda_c(back, [dict(Phi=0.2, outcome="found", lambda_c=4.0, lo=3.9, hi=4.1,
                                           n_runs=7)])
-    assert ds2["lambda_c"].values[0] == 4.0 and math.isnan(ds2["lambda_c_err"].values[0])
-    assert math.isnan(ds2["lambda_c"].values[1])
-    assert _cube.decode(ds2["bisect_outcome"])[int(ds2["bisect_outcome"].values[1])] == "no_switch"
+    assert ds2["lambda_c"].dims == ("Phi_c", "C")
+    assert ds2["lambda_c"].values[0, 0] == 4.0 and math.isnan(ds2["lambda_c_err"].values[0, 0])
+    assert math.isnan(ds2["lambda_c"].values[1, 0])
+    assert _cube.decode(ds2["bisect_outcome"])[int(ds2["bisect_outcome"].values[1, 0])] == "no_switch"
     xrt.assert_identical(ds2.drop_dims("Phi_c"), ds)
 
 

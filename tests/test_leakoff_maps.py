@@ -1,0 +1,526 @@
+"""The leak-off axis of the map engine: plan keys, ray records, the cube's C dimension,
+bisection per (Phi, C), predictions in C, figures per C slice and the plug map.
+
+Everything but the last two tests runs without the solver: SYNTHETIC ray records with known
+kinds (entry, mid, tip, none, leak-off arrest) make a cube with a C axis, exactly as
+sweeps.cube.build makes one from real records, so that the switches and the answers are known.
+The last tests run real rays (two small leak-off numbers, the tiny resolution of the other
+sweep tests) on the dask driver. The leak-off tip asymptote is not in the solver yet, so the
+real runs here stay at small C, where the current solver runs.
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray.testing as xrt
+
+from phasemap import figures
+from phasemap.predict import OutOfRange, predict
+from solver.params import InputError, Physical
+from sweeps import cube as _cube
+from sweeps import jobs
+from sweeps.bisect import Bracket, search
+from sweeps.plan import Plan, load
+from sweeps.rays import (PLUG_CODES, SPEC_DEFAULTS, STATE_CODES, positions, ray_kind, ray_spec,
+                         run_ray)
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANS = ROOT / "sweeps" / "plans"
+PHYS = dict(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2)
+
+# the synthetic leak-off cube: what each ray ends in, per (Phi, C), lam = 1, 10, 100
+CS = (0.0, 0.1, 1.0)
+LAMS = (1.0, 10.0, 100.0)
+KINDS = {
+    (0.2, 0.0): ("entry", "tip", "tip"),
+    (0.2, 0.1): ("entry", "mid", "tip"),
+    (0.2, 1.0): ("entry", "leakoff_arrest", "leakoff_arrest"),
+    (0.6, 0.0): ("entry", "entry", "tip"),
+    (0.6, 0.1): ("entry", "entry", "mid"),
+    (0.6, 1.0): ("none", "none", "leakoff_arrest"),
+}
+LAMBDA_C = [dict(Phi=0.2, C=0.0, lambda_c=3.0, lo=2.9, hi=3.1, n_runs=9, outcome="found"),
+            dict(Phi=0.2, C=0.1, lambda_c=4.0, lo=3.9, hi=4.1, n_runs=9, outcome="found"),
+            dict(Phi=0.2, C=1.0, lambda_c=2.0, lo=1.9, hi=2.1, n_runs=9, outcome="found"),
+            dict(Phi=0.6, C=0.0, lambda_c=70.0, lo=68.0, hi=72.0, n_runs=9, outcome="found"),
+            dict(Phi=0.6, C=1.0, lambda_c=None, lo=None, hi=None, n_runs=5, outcome="no-switch")]
+SYN_PLAN = Plan(name="syn", Phi=(0.2, 0.6), C=CS, lam=LAMS, l_max=20.0, n=8, n_tip=2,
+                positions=8, start="griffith", Qn=1.0, t_max=50.0, bisect_Phi=(0.2, 0.6))
+
+
+def phasemap(*args, timeout=180):
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.run([sys.executable, "-m", "phasemap", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, env=env, cwd=ROOT)
+
+
+def fake_record(plan, lam, Phi, C, kind):
+    """A ray record as run_ray writes it, ending in `kind` after the middle of the ray."""
+    spec = ray_spec(plan, lam, Phi, C)
+    n = len(positions(spec))
+    plugged = kind in ("entry", "mid", "tip")
+    end = (STATE_CODES[kind + "-plugged"] if plugged else
+           STATE_CODES["leakoff-arrested"] if kind == "leakoff_arrest" else STATE_CODES["transport"])
+    state = [STATE_CODES["H"]] * (n // 2) + [end] * (n - n // 2)
+    return dict(spec=spec, status="success", message="", plug=kind if plugged else "none",
+                outcome="plug" if plugged else kind, t_plug=2.0 if plugged else None,
+                l_plug=10.0 if plugged else None, x_plug=1.0 if plugged else None,
+                t_entry=1.0, l_entry=5.0, t_arrest=3.0 if kind == "leakoff_arrest" else None,
+                efficiency=1.0 - 0.5 * C, leaked=C, n_arrests=1, pump_switches=1, t_pump=0.5,
+                phib_max=0.5, mass_error=1e-14, particle_mass_error=1e-16, wall_s=0.1,
+                series=dict(state=state, lp_over_l=[0.5] * n, t=[0.1 * k for k in range(n)],
+                            q0=[1.0] * n, p0=[0.9] * n, logl_reached=1.0))
+
+
+@pytest.fixture(scope="module")
+def syn(tmp_path_factory):
+    """(dataset read back from netCDF, path) of the synthetic leak-off cube."""
+    recs = [fake_record(SYN_PLAN, lam, P, C, k)
+            for (P, C), kinds in KINDS.items() for lam, k in zip(LAMS, kinds)]
+    ds = _cube.build(SYN_PLAN, recs, LAMBDA_C)
+    path = tmp_path_factory.mktemp("syn") / "cube.nc"
+    _cube.write(ds, path)
+    return _cube.read(path), path, ds
+
+
+def kind_at(ds, Phi, C, lam):
+    return _cube.decode(ds["plug"])[int(ds["plug"].sel(Phi=Phi, C=C, lam=lam))]
+
+
+# ===================================================================================== plans
+def test_plan_leakoff_keys_default_to_the_paper():
+    p = Plan()
+    assert p.C == (0.0,) and p.fluid_inlet == "pressure" and p.Qn == math.inf and p.Qr == 0.0
+    assert p.start == "closed" and p.t_max == math.inf and p.stop_at_arrest is False
+    assert (p.plug_entry_max, p.plug_tip_min) == (1.0 / 3.0, 2.0 / 3.0)
+    # every older plan file still loads and means C = 0
+    for f in ("default", "fig9", "fig13", "fig14", "tiny"):
+        assert load(PLANS / f"{f}.toml").C == (0.0,)
+
+
+def test_plan_leakoff_keys_valid():
+    p = load(None, ["C=[0.1, 0.0, 0.01, 0.1]", "Qn=2.5", "start=griffith", "t_max=40",
+                    "stop_at_arrest=true", "plug_entry_max=0.2", "plug_tip_min=0.9"])
+    assert p.C == (0.0, 0.01, 0.1)                      # sorted, unique
+    assert (p.Qn, p.start, p.t_max, p.stop_at_arrest) == (2.5, "griffith", 40.0, True)
+    assert (p.plug_entry_max, p.plug_tip_min) == (0.2, 0.9)
+    assert Plan.from_resolved(p.to_json()) == p
+    r = load(None, ["fluid_inlet=rate", "Qr=0.5"])
+    assert (r.fluid_inlet, r.Qr, r.Qn) == ("rate", 0.5, math.inf)
+    assert load(None, ["C=0.3"]).C == (0.3,)
+    assert load(PLANS / "leakoff.toml").C == (0.0, 0.01, 0.1, 1.0)
+
+
+@pytest.mark.parametrize("case, param", [
+    (["C=[-0.1]"], "C"), (["C=[nan]"], "C"), (["C=[inf]"], "C"), (["C=[]"], "C"),
+    (['C=["x"]'], "C"),
+    (["Qn=0"], "Qn"), (["Qn=-1"], "Qn"), (["Qn=nan"], "Qn"),
+    (["fluid_inlet=rate", "Qr=1.0", "Qn=2.0"], "Qn"),        # a pump limit with a rate inlet
+    (["fluid_inlet=rate"], "Qr"), (["fluid_inlet=rate", "Qr=-1"], "Qr"),
+    (["Qr=1.0"], "Qr"),                                     # a rate number with the pressure inlet
+    (["fluid_inlet=pump"], "fluid_inlet"),
+    (["start=open"], "start"),
+    (["t_max=0"], "t_max"), (["t_max=-5"], "t_max"), (["t_max=nan"], "t_max"),
+    (["stop_at_arrest=1"], "stop_at_arrest"),
+    (["plug_entry_max=1.5"], "plug_entry_max"), (["plug_tip_min=-0.1"], "plug_tip_min"),
+    (["plug_entry_max=0.8", "plug_tip_min=0.5"], "plug_tip_min"),
+])
+def test_plan_leakoff_keys_invalid(case, param):
+    with pytest.raises(InputError) as e:
+        load(None, case)
+    assert e.value.param == param and param in str(e.value)
+
+
+# ===================================================================================== rays
+def test_ray_spec_carries_the_leakoff_keys():
+    plan = Plan(C=(0.0, 0.05), Qn=1.0, start="griffith", t_max=30.0, stop_at_arrest=True)
+    s = ray_spec(plan, 2.5, 0.2, 0.05)
+    assert (s["C"], s["Qn"], s["fluid_inlet"], s["Qr"]) == (0.05, 1.0, "pressure", 0.0)
+    assert (s["start"], s["t_max"], s["stop_at_arrest"]) == ("griffith", 30.0, True)
+    assert set(SPEC_DEFAULTS) <= set(s)
+    assert [x["C"] for x in jobs.sweep_specs(plan)] == [0.0] * len(plan.lams()) + [0.05] * len(plan.lams())
+
+
+def test_ray_kind():
+    """What a record ends in: its plug kind, else the leak-off arrest, else none; a record
+    from before leak-off (no outcome) is its plug kind."""
+    assert ray_kind(dict(plug="mid", outcome="plug")) == "mid"
+    assert ray_kind(dict(plug="none", outcome="leakoff_arrest")) == "leakoff_arrest"
+    assert ray_kind(dict(plug="none", outcome="none")) == "none"
+    assert ray_kind(dict(plug="failed", outcome="failed")) == "failed"
+    assert ray_kind(dict(plug="tip")) == "tip" and ray_kind(dict(plug="none")) == "none"
+
+
+def test_old_spec_means_no_leakoff():
+    """A spec written before the leak-off keys existed runs as C = 0 with the paper's inlet
+    and its entry/tip split at x = l/2 (the solver's rule then)."""
+    plan = Plan(name="t", Phi=(0.2,), lam=(10.0,), l_max=20.0, n=8, n_tip=2, positions=8,
+                plug_entry_max=0.5, plug_tip_min=0.5)
+    new = ray_spec(plan, 10.0, 0.2)
+    old = {k: v for k, v in new.items() if k not in SPEC_DEFAULTS}
+    a, b = run_ray(new), run_ray(old)
+    assert a["status"] == b["status"] == "success", (a["message"], b["message"])
+    for k in ("plug", "outcome", "t_entry", "l_entry", "n_steps", "phib_max", "efficiency"):
+        assert a[k] == b[k], k
+    assert a["series"] == b["series"]
+    assert a["efficiency"] == pytest.approx(1.0, abs=1e-12)    # no leak-off: all fluid stored
+    assert a["leaked"] == 0.0 and a["pump_switches"] == 0 and a["outcome"] == "none"
+
+
+# ===================================================================================== cube
+def test_cube_with_a_C_axis_round_trips(syn):
+    """netCDF4 round trip; CF attributes on C; flag meanings with the new codes, each one
+    blank-separated word; ray variables (Phi, C, lam[, logl]) and lam_c (Phi_c, C)."""
+    back, path, ds = syn
+    xrt.assert_identical(ds, back)
+    import netCDF4
+    with netCDF4.Dataset(path) as nc:
+        assert nc.variables["state"].dimensions == ("Phi", "C", "lam", "logl")
+        assert nc.variables["plug"].dimensions == ("Phi", "C", "lam")
+        assert nc.variables["lambda_c"].dimensions == ("Phi_c", "C")
+        assert nc.variables["C"].units == "1" and "leak-off" in nc.variables["C"].long_name
+        assert "C_L" in nc.variables["C"].comment
+        assert nc.Conventions.startswith("CF") and nc.fluid_inlet == "pressure"
+        assert nc.pump_number_Qn == 1.0
+        for v in ("state", "plug", "bisect_outcome"):
+            meanings = nc.variables[v].flag_meanings.split(" ")
+            assert len(meanings) == len(nc.variables[v].flag_values)
+            assert all(m and "-" not in m for m in meanings), meanings
+    assert set(_cube.decode(back["state"]).values()) >= {"mid_plugged", "leakoff_arrested"}
+    assert set(_cube.decode(back["plug"]).values()) >= {"mid", "leakoff_arrest"}
+    assert back["C"].values.tolist() == list(CS)
+    for (P, C), kinds in KINDS.items():
+        assert [kind_at(back, P, C, lam) for lam in LAMS] == list(kinds)
+    assert back["efficiency"].sel(Phi=0.2, C=1.0).values.tolist() == [0.5] * 3
+    # lam_c per (Phi, C); (0.6, 0.1) not bisected: not_run, NaN
+    oc = _cube.decode(back["bisect_outcome"])
+    got = {(float(P), float(C)): oc[int(back["bisect_outcome"].sel(Phi_c=P, C=C))]
+           for P in back["Phi_c"].values for C in back["C"].values}
+    assert got == {(0.2, 0.0): "found", (0.2, 0.1): "found", (0.2, 1.0): "found",
+                   (0.6, 0.0): "found", (0.6, 0.1): "not_run", (0.6, 1.0): "no_switch"}
+    assert float(back["lambda_c"].sel(Phi_c=0.2, C=0.1)) == 4.0
+    assert math.isnan(float(back["lambda_c"].sel(Phi_c=0.6, C=0.1)))
+    st = {(r["Phi"], r["C"]): r for r in jobs.status(path)["lambda_c"]}
+    assert set(st) == set(got) - {(0.6, 0.1)} and st[(0.2, 1.0)]["lambda_c"] == 2.0
+
+
+def test_cube_state_past_a_leakoff_arrest(syn):
+    back = syn[0]
+    s = back["state"].sel(Phi=0.2, C=1.0, lam=10.0).values
+    assert s[-1] == STATE_CODES["leakoff-arrested"]
+    s = back["state"].sel(Phi=0.2, C=0.1, lam=10.0).values
+    assert s[-1] == STATE_CODES["mid-plugged"]
+
+
+def test_old_cube_without_C_reads_as_C0(syn, tmp_path):
+    """A cube in the layout before the C axis (ray variables (Phi, lam, ...), lam_c (Phi_c,))
+    reads as the same cube with a length-1 C = 0 axis."""
+    ds = syn[2]
+    new = ds.isel(C=[0])
+    old = ds.isel(C=0, drop=True)
+    assert "C" not in old.dims and old["lambda_c"].dims == ("Phi_c",)
+    path = tmp_path / "old.nc"
+    _cube.write(old, path)
+    back = _cube.read(path)
+    assert back["state"].dims == ("Phi", "C", "lam", "logl")
+    assert back["lambda_c"].dims == ("Phi_c", "C")
+    xrt.assert_identical(back, new)
+    assert predict(back, lam=10.0, Phi=0.2)["plug"] == "tip"
+    paths = figures.draw(back, tmp_path / "f")
+    assert sorted(p.name for p in paths) == sorted(f"fig{n}.{e}" for n in figures.PER_C
+                                                   for e in ("png", "pdf"))
+
+
+def test_committed_cube_reads(tmp_path):
+    """The cube in outputs/ (whichever layout it has) reads with a C axis and predicts."""
+    path = ROOT / "outputs" / "cube.nc"
+    if not path.exists():
+        pytest.skip("no committed cube")
+    ds = _cube.read(path)
+    assert ds["plug"].dims == ("Phi", "C", "lam") and 0.0 in ds["C"].values
+    out = predict(ds, lam=3.0, Phi=0.2)
+    assert out["plug"] in ("entry", "mid", "tip", "none", "leakoff_arrest", "uncertain")
+
+
+def test_cube_refuses_lambda_c_off_its_C_axis(syn):
+    with pytest.raises(InputError) as e:
+        _cube.with_lambda_c(syn[2], [dict(Phi=0.2, C=0.5, lambda_c=None, lo=None, hi=None,
+                                          n_runs=3, outcome="no-switch")])
+    assert e.value.param == "C"
+
+
+# ===================================================================================== bisection
+class FakeCluster:
+    """evaluate_many for sweeps.bisect.search: one result per call, FIFO (as in test_sweeps)."""
+
+    def __init__(self, kinds):
+        self.kinds, self.queue, self.asked = kinds, [], []
+
+    def __call__(self, asks):
+        self.queue += asks
+        self.asked += asks
+        i, lam = self.queue.pop(0)
+        return (i, lam), self.kinds[i](lam)
+
+
+def step_map(*edges):
+    """A plug-kind map: edges = (kind, up to lam), ..., (last kind, None)."""
+    def kind(lam):
+        for k, top in edges:
+            if top is None or lam < top:
+                return k
+    return kind
+
+
+@pytest.mark.parametrize("slots", [1, 3])
+def test_bisect_per_Phi_and_C(slots):
+    """One bracket per (Phi, C), all concurrent, on maps with known switches: entry -> tip;
+    entry -> mid -> tip (a mid plug is not entry: lam_c is the end of the entry plugs);
+    entry -> leak-off arrest (not a plug, so not entry); leak-off arrests and no plugs only
+    (no switch, with the reason naming what was seen)."""
+    maps = {(0.2, 0.0): (step_map(("entry", 3.3), ("tip", None)), 3.3, ["tip"]),
+            (0.2, 0.1): (step_map(("entry", 1.7), ("mid", 20.0), ("tip", None)), 1.7, ["mid", "tip"]),
+            (0.2, 1.0): (step_map(("entry", 0.4), ("leakoff_arrest", None)), 0.4, ["leakoff_arrest"]),
+            (0.6, 1.0): (step_map(("leakoff_arrest", 5.0), ("none", None)), None, None)}
+    keys = list(maps)
+    brs = [Bracket(P, 1.0, 10.0, 0.02, 0.05, 2000.0, C=C) for P, C in keys]
+    ev = FakeCluster([maps[k][0] for k in keys])
+    search(brs, ev, slots)
+    for b, k in zip(brs, keys):
+        fn, truth, above = maps[k]
+        rep = b.report()
+        assert (rep["Phi"], rep["C"]) == k
+        if truth is None:
+            assert rep["outcome"] == "no-switch" and rep["lambda_c"] is None
+            assert "leakoff_arrest" in rep["reason"] and "none" in rep["reason"]
+        else:
+            assert rep["outcome"] == "found", rep["reason"]
+            assert rep["lo"] <= truth <= rep["hi"] and rep["hi"] / rep["lo"] - 1 <= 0.02 * (1 + 1e-12)
+            assert b.kinds[rep["lo"]] == "entry" and b.kinds[rep["hi"]] != "entry"
+            assert set(rep["above"]) <= set(above) and rep["above"], rep["above"]
+            assert rep["monotone"]
+    # each bracket saw only its own map
+    for i, b in enumerate(brs):
+        assert set(b.kinds) == {lam for j, lam in ev.asked if j == i} - {
+            lam for j, lam in ev.queue if j == i}
+
+
+def test_bisect_mid_below_tip_does_not_move_lambda_c():
+    """A mid plug between the entry plugs and the tip plugs leaves lam_c where the entry
+    plugs end; without the mid band the same entry edge gives the same lam_c."""
+    with_mid = Bracket(0.2, 1.0, 10.0, 0.01, 0.05, 2000.0)
+    search([with_mid], FakeCluster([step_map(("entry", 2.0), ("mid", 6.0), ("tip", None))]), 2)
+    without = Bracket(0.2, 1.0, 10.0, 0.01, 0.05, 2000.0)
+    search([without], FakeCluster([step_map(("entry", 2.0), ("tip", None))]), 2)
+    assert with_mid.outcome == without.outcome == "found"
+    assert with_mid.lambda_c == pytest.approx(2.0, rel=0.01)
+    assert without.lambda_c == pytest.approx(2.0, rel=0.01)
+
+
+# ===================================================================================== predict
+def test_predict_on_a_C_slice(syn):
+    ds = syn[0]
+    out = predict(ds, lam=10.0, Phi=0.2, C=0.1)
+    assert out["C"] == 0.1 and out["C_slices"] == [0.1]
+    assert out["lambda_c"] == pytest.approx(4.0) and out["plug"] == "mid"   # the cube's ray
+    assert out["ray"]["plug"] == "mid" and out["ray"]["t_plug_Tstar"] == pytest.approx(2.0)
+    assert predict(ds, lam=1.0, Phi=0.2, C=1.0)["plug"] == "entry"
+    assert predict(ds, lam=30.0, Phi=0.2, C=1.0)["plug"] == "leakoff_arrest"  # rays above: one kind
+    assert predict(ds, lam=30.0, Phi=0.2, C=0.1)["plug"] == "uncertain"       # mid and tip above
+    assert predict(ds, lam=30.0, Phi=0.2, C=0.0)["plug"] == "tip"
+    assert predict(ds, lam=30.0, Phi=0.2)["C"] == 0.0                         # default C = 0
+    assert out["cube_fluid_inlet"] == "pressure" and out["cube_Qn"] == 1.0
+
+
+def test_predict_between_C_slices(syn):
+    """Between two slices: their common kind, lam_c linear in C; different kinds: uncertain."""
+    ds = syn[0]
+    out = predict(ds, lam=1.0, Phi=0.2, C=0.05)             # entry at C = 0 and at C = 0.1
+    assert out["plug"] == "entry" and out["C_slices"] == [0.0, 0.1]
+    assert out["lambda_c"] == pytest.approx(3.5) and out["lambda_c_lo"] == pytest.approx(3.4)
+    assert "ray" not in out
+    out = predict(ds, lam=10.0, Phi=0.2, C=0.05)            # tip at 0, mid at 0.1
+    assert out["plug"] == "uncertain" and out["plug_at_C_slices"] == ["tip", "mid"]
+    assert "phasemap bisect --Phi 0.2 --C 0.05" in out["note"]
+    out = predict(ds, lam=10.0, Phi=0.2, C=0.55)            # lam_c 4 and 2: linear in C
+    assert out["lambda_c"] == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("C", [1.5, 10.0])
+def test_predict_outside_the_C_range(syn, C):
+    with pytest.raises(OutOfRange) as e:
+        predict(syn[0], lam=10.0, Phi=0.2, C=C)
+    assert e.value.param == "C"
+    assert f"phasemap bisect --Phi 0.2 --C {C:g}" in e.value.command
+
+
+def test_predict_at_a_C_not_bisected_at_this_Phi(syn):
+    with pytest.raises(OutOfRange) as e:
+        predict(syn[0], lam=10.0, Phi=0.6, C=0.1)
+    assert e.value.param == "Phi" and "--C 0.1" in e.value.command
+
+
+@pytest.mark.parametrize("C", [-0.1, float("nan"), float("inf")])
+def test_predict_bad_C(syn, C):
+    with pytest.raises(InputError) as e:
+        predict(syn[0], lam=10.0, Phi=0.2, C=C)
+    assert e.value.param == "C" and not isinstance(e.value, OutOfRange)
+
+
+def test_predict_physical_with_CL(syn):
+    CL = 2.6e-6
+    p = Physical(**PHYS, CL=CL)
+    Cn = p.groups()["Cn"]
+    assert 0.1 < Cn < 1.0
+    out = predict(syn[0], physical=p)
+    assert out["C"] == pytest.approx(Cn) and out["C_slices"] == [0.1, 1.0]
+    with pytest.raises(InputError) as e:
+        predict(syn[0], physical=p, C=0.5)
+    assert e.value.param == "C"
+
+
+def _phys_args(**kw):
+    return [a for k, v in {**PHYS, **kw}.items() for a in (f"--{k}", str(v))]
+
+
+def test_cli_predict_C_and_CL(syn):
+    path = syn[1]
+    r = phasemap("predict", "--lam", "1", "--Phi", "0.2", "--C", "0.05", "--cube", path, "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["plug"] == "entry" and out["C"] == 0.05
+    assert out == predict(syn[0], lam=1.0, Phi=0.2, C=0.05)
+    r = phasemap("predict", *_phys_args(), "--CL", "2.6e-6", "--cube", path, "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["C"] == pytest.approx(Physical(**PHYS, CL=2.6e-6).groups()["Cn"])
+    r = phasemap("predict", "--lam", "1", "--Phi", "0.2", "--C", "0.05", "--cube", path)
+    assert r.returncode == 0 and "C = 0.05" in r.stdout
+
+
+@pytest.mark.parametrize("args, name, bisect", [
+    (["--lam", "10", "--Phi", "0.2", "--C", "5"], "C", True),            # above the cube's C
+    (["--CL", "1e-3"], "C", True),                                       # Cn = 39 > 1
+    (["--lam", "10", "--Phi", "0.2", "--C", "-1"], "C", False),
+    (["--lam", "10", "--Phi", "0.2", "--CL", "1e-6"], "CL", False),      # --CL needs the physical set
+    (["--CL", "-1e-6"], "CL", False),
+    (["--CL", "1e-6", "--C", "0.1"], "CL", False),
+])
+def test_cli_predict_C_errors(syn, args, name, bisect):
+    if "--lam" not in args:
+        args = _phys_args() + args
+    r = phasemap("predict", *args, "--cube", syn[1])
+    assert r.returncode == 2, r.stderr
+    assert f"invalid {name}=" in r.stderr and r.stdout == ""
+    assert ("phasemap bisect" in r.stderr) == bisect
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+# ===================================================================================== figures
+def test_figures_per_C_slice_and_the_plug_map(syn, tmp_path):
+    ds = syn[0]
+    paths = figures.draw(ds, tmp_path)
+    want = ([f"fig{n}{s}.{e}" for s in ("", "_C0.1", "_C1") for n in figures.PER_C
+             for e in ("png", "pdf")] +
+            [f"fig_plugmap_Phi{P}.{e}" for P in ("0.2", "0.6") for e in ("png", "pdf")])
+    assert sorted(p.name for p in paths) == sorted(want)
+    for p in paths:
+        assert p.stat().st_size > 1000, p
+    again = figures.draw(ds, tmp_path / "again")
+    for p in again:                                         # deterministic
+        assert p.read_bytes() == (tmp_path / p.name).read_bytes(), p.name
+    assert figures.slice_suffix(ds, 0) == "" and figures.slice_suffix(ds, 2) == "_C1"
+    # a cube whose only slice has leak-off keeps the unsuffixed names
+    only = ds.isel(C=[1])
+    assert figures.slice_suffix(only, 0) == ""
+    assert "0.1" in figures._ctag(only.isel(C=0))
+
+
+def test_plug_map_legend_lists_every_state():
+    names = [k for k, _, _ in figures.plug_legend()]
+    assert set(names) == {n.replace("-", "_") for n in PLUG_CODES}
+    assert {"entry", "mid", "tip", "none", "leakoff_arrest"} <= set(names)
+    colours = [c for _, _, c in figures.plug_legend()]
+    assert len(set(colours)) == len(colours)                # distinct colours
+    labels = [lab for _, lab, _ in figures.plug_legend()]
+    assert len(set(labels)) == len(labels)
+
+
+def test_state_legend_has_the_leakoff_states_only_with_leakoff(syn):
+    ds = syn[0]
+    with_leak = [k for k, _, _ in figures.state_legend(ds.isel(C=1).assign_attrs(has_leakoff=1))]
+    assert {"mid_plugged", "leakoff_arrested"} <= set(with_leak)
+    assert {"mid_plugged", "leakoff_arrested"} <= set(k for k, _, _ in figures.state_legend(ds))
+    clean = ds.isel(C=[0]).copy(deep=True)
+    clean["state"].values[:] = np.minimum(clean["state"].values, STATE_CODES["tip-plugged"])
+    assert [k for k, _, _ in figures.state_legend(clean)] == list(figures.BASE_STATES)
+    codes = {n.replace("-", "_") for n in STATE_CODES} - {"not_run"}
+    assert codes == set(figures.STATE_COLOURS) == set(figures.STATE_LABELS)
+
+
+def test_cli_figures_plugmap(syn, tmp_path):
+    r = phasemap("figures", "plugmap", "--cube", syn[1], "--out", tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        f"fig_plugmap_Phi{P}.{e}" for P in ("0.2", "0.6") for e in ("png", "pdf"))
+
+
+# ===================================================================================== real runs
+TINY_LK = Plan(name="tlk", Phi=(0.2,), lam=(1.0, 10.0), C=(0.005, 0.01), l_max=20.0, n=8,
+               n_tip=2, positions=8, start="griffith", Qn=1.0, t_max=50.0,
+               bisect_Phi=(0.2,), bisect_tol=0.1)
+
+
+@pytest.fixture(scope="module")
+def real_lk(tmp_path_factory):
+    out = tmp_path_factory.mktemp("lk") / "cube.nc"
+    ds, summary = jobs.sweep(TINY_LK, out, workers=2, quiet=True)
+    return out, ds, summary
+
+
+def test_tiny_leakoff_sweep_on_dask(real_lk):
+    """Two small leak-off numbers through the dask driver: the cube has them on its C axis,
+    every ray ran, lost fluid to leak-off (0 < efficiency < 1; fluid balance closed with
+    the leaked volume to 1e-10), lam_c was bisected at both C, and a ray of the cube is the
+    ray run directly."""
+    out, ds, summary = real_lk
+    assert summary["failed"] == 0 and summary["runs"] == 4
+    assert ds["C"].values.tolist() == [0.005, 0.01]
+    assert ds["plug"].dims == ("Phi", "C", "lam")
+    eff = ds["efficiency"].values
+    assert np.all((eff > 0.0) & (eff < 1.0)), eff
+    assert np.all(ds["leaked"].values > 0.0)
+    # more leak-off, less fluid stored (same rays, twice the leak-off number)
+    assert np.all(eff[:, 1] < eff[:, 0])
+    assert np.all(ds["mass_error"].values < 1e-10)      # stored + leaked = injected
+    assert np.all(ds["pump_switches"].values >= 1)      # Qn = 1: the pump limit engages
+    st = jobs.status(out)
+    assert {(r["Phi"], r["C"]) for r in st["lambda_c"]} == {(0.2, 0.005), (0.2, 0.01)}
+    assert all(r["outcome"] in ("found", "no_switch") for r in st["lambda_c"])
+    rec = run_ray(ray_spec(TINY_LK, 10.0, 0.2, 0.01))
+    assert kind_at(ds, 0.2, 0.01, 10.0) == ray_kind(rec)
+    assert float(ds["efficiency"].sel(Phi=0.2, C=0.01, lam=10.0)) == rec["efficiency"]
+    assert ds["state"].sel(Phi=0.2, C=0.01, lam=10.0).values.tolist() == rec["series"]["state"]
+
+
+def test_cli_bisect_with_C_into_the_cube(real_lk, tmp_path):
+    """`phasemap bisect --Phi P --C C --cube`: merged at (P, C); a C off the cube's axis is
+    refused (exit 2, nothing run)."""
+    import shutil
+    src = real_lk[0]
+    cube = tmp_path / "cube.nc"
+    shutil.copy(src, cube)
+    shutil.copytree(src.with_suffix(".runs"), cube.with_suffix(".runs"))
+    r = phasemap("bisect", "--Phi", "0.4", "--C", "0.01", "--tol", "0.1", "--no-error-bar",
+                 "--cube", cube, "--json", timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = json.loads(r.stdout)
+    assert rep["Phi"] == 0.4 and rep["C"] == 0.01 and rep["cube"] == str(cube)
+    st = {(x["Phi"], x["C"]) for x in jobs.status(cube)["lambda_c"]}
+    assert st == {(0.2, 0.005), (0.2, 0.01), (0.4, 0.01)}
+    r = phasemap("bisect", "--Phi", "0.4", "--C", "0.3", "--cube", cube)
+    assert r.returncode == 2 and "invalid C=" in r.stderr
