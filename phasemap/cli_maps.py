@@ -45,7 +45,8 @@ def add_parsers(sub):
     b.add_argument("--C", metavar="C", default="0", help="leak-off number Cn = C0/K0^2 >= 0 "
                    "(default 0; with --cube, one of the cube's C values)")
     b.add_argument("--tol", metavar="TOL", help="relative bracket width to stop at, in (0, 1) (default: the plan's)")
-    b.add_argument("--plan", metavar="PLAN.toml", help="resolution and search range (default plan)")
+    b.add_argument("--plan", metavar="PLAN.toml", help="resolution, inlet and search range "
+                   "(default: sweeps/plans/default.toml, or leakoff.toml when --C > 0)")
     b.add_argument("overrides", nargs="*", metavar="key=value", help="plan overrides (TOML values)")
     b.add_argument("--cube", metavar="CUBE.nc", help="merge lam_c into this cube (and use its run store)")
     b.add_argument("--no-error-bar", action="store_true", help="skip the coarser-mesh bisection")
@@ -202,7 +203,9 @@ def cmd_bisect(args):
             raise InputError("tol", "a number in (0, 1)", args.tol) from None
         if not (math.isfinite(tol) and 0.0 < tol < 1.0):
             raise InputError("tol", "a number in (0, 1)", args.tol)
-    plan = plan_of(args.plan, args.overrides)
+    # with leak-off the paper's default plan (closed start) cannot run: the leak-off plan's
+    # start, inlet and end rule are the default then
+    plan = plan_of(args.plan if args.plan or C == 0.0 else PLANS / "leakoff.toml", args.overrides)
     n = workers_of(args)
     ds = None
     if args.cube:

@@ -524,3 +524,52 @@ def test_cli_bisect_with_C_into_the_cube(real_lk, tmp_path):
     assert st == {(0.2, 0.005), (0.2, 0.01), (0.4, 0.01)}
     r = phasemap("bisect", "--Phi", "0.4", "--C", "0.3", "--cube", cube)
     assert r.returncode == 2 and "invalid C=" in r.stderr
+
+
+def test_cli_bisect_with_C_defaults_to_the_leakoff_plan(tmp_path):
+    """Without --plan, `bisect --C C > 0` runs the leak-off plan (open start, pump limit),
+    since the paper's closed start cannot run with leak-off; the runs are at that C."""
+    store = tmp_path / "store"
+    env_args = ("--Phi", "0.2", "--C", "0.01", "--tol", "0.1", "--no-error-bar", "--json",
+                "n=8", "n_tip=2", "l_max=20", "t_max=50")
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+               PHASEMAP_STORE=str(store))
+    r = subprocess.run([sys.executable, "-m", "phasemap", "bisect", *env_args], capture_output=True,
+                       text=True, timeout=300, env=env, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = json.loads(r.stdout)
+    assert rep["C"] == 0.01 and rep["outcome"] in ("found", "no-switch")
+    specs = [json.loads(p.read_text())["spec"] for p in store.glob("*.json")]
+    assert len(specs) == rep["n_runs"] > 0
+    leak = load(PLANS / "leakoff.toml")
+    for s in specs:
+        assert (s["C"], s["start"], s["Qn"], s["t_max"]) == (0.01, leak.start, leak.Qn, 50.0)
+
+
+# ===================================================================================== reproduce
+def test_cli_reproduce_only_bad_part(tmp_path):
+    r = phasemap("reproduce", "--only", "nonsense", "--out", tmp_path / "o")
+    assert r.returncode == 2 and "only" in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+def test_reproduce_only_leakoff(tmp_path):
+    """`phasemap reproduce --only leakoff`: the leak-off cube with its C axis and its figures
+    (per C slice and the plug map) in OUT/leakoff/, nothing of the paper's part."""
+    plan = tmp_path / "lk.toml"
+    plan.write_text('[plan]\nname = "lk"\nPhi = [0.2]\nC = [0.0, 0.01]\nQn = 1.0\n'
+                    'start = "griffith"\nt_max = 50.0\nlam = [1.0, 10.0]\nl_max = 20.0\nn = 8\n'
+                    'n_tip = 2\npositions = 8\nbisect_Phi = [0.2]\nbisect_tol = 0.1\n')
+    out = tmp_path / "out"
+    r = phasemap("reproduce", "--only", "leakoff", "--leakoff-plan", plan, "--out", out,
+                 timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert sorted(p.name for p in out.iterdir()) == ["leakoff"]
+    ds = _cube.read(out / "leakoff" / "cube.nc")
+    assert ds["C"].values.tolist() == [0.0, 0.01]
+    names = {p.name for p in (out / "leakoff").iterdir()}
+    for n in figures.PER_C:
+        assert {f"fig{n}.png", f"fig{n}_C0.01.png"} <= names
+    assert "fig_plugmap_Phi0.2.png" in names
+    assert "[leakoff]" in r.stdout and "4 computed now" in r.stdout
