@@ -256,7 +256,8 @@ def fig14(ds, out, name="fig14"):
             names = [oc[int(c)] for c in np.atleast_1d(ds["bisect_outcome"].values)]
             P = ds["Phi_c"].values
             lc = np.atleast_1d(ds["lambda_c"].values)
-            lo, hi = np.atleast_1d(ds["lambda_c_lo"].values), np.atleast_1d(ds["lambda_c_hi"].values)
+            lo = np.atleast_1d(ds["lambda_c_lo"].values)
+            hi = np.atleast_1d(ds["lambda_c_hi"].values)
             err = np.nan_to_num(np.atleast_1d(ds["lambda_c_err"].values), nan=0.0)
             ok = ~np.isnan(lc)
             if ok.any():
@@ -301,7 +302,8 @@ def plugmap(ds, out, Phi, name=None):
         lx = np.log10(lams)
         mid = 0.5 * (lx[1:] + lx[:-1])
         half = 0.5 * (lx[1] - lx[0]) if lx.size > 1 else 0.5
-        xe = 10.0 ** np.concatenate([[lx[0] - half], mid, [lx[-1] + (lx[-1] - mid[-1] if mid.size else half)]])
+        last = lx[-1] - mid[-1] if mid.size else half
+        xe = 10.0 ** np.concatenate([[lx[0] - half], mid, [lx[-1] + last]])   # cell edges
         ye = np.arange(Cs.size + 1) - 0.5
         ax.pcolormesh(xe, ye, grid, cmap=ListedColormap([c for _, _, c in entries]),
                       vmin=-0.5, vmax=len(entries) - 0.5, edgecolors="0.85", linewidth=0.5)

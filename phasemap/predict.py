@@ -233,7 +233,8 @@ def _above(ds, lam, Phi, hi, ray_plug):
     kinds = set()
     if i.size:
         L = ds["lam"].values
-        kinds = {codes[int(c)] for c, x in zip(ds["plug"].values[i[0]], L) if x > hi} & set(RAY_KINDS)
+        kinds = {codes[int(c)] for c, x in zip(ds["plug"].values[i[0]], L) if x > hi}
+        kinds &= set(RAY_KINDS)
     if len(kinds) == 1:
         return kinds.pop(), None
     if not kinds and float(ds["C"]) == 0.0:

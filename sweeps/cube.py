@@ -2,8 +2,8 @@
 
 Dimensions: Phi (injected concentration), C (leak-off number C0/K0^2, 0: the paper's model),
 lam (ray slope), logl (position along a ray, log10 l/l0) and Phi_c (the concentrations whose
-lam_c was bisected); ray variables are (Phi, C, lam[, logl]), lam_c is (Phi_c, C). Categorical fields are
-integer codes with flag_values / flag_meanings and an explicit not-run code 0. Along a ray,
+lam_c was bisected); ray variables are (Phi, C, lam[, logl]), lam_c is (Phi_c, C). Categorical
+fields are integer codes with flag_values / flag_meanings and an explicit not-run code 0. Along a ray,
 l/L_k = (l/l0)/K0^2 and l/L_a = lam (l/l0)/K0^2 (eq. 3.15), stored as coordinates.
 Written atomically: a temporary file in the same directory, then a rename.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path
-from .rays import PLUG_CODES, STATE_CODES
+from .rays import PLUG_CODES, STATE_CODES, ray_kind
 from .store import solver_version
 
 OUTCOME_CODES = {"not-run": 0, "found": 1, "no-switch": 2, "failed": 3}
@@ -66,7 +66,8 @@ RAY_VARS = {
     "t_arrest": ("T*", "time of the arrest the ray ends in (a plug or leak-off)"),
     "l_arrest": ("l0", "half-length at the arrest the ray ends in"),
     "n_arrests": ("1", "arrests in the run (an early one can be transient)"),
-    "efficiency": ("1", "fluid stored / fluid injected at the end of the ray"),
+    "efficiency": ("1", "fluid stored / fluid injected at the end of the ray (an open start's "
+                        "initial volume counts as stored, not injected)"),
     "leaked": ("P_w l0^2/E'", "fluid lost to leak-off, both wings, at the end of the ray"),
     "pump_switches": ("1", "switches of the inlet to the pump limit and back"),
     "t_pump": ("T*", "time the inflow first reached the pump limit"),
@@ -88,7 +89,6 @@ def _key(Phi, C, lam):
 def build(plan, records, lambda_c=()):
     """Dataset from a plan, the records of its rays (any order) and bisection reports."""
     import xarray as xr
-    from .rays import ray_kind
     Phis = np.array(sorted(set(plan.Phi)))
     Cs = np.array(plan.C, dtype=float)
     lams = np.array(plan.lams())
