@@ -226,6 +226,10 @@ def cmd_bisect(args):
                 plan = Plan.from_resolved({**json.loads(plan.to_json()), **changes})
             except TypeError as e:
                 raise InputError("override", "plan keys of the right kind", str(e)) from None
+        if "lambda_c" in ds and plan.bisect_below != _cube.below_kinds(ds):
+            raise InputError("bisect_below", "the cube's switch (" + " ".join(
+                _cube.below_kinds(ds)) + " below lambda_c) to merge into it",
+                list(plan.bisect_below))
         cube_C = [float(c) for c in ds["C"].values]
         if not any(abs(c - C) <= 1e-12 * max(1.0, C) for c in cube_C):
             raise InputError("C", "one of the cube's leak-off numbers " +

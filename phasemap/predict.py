@@ -193,10 +193,12 @@ def _predict_slice(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
         if lo <= lam <= hi:
             out["plug"] = "uncertain"
             out["note"] = f"lam lies inside lambda_c's bracket [{lo:.4g}, {hi:.4g}]"
-        elif lam < lc:
-            out["plug"] = "entry"
         else:
-            out["plug"], note = _above(ds, lam, Phi, hi, ray_plug)
+            from sweeps.cube import below_kinds
+            below = set(below_kinds(ds))
+            side = below if lam < lc else set(RAY_KINDS) - below
+            out["plug"], note = _on_side(ds, lam, Phi, lo if lam < lc else hi, ray_plug, side,
+                                         lam < lc)
             if note:
                 out["note"] = note
     else:
@@ -220,27 +222,32 @@ def _predict_slice(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
 RAY_KINDS = ("entry", "mid", "tip", "leakoff_arrest", "none")
 
 
-def _above(ds, lam, Phi, hi, ray_plug):
-    """The kind above lam_c (not entry): the cube's ray there if it has one; else the one kind
-    all the cube's rays above the bracket show at this Phi; without leak-off and no such rays,
-    the paper's tip plug; otherwise uncertain."""
+def _on_side(ds, lam, Phi, edge, ray_plug, kinds, below):
+    """The kind on one side of lam_c (`kinds`: those the switch puts there): the only one
+    there is; else the cube's ray there; else the one kind all the cube's rays beyond the
+    bracket's edge show at this Phi; without leak-off and no such rays, the paper's tip plug
+    above an entry switch; otherwise uncertain."""
     from sweeps.cube import decode
-    if ray_plug in RAY_KINDS and ray_plug != "entry":
+    if len(kinds) == 1:
+        return next(iter(kinds)), None
+    if ray_plug in kinds:
         return ray_plug, None
     codes = decode(ds["plug"])
     P = ds["Phi"].values
     i = np.nonzero(np.isclose(P, Phi, rtol=0, atol=1e-9))[0]
-    kinds = set()
+    seen = set()
     if i.size:
         L = ds["lam"].values
-        kinds = {codes[int(c)] for c, x in zip(ds["plug"].values[i[0]], L) if x > hi}
-        kinds &= set(RAY_KINDS)
-    if len(kinds) == 1:
-        return kinds.pop(), None
-    if not kinds and float(ds["C"]) == 0.0:
+        seen = {codes[int(c)] for c, x in zip(ds["plug"].values[i[0]], L)
+                if (x < edge if below else x > edge)}
+        seen &= set(RAY_KINDS)
+    if len(seen) == 1 and seen <= kinds:
+        return seen.pop(), None
+    if not seen and not below and kinds == set(RAY_KINDS) - {"entry"} and float(ds["C"]) == 0.0:
         return "tip", None
-    return "uncertain", ("above lambda_c: no entry plug, but the cube's rays above it show "
-                         + (", ".join(sorted(kinds)) if kinds else "nothing at this Phi"))
+    return "uncertain", (f"{'below' if below else 'above'} lambda_c the kind is one of "
+                         f"{', '.join(sorted(kinds))}, and the cube's rays there show "
+                         + (", ".join(sorted(seen)) if seen else "nothing at this Phi"))
 
 
 def _num(v):

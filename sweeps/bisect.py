@@ -16,16 +16,23 @@ it is no entry plug either. lam_c is therefore always "where entry plugs stop", 
 (the kinds seen at and above the bracket's upper end) says what replaces them: tip, mid,
 leakoff_arrest or none. A search whose kinds are not one entry block followed by a not-entry
 block reports monotone = False.
+
+Other switches: `below` (plan key bisect_below) is the set of kinds on the small-lam side, by
+default {entry}. {entry, mid} finds where plugs on the mouth side stop (mid -> tip, say);
+{entry, mid, tip} where plugging stops (plug -> no plug or leak-off arrest). The search is the
+same; the report names `below`.
 """
 import math
 import time
 
 ENTRY = "entry"
+KINDS = ("entry", "mid", "tip", "none", "leakoff_arrest")   # what a ray can end in (rays.ray_kind)
 
 
 class Bracket:
-    def __init__(self, Phi, lo, hi, tol, lam_min, lam_max, grow=4.0, C=0.0):
+    def __init__(self, Phi, lo, hi, tol, lam_min, lam_max, grow=4.0, C=0.0, below=(ENTRY,)):
         self.Phi, self.C = Phi, float(C)
+        self.below = frozenset(below)    # the kinds on the small-lam side of the switch
         self.lo, self.hi, self.tol = float(lo), float(hi), float(tol)
         self.lam_min, self.lam_max, self.grow = float(lam_min), float(lam_max), float(grow)
         self.kinds = {}
@@ -46,9 +53,9 @@ class Bracket:
             return need[:k]
         if self.lo not in self.kinds or self.hi not in self.kinds:
             return []                    # an end of the bracket is still running
-        if self.kinds[self.lo] != ENTRY:         # grow downward from lo
+        if self.kinds[self.lo] not in self.below:     # grow downward from lo
             steps = [max(self.lam_min, self.lo / self.grow ** i) for i in range(1, k + 1)]
-        elif self.kinds[self.hi] == ENTRY:       # grow upward from hi
+        elif self.kinds[self.hi] in self.below:       # grow upward from hi
             steps = [min(self.lam_max, self.hi * self.grow ** i) for i in range(1, k + 1)]
         else:
             if any(self.lo < x < self.hi for x in pending):
@@ -70,15 +77,15 @@ class Bracket:
             return
         if self.lo not in self.kinds or self.hi not in self.kinds:
             return
-        entry = sorted(x for x, v in self.kinds.items() if v == ENTRY)
-        other = sorted(x for x, v in self.kinds.items() if v != ENTRY)
+        entry = sorted(x for x, v in self.kinds.items() if v in self.below)
+        other = sorted(x for x, v in self.kinds.items() if v not in self.below)
         if not entry:                            # the switch lies below everything run
             low = other[0]
             if low <= self.lam_min * (1 + 1e-12):
                 self.outcome = "no-switch"
                 seen = ", ".join(sorted(set(self.kinds.values())))
-                self.reason = (f"no entry plug down to lam = {low:.4g} ({self.kinds[low]} there; "
-                               f"kinds seen: {seen})")
+                self.reason = (f"no {self._below_name()} down to lam = {low:.4g} "
+                               f"({self.kinds[low]} there; kinds seen: {seen})")
                 return
             self.hi, self.lo = low, max(self.lam_min, low / self.grow)
             if self.lo in self.kinds:            # already known (not entry): keep growing
@@ -89,7 +96,7 @@ class Bracket:
             high = entry[-1]
             if high >= self.lam_max * (1 - 1e-12):
                 self.outcome = "no-switch"
-                self.reason = f"entry plugs up to lam = {high:.4g}"
+                self.reason = f"{self._below_name()} up to lam = {high:.4g}"
                 return
             self.lo, self.hi = high, min(self.lam_max, high * self.grow)
             if self.hi in self.kinds:
@@ -100,6 +107,9 @@ class Bracket:
         if self.hi / self.lo - 1.0 <= self.tol:
             self.outcome = "found"
 
+    def _below_name(self):
+        return "entry plug" if self.below == {ENTRY} else "/".join(sorted(self.below))
+
     # -- the answer ------------------------------------------------------------------------
     @property
     def lambda_c(self):
@@ -108,21 +118,21 @@ class Bracket:
 
     def above(self):
         """Kinds seen above the switch (tip, mid, leakoff_arrest, none)."""
-        return sorted({k for x, k in self.kinds.items() if x >= self.hi and k != ENTRY})
+        return sorted({k for x, k in self.kinds.items() if x >= self.hi and k not in self.below})
 
     def monotone(self):
         """True when every entry plug lies below every not-entry run (one switch)."""
         xs = sorted(self.kinds)
         seen_not = False
         for x in xs:
-            if self.kinds[x] != ENTRY and self.kinds[x] != "failed":
+            if self.kinds[x] not in self.below and self.kinds[x] != "failed":
                 seen_not = True
-            elif self.kinds[x] == ENTRY and seen_not:
+            elif self.kinds[x] in self.below and seen_not:
                 return False
         return True
 
     def report(self):
-        return dict(Phi=self.Phi, C=self.C, outcome=self.outcome, reason=self.reason,
+        return dict(Phi=self.Phi, C=self.C, below=sorted(self.below), outcome=self.outcome, reason=self.reason,
                     lambda_c=self.lambda_c,
                     lo=self.lo if self.outcome == "found" else None,
                     hi=self.hi if self.outcome == "found" else None,

@@ -161,6 +161,13 @@ def with_lambda_c(ds, reports):
     from solver.params import InputError
     Cs = [float(c) for c in ds["C"].values]
     old = {}
+    below = below_kinds(ds)
+    for r in reports:
+        mine = tuple(r.get("below", ("entry",)))
+        if "Phi_c" in ds.coords and mine != below:
+            raise InputError("bisect_below", "the cube's switch (kinds below lambda_c: " +
+                             " ".join(below) + ")", list(mine))
+        below = mine
     if "Phi_c" in ds.coords:
         oc = decode(ds["bisect_outcome"])
         for i, P in enumerate(ds["Phi_c"].values):
@@ -194,9 +201,12 @@ def with_lambda_c(ds, reports):
     codes = {k.replace("-", "_"): v for k, v in OUTCOME_CODES.items()}
     dims = ("Phi_c", "C")
     ds = ds.assign_coords(Phi_c=("Phi_c", P, dict(units="1", long_name="phibar_0 of the lam_c bisection")))
-    ds["lambda_c"] = (dims, col("lambda_c"), dict(units="1", long_name="critical slope lambda_c (entry plug below, no entry plug above: mid, tip, leak-off arrest or none)"))
-    ds["lambda_c_lo"] = (dims, col("lambda_c_lo"), dict(units="1", long_name="lower end of the final bracket (entry plug)"))
-    ds["lambda_c_hi"] = (dims, col("lambda_c_hi"), dict(units="1", long_name="upper end of the final bracket (not entry)"))
+    name = " or ".join(below)
+    ds["lambda_c"] = (dims, col("lambda_c"), dict(
+        units="1", below_kinds=" ".join(below),
+        long_name=f"critical slope lambda_c: rays end in {name} below it, in another kind above"))
+    ds["lambda_c_lo"] = (dims, col("lambda_c_lo"), dict(units="1", long_name=f"lower end of the final bracket ({name})"))
+    ds["lambda_c_hi"] = (dims, col("lambda_c_hi"), dict(units="1", long_name=f"upper end of the final bracket (not {name})"))
     ds["lambda_c_err"] = (dims, col("lambda_c_err"), dict(units="1", long_name="resolution error: |lambda_c - lambda_c at the next coarser mesh|"))
     ds["lam_searched_min"] = (dims, col("lam_searched_min"), dict(units="1", long_name="smallest lambda the bisection ran"))
     ds["lam_searched_max"] = (dims, col("lam_searched_max"), dict(units="1", long_name="largest lambda the bisection ran"))
@@ -205,6 +215,13 @@ def with_lambda_c(ds, reports):
                                              else codes["not_run"] for C in Cs] for p in P], np.int8),
                             dict(long_name="outcome of the bisection", **_flags(OUTCOME_CODES)))
     return ds
+
+
+def below_kinds(ds):
+    """The kinds below the cube's lam_c switch (attribute below_kinds; "entry" before it existed)."""
+    if "lambda_c" not in ds:
+        return ("entry",)
+    return tuple(ds["lambda_c"].attrs.get("below_kinds", "entry").split())
 
 
 def write(ds, path):

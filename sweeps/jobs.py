@@ -48,7 +48,7 @@ def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True, Cs
 
     def one(pl):
         brs = [Bracket(P, pl.bisect_lo, pl.bisect_hi, tol, pl.bisect_lam_min, pl.bisect_lam_max,
-                       C=C) for P, C in targets]
+                       C=C, below=pl.bisect_below) for P, C in targets]
         ev = DaskEvaluator(client, store,
                            lambda i, lam: ray_spec(pl, lam, *targets[i], what="plug"))
         search(brs, ev, slots)

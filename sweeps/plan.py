@@ -44,6 +44,10 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     positions   number of sample points along each ray in the cube
     bisect_Phi  Phi values whose lam_c is bisected (empty: none)
     bisect_lo, bisect_hi, bisect_tol, bisect_lam_min, bisect_lam_max   the bisection controls
+    bisect_below  the ray kinds on the small-lam side of the bisected switch (sweeps.bisect),
+                among entry, mid, tip, none, leakoff_arrest: ["entry"] (default) is the
+                paper's lam_c (entry plug -> not entry); ["entry", "mid"] where the plugs on the
+                mouth side stop; ["entry", "mid", "tip"] where plugging stops
 """
 import json
 import math
@@ -52,9 +56,10 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from solver.params import InputError
-from solver.params import INLETS
+from solver.params import INLETS, InputError
 from solver.simulate import BLOCKING_AT, STARTS, TRANSPORTS, n_tip_max
+
+from .bisect import KINDS as BISECT_KINDS
 
 DEFAULT_START_LK = 1.04 / 32.0
 
@@ -95,6 +100,7 @@ class Plan:
     bisect_tol: float = 0.02
     bisect_lam_min: float = 0.05
     bisect_lam_max: float = 2000.0
+    bisect_below: tuple = ("entry",)
 
     def __post_init__(self):
         _check(self)
@@ -218,6 +224,11 @@ def _check_leakoff(p):
     object.__setattr__(p, "t_max", float(p.t_max))
     if not isinstance(p.stop_at_arrest, bool):
         raise InputError("stop_at_arrest", "true or false", p.stop_at_arrest)
+    below = p.bisect_below if isinstance(p.bisect_below, (list, tuple)) else (p.bisect_below,)
+    if not below or any(k not in BISECT_KINDS for k in below) or set(below) == set(BISECT_KINDS):
+        raise InputError("bisect_below", "a non-empty list of kinds among " +
+                         ", ".join(BISECT_KINDS) + ", not all of them", list(below))
+    object.__setattr__(p, "bisect_below", tuple(k for k in BISECT_KINDS if k in below))
 
 
 FIELDS = {f.name: f for f in fields(Plan)}

@@ -114,6 +114,8 @@ def test_plan_leakoff_keys_valid():
     assert (r.fluid_inlet, r.Qr, r.Qn) == ("rate", 0.5, math.inf)
     assert load(None, ["C=0.3"]).C == (0.3,)
     assert load(PLANS / "leakoff.toml").C == (0.0, 0.01, 0.1, 1.0)
+    assert load(None, ['bisect_below=["tip","entry","mid"]']).bisect_below == ("entry", "mid", "tip")
+    assert Plan().bisect_below == ("entry",)
 
 
 @pytest.mark.parametrize("case, param", [
@@ -129,6 +131,8 @@ def test_plan_leakoff_keys_valid():
     (["stop_at_arrest=1"], "stop_at_arrest"),
     (["plug_entry_max=1.5"], "plug_entry_max"), (["plug_tip_min=-0.1"], "plug_tip_min"),
     (["plug_entry_max=0.8", "plug_tip_min=0.5"], "plug_tip_min"),
+    (["bisect_below=[]"], "bisect_below"), (['bisect_below=["plug"]'], "bisect_below"),
+    (['bisect_below=["entry","mid","tip","none","leakoff_arrest"]'], "bisect_below"),
 ])
 def test_plan_leakoff_keys_invalid(case, param):
     with pytest.raises(InputError) as e:
@@ -320,6 +324,50 @@ def test_bisect_mid_below_tip_does_not_move_lambda_c():
     assert with_mid.outcome == without.outcome == "found"
     assert with_mid.lambda_c == pytest.approx(2.0, rel=0.01)
     assert without.lambda_c == pytest.approx(2.0, rel=0.01)
+
+
+@pytest.mark.parametrize("below, edges, truth, above", [
+    (("entry", "mid"), (("entry", 1.7), ("mid", 20.0), ("tip", None)), 20.0, ["tip"]),
+    (("entry", "mid", "tip"), (("entry", 0.5), ("tip", 7.0), ("leakoff_arrest", 90.0),
+                               ("none", None)), 7.0, ["leakoff_arrest", "none"]),
+    (("entry",), (("entry", 1.7), ("mid", 20.0), ("tip", None)), 1.7, ["mid", "tip"]),
+])
+def test_bisect_other_switches(below, edges, truth, above):
+    """bisect_below chooses the switch: the kinds below it are `below`, everything else is
+    above; the same search finds the edge the map has there."""
+    b = Bracket(0.2, 1.0, 10.0, 0.02, 0.05, 2000.0, C=0.1, below=below)
+    search([b], FakeCluster([step_map(*edges)]), 2)
+    rep = b.report()
+    assert rep["outcome"] == "found", rep["reason"]
+    assert rep["lo"] <= truth <= rep["hi"] and rep["below"] == sorted(below)
+    assert b.kinds[rep["lo"]] in below and b.kinds[rep["hi"]] not in below
+    assert set(rep["above"]) <= set(above)
+
+
+def test_bisect_other_switch_no_switch_reason():
+    b = Bracket(0.2, 1.0, 10.0, 0.02, 0.05, 2000.0, below=("entry", "mid", "tip"))
+    search([b], FakeCluster([lambda lam: "none"]), 1)
+    assert b.outcome == "no-switch" and "entry/mid/tip" in b.reason
+
+
+def test_cube_keeps_its_switch(syn):
+    """lam_c's attribute below_kinds names the switch; merging a bisection of another switch
+    into the cube is refused."""
+    ds = syn[2]
+    assert _cube.below_kinds(ds) == ("entry",) and ds["lambda_c"].attrs["below_kinds"] == "entry"
+    with pytest.raises(InputError) as e:
+        _cube.with_lambda_c(ds, [dict(Phi=0.2, C=0.1, below=["entry", "mid"], lambda_c=9.0,
+                                      lo=8.9, hi=9.1, n_runs=3, outcome="found")])
+    assert e.value.param == "bisect_below"
+    fresh = _cube.with_lambda_c(ds.drop_dims("Phi_c"), [dict(
+        Phi=0.2, C=0.1, below=["entry", "mid"], lambda_c=30.0, lo=29.0, hi=31.0, n_runs=3,
+        outcome="found")])
+    assert _cube.below_kinds(fresh) == ("entry", "mid")
+    # predict with that switch: below lam_c entry or mid, the cube's ray decides
+    assert predict(fresh, lam=10.0, Phi=0.2, C=0.1)["plug"] == "mid"
+    assert predict(fresh, lam=1.0, Phi=0.2, C=0.1)["plug"] == "entry"
+    assert predict(fresh, lam=2.0, Phi=0.2, C=0.1)["plug"] == "uncertain"   # entry and mid below
+    assert predict(fresh, lam=100.0, Phi=0.2, C=0.1)["plug"] == "tip"
 
 
 # ===================================================================================== predict
