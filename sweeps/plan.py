@@ -1,4 +1,4 @@
-"""Sampling plans: which rays (lam, Phi) to run, at which resolution, and which Phi to bisect.
+"""Sampling plans: which rays (lam, Phi, C) to run, at which resolution, and which Phi to bisect.
 
 A run starts at (K0, A0) and, as the fracture grows, follows a ray of slope lam = K^2/A in the
 (l/L_k, l/L_a) plane of figs. 9, 10, 13 (l/L_k = l/(l0 K0^2), l/L_a = l/(l0 A0), eq. 3.15).
@@ -42,7 +42,7 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
                 or follow it to l_max / t_max (false, default: an arrest at the start of a ray
                 can be transient, the fracture refills and propagates again)
     positions   number of sample points along each ray in the cube
-    bisect_Phi  Phi values whose lam_c is bisected (empty: none)
+    bisect_Phi  Phi values whose lam_c is bisected, at every C of the plan (empty: none)
     bisect_lo, bisect_hi, bisect_tol, bisect_lam_min, bisect_lam_max   the bisection controls
     bisect_below  the ray kinds on the small-lam side of the bisected switch (sweeps.bisect),
                 among entry, mid, tip, none, leakoff_arrest: ["entry"] (default) is the

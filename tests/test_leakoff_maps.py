@@ -478,7 +478,8 @@ def test_figures_per_C_slice_and_the_plug_map(syn, tmp_path):
     assert sorted(p.name for p in paths) == sorted(want)
     for p in paths:
         assert p.stat().st_size > 1000, p
-    again = figures.draw(ds, tmp_path / "again")
+    again = figures.draw(ds, tmp_path / "again", which=("10", "plugmap"))
+    assert len(again) == 2 * (3 + 2)
     for p in again:                                         # deterministic
         assert p.read_bytes() == (tmp_path / p.name).read_bytes(), p.name
     assert figures.slice_suffix(ds, 0) == "" and figures.slice_suffix(ds, 2) == "_C1"
