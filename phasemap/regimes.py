@@ -16,7 +16,8 @@ S_LAMBDA = 60.0
 REGIONS = ("O", "H", "S", "H-S")
 
 # states along a run (Result series); the cube stores the same states with a not_run code 0
-STATES = ("O", "H", "transport", "entry_plugged", "tip_plugged")
+STATES = ("O", "H", "transport", "entry_plugged", "tip_plugged", "mid_plugged",
+          "leakoff_arrested")
 
 
 def region(l_over_Lk, l_over_La, lam=None):
