@@ -1,7 +1,7 @@
 """The mapping commands: sweep, bisect, status (sweeps/ does the work; this parses and prints).
 
     phasemap sweep PLAN.toml [key=value ...] [--out CUBE.nc] [--workers N] [--scheduler ADDR]
-    phasemap bisect --Phi 0.25 [--tol 0.01] [--cube CUBE.nc] [--plan PLAN.toml] [--json]
+    phasemap bisect --Phi 0.25 [--C 0.1] [--tol 0.01] [--cube CUBE.nc] [--plan PLAN.toml] [--json]
     phasemap status CUBE.nc [--json]
 
 Exit status: 0 done; 1 some runs failed (the sweep still finished and recorded them);
@@ -40,8 +40,11 @@ def add_parsers(sub):
                        "from entry to tip at this Phi, with a resolution error bar (the same "
                        "bisection at the next coarser mesh).")
     b.add_argument("--Phi", required=True, metavar="PHI", help="injected concentration, in (0, 1)")
+    b.add_argument("--C", metavar="C", default="0", help="leak-off number Cn = C0/K0^2 >= 0 "
+                   "(default 0; with --cube, one of the cube's C values)")
     b.add_argument("--tol", metavar="TOL", help="relative bracket width to stop at, in (0, 1) (default: the plan's)")
-    b.add_argument("--plan", metavar="PLAN.toml", help="resolution and search range (default plan)")
+    b.add_argument("--plan", metavar="PLAN.toml", help="resolution, inlet and search range "
+                   "(default: sweeps/plans/default.toml, or leakoff.toml when --C > 0)")
     b.add_argument("overrides", nargs="*", metavar="key=value", help="plan overrides (TOML values)")
     b.add_argument("--cube", metavar="CUBE.nc", help="merge lam_c into this cube (and use its run store)")
     b.add_argument("--no-error-bar", action="store_true", help="skip the coarser-mesh bisection")
@@ -51,9 +54,13 @@ def add_parsers(sub):
                    "the bisection made, finished and failed, n_failed of them failed)")
     b.set_defaults(func=cmd_bisect)
 
-    f = sub.add_parser("figures", allow_abbrev=False, help="draw figs. 9, 10, 13, 14 from a cube",
-                       description="Draw the paper's figures 9, 10, 13, 14 (PNG and PDF) from a cube.")
-    f.add_argument("which", nargs="*", metavar="FIG", help="figure numbers (default: all of 9 10 13 14)")
+    f = sub.add_parser("figures", allow_abbrev=False, help="draw figs. 9, 10, 13, 14 (and the plug map) from a cube",
+                       description="Draw the paper's figures 9, 10, 13, 14 (PNG and PDF) from a cube, "
+                       "one set per leak-off slice C (fig13.png for C = 0 or the only slice, "
+                       "fig13_C0.1.png ...), and the plug map over (lam, C) per Phi "
+                       "(fig_plugmap_Phi0.2.png; by default only for a cube with several C).")
+    f.add_argument("which", nargs="*", metavar="FIG", help="figure names among 9 10 13 14 plugmap "
+                   "(default: 9 10 13 14, and plugmap when the cube has several C)")
     f.add_argument("--cube", metavar="CUBE.nc", default="outputs/cube.nc")
     f.add_argument("--out", metavar="DIR", default="outputs")
     f.set_defaults(func=cmd_figures)
@@ -66,25 +73,31 @@ def add_parsers(sub):
                     ("Phi", "injected concentration phibar_0, in (0, 1)"),
                     ("phi0", "injected volume fraction phi_0 (= 0.585 Phi), in (0, 0.585)"),
                     ("E", "[Pa]"), ("nu", ""), ("KIc", "[Pa m^0.5]"), ("mu", "[Pa s]"),
-                    ("Pw", "[Pa]"), ("l0", "[m]"), ("a", "particle radius [m]")):
+                    ("Pw", "[Pa]"), ("l0", "[m]"), ("a", "particle radius [m]"),
+                    ("C", "leak-off number Cn = C0/K0^2 >= 0 (default 0), within the cube's C range"),
+                    ("CL", "Carter leak-off coefficient of each wall [m/s^0.5] >= 0, with the "
+                           "physical flags (converted to Cn)")):
         p.add_argument(f"--{flag}", metavar="X", help=h or None)
     p.add_argument("--cube", metavar="CUBE.nc", default="outputs/cube.nc",
                    help="default: ./outputs/cube.nc, else the cube shipped in phasemap's outputs/")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_predict)
 
-    r = sub.add_parser("reproduce", allow_abbrev=False, help="the main job: cube and figures into outputs/",
+    r = sub.add_parser("reproduce", allow_abbrev=False, help="the main job: cubes and figures into outputs/",
                        description="Run the default plan on the local cluster (resuming if "
                        "interrupted), write outputs/cube.nc and figures 9, 10, 13, 14; then the "
                        "paper scheme's (sweeps/plans/paper.toml, a labelled diagnostic) into "
-                       "outputs/paper/.")
+                       "outputs/paper/, and the leak-off plan into outputs/leakoff/ with its "
+                       "figures (per C and the plug map).")
     r.add_argument("--plan", metavar="PLAN.toml", help="default: sweeps/plans/default.toml")
+    r.add_argument("--leakoff-plan", metavar="PLAN.toml", help="default: sweeps/plans/leakoff.toml")
     r.add_argument("overrides", nargs="*", metavar="key=value",
                    help="plan overrides, applied to every part run")
     r.add_argument("--out", metavar="DIR", default="outputs")
     r.add_argument("--only", metavar="PART", action="append",
-                   help="run only this part: converged (the default plan into DIR) or paper "
-                   "(the paper scheme into DIR/paper); repeatable. Default: all parts")
+                   help="run only this part: converged (the default plan into DIR), paper "
+                   "(the paper scheme into DIR/paper) or leakoff (the leak-off cube into "
+                   "DIR/leakoff); repeatable. Default: all parts")
     _cluster_args(r)
     r.set_defaults(func=cmd_reproduce)
 
@@ -164,10 +177,11 @@ def _runs_text(r):
 
 
 def _lambda_line(r):
+    at = f"Phi = {r['Phi']:g}" + (f", C = {r['C']:g}" if r.get("C") else "")
     if r["lambda_c"] is None:
-        return f"Phi = {r['Phi']:g}: {r['outcome']}: {r['reason']} ({_runs_text(r)})"
+        return f"{at}: {r['outcome']}: {r['reason']} ({_runs_text(r)})"
     err = f" +- {r['err']:.3g} (resolution)" if r.get("err") is not None else ""
-    return (f"Phi = {r['Phi']:g}: lambda_c = {r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
+    return (f"{at}: lambda_c = {r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
             f"{err} ({_runs_text(r)})")
 
 
@@ -184,6 +198,11 @@ def cmd_bisect(args):
     except ValueError:
         raise InputError("Phi", "a number in (0, 1)", args.Phi) from None
     in_range("Phi", Phi, 0.0, 1.0, lo_open=True)
+    try:
+        C = float(args.C)
+    except ValueError:
+        raise InputError("C", "a leak-off number >= 0", args.C) from None
+    in_range("C", C, 0.0, math.inf)
     tol = None
     if args.tol is not None:
         try:
@@ -192,7 +211,9 @@ def cmd_bisect(args):
             raise InputError("tol", "a number in (0, 1)", args.tol) from None
         if not (math.isfinite(tol) and 0.0 < tol < 1.0):
             raise InputError("tol", "a number in (0, 1)", args.tol)
-    plan = plan_of(args.plan, args.overrides)
+    # with leak-off the paper's default plan (closed start) cannot run: the leak-off plan's
+    # start, inlet and end rule are the default then
+    plan = plan_of(args.plan if args.plan or C == 0.0 else PLANS / "leakoff.toml", args.overrides)
     n = workers_of(args)
     ds = None
     if args.cube:
@@ -213,13 +234,21 @@ def cmd_bisect(args):
                 plan = Plan.from_resolved({**json.loads(plan.to_json()), **changes})
             except TypeError as e:
                 raise InputError("override", "plan keys of the right kind", str(e)) from None
+        if "lambda_c" in ds and plan.bisect_below != _cube.below_kinds(ds):
+            raise InputError("bisect_below", "the cube's switch (" + " ".join(
+                _cube.below_kinds(ds)) + " below lambda_c) to merge into it",
+                list(plan.bisect_below))
+        cube_C = [float(c) for c in ds["C"].values]
+        if not any(abs(c - C) <= 1e-12 * max(1.0, C) for c in cube_C):
+            raise InputError("C", "one of the cube's leak-off numbers " +
+                             ", ".join(f"{c:g}" for c in cube_C) + " (to merge into it)", args.C)
         store = store_for(cube_path)
     else:
         store = RunStore(default_store())
     with cluster(n, args.scheduler, quiet=args.json) as client:
         slots = len(client.scheduler_info()["workers"])
         rep = bisect_with(client, store, plan, [Phi], tol=tol, slots=slots,
-                          error_bar=not args.no_error_bar)[0]
+                          error_bar=not args.no_error_bar, Cs=[C])[0]
     rep["workers"] = slots
     rep["search_s"] = rep["wall_s"]
     rep["wall_s"] = time.perf_counter() - t_start       # cluster start included
@@ -251,7 +280,7 @@ def cmd_status(args):
           f"{out['missing']} missing; plug kinds {out['plug_kinds']}")
     for r in out.get("lambda_c", []):
         lc = "n/a" if r["lambda_c"] is None else f"{r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
-        print(f"  Phi = {r['Phi']:g}: lambda_c {lc} ({r['outcome']})")
+        print(f"  Phi = {r['Phi']:g}, C = {r['C']:g}: lambda_c {lc} ({r['outcome']})")
     return EXIT_OK
 
 
@@ -272,8 +301,8 @@ def _read_cube(text):
 def cmd_figures(args):
     from solver.params import InputError
     from .figures import FIGURES, draw
-    which = args.which or list(FIGURES)
-    for w in which:
+    which = args.which or None
+    for w in which or ():
         if w not in FIGURES:
             raise InputError("FIG", "figure numbers among " + " ".join(FIGURES), w)
     out = Path(args.out)
@@ -320,11 +349,20 @@ def cmd_predict(args):
         vals = {f: _float_flag(args, f, -math.inf) for f in phys_flags}
         if Phi is None:
             raise InputError("Phi", "given (or --phi0)", None)
-        kw["physical"] = Physical(**vals, Phi=Phi)
+        CL = _float_flag(args, "CL", -math.inf)
+        if CL is not None and args.C is not None:
+            raise InputError("CL", "not given together with --C (--CL gives C)", args.CL)
+        kw["physical"] = Physical(**vals, Phi=Phi, CL=0.0 if CL is None else CL)
     else:
+        if args.CL is not None:
+            raise InputError("CL", "given with the physical flags --" + " --".join(phys_flags)
+                             + " (or give the leak-off number --C)", args.CL)
         kw.update(lam=_float_flag(args, "lam", 0.0), K=_float_flag(args, "K", 0.0),
                   A=_float_flag(args, "A", 0.0))
-    kw["Phi"] = Phi
+    C = _float_flag(args, "C", -math.inf)
+    if C is not None and C < 0.0:
+        raise InputError("C", ">= 0 (the leak-off number C0/K0^2)", args.C)
+    kw["Phi"], kw["C"] = Phi, C
     cube = args.cube
     if cube == "outputs/cube.nc" and not Path(cube).exists():
         cube = str(PLANS.parent.parent / "outputs" / "cube.nc")   # the cube shipped with phasemap
@@ -335,7 +373,7 @@ def cmd_predict(args):
         return EXIT_OK
     lc = ("n/a (" + out["lambda_c_outcome"] + ")" if out["lambda_c"] is None else
           f"{out['lambda_c']:.4g} in [{out['lambda_c_lo']:.4g}, {out['lambda_c_hi']:.4g}]")
-    print(f"lam = {out['lam']:.4g}, Phi = {out['Phi']:g}: regime {out['regime']}, lambda_c {lc}; "
+    print(f"lam = {out['lam']:.4g}, Phi = {out['Phi']:g}, C = {out['C']:.4g}: regime {out['regime']}, lambda_c {lc}; "
           f"plug expected: {out['plug']}")
     if out.get("note"):
         print("  " + out["note"])
@@ -347,12 +385,14 @@ def cmd_predict(args):
     return EXIT_OK
 
 
-REPRODUCE_PARTS = ("converged", "paper")
+REPRODUCE_PARTS = ("converged", "paper", "leakoff")
 
 
 def cmd_reproduce(args):
-    """Every part into its directory: converged (the plan, default sweeps/plans/default.toml)
-    into DIR, paper (sweeps/plans/paper.toml, the paper scheme) into DIR/paper."""
+    """Every part into its directory: converged (the plan, default sweeps/plans/default.toml;
+    the paper's cube, C = 0) into DIR, paper (sweeps/plans/paper.toml, the paper scheme) into
+    DIR/paper, leakoff (sweeps/plans/leakoff.toml, the cube with a leak-off axis) into
+    DIR/leakoff."""
     import time
     from solver.params import InputError
     t0 = time.perf_counter()
@@ -361,14 +401,19 @@ def cmd_reproduce(args):
         if part not in REPRODUCE_PARTS:
             raise InputError("only", "one of " + ", ".join(REPRODUCE_PARTS), part)
     if args.plan and "converged" not in parts:
-        raise InputError("plan", "left out with --only paper (its plan is sweeps/plans/paper.toml)",
-                         args.plan)
+        raise InputError("plan", "left out with --only paper/leakoff (their plans are "
+                         "sweeps/plans/paper.toml, leakoff.toml)", args.plan)
+    if args.leakoff_plan and "leakoff" not in parts:
+        raise InputError("leakoff-plan", "given only when the leakoff part runs",
+                         args.leakoff_plan)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError("out", "a directory", args.out)
     n = workers_of(args)
     jobs = dict(converged=(plan_of(args.plan, args.overrides), out),
-                paper=(plan_of(str(PLANS / "paper.toml"), args.overrides), out / "paper"))
+                paper=(plan_of(str(PLANS / "paper.toml"), args.overrides), out / "paper"),
+                leakoff=(plan_of(str(args.leakoff_plan or PLANS / "leakoff.toml"),
+                                 args.overrides), out / "leakoff"))
     failed = 0
     for part in parts:                  # every plan is checked before any run starts
         plan, where = jobs[part]

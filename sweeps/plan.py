@@ -1,4 +1,4 @@
-"""Sampling plans: which rays (lam, Phi) to run, at which resolution, and which Phi to bisect.
+"""Sampling plans: which rays (lam, Phi, C) to run, at which resolution, and which Phi to bisect.
 
 A run starts at (K0, A0) and, as the fracture grows, follows a ray of slope lam = K^2/A in the
 (l/L_k, l/L_a) plane of figs. 9, 10, 13 (l/L_k = l/(l0 K0^2), l/L_a = l/(l0 A0), eq. 3.15).
@@ -42,9 +42,31 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
                 step, solver.transport_implicit) or "explicit" (CFL sub-steps, whose work
                 grows like 1/(smallest tip cell)); the donor and paper fluxes always step
                 explicitly
+    plug_entry_max, plug_tip_min   where a plug is entry (x_plug/l < plug_entry_max), tip
+                (x_plug/l > plug_tip_min) or mid (in between), 0 <= entry_max <= tip_min <= 1
+    start       "closed" (default, the paper's closed initial crack) or "griffith" (uniformly
+                pressurised at t = 0; leak-off drains a closed crack at once, so leak-off plans
+                start open)
+    C           list of leak-off numbers Cn = C0/K0^2 = C' E' T*^{1/2}/(P_w L_k) >= 0, C' = 2 C_L
+                (solver.params.Dimensionless.from_ray); every ray is run at every C. Default
+                [0.0]: no leak-off, the paper's model
+    fluid_inlet "pressure" (default: p(0) = P_w, eq. 2.12) or "rate" (a constant inflow)
+    Qr          the rate inlet's rate number Q/K0^4 per wing (Q in P_w^4 l0^2/(E'^3 mu')),
+                > 0; only with fluid_inlet = "rate" (0, the default, otherwise)
+    Qn          the pump number Qmax/K0^4 per wing (pressure inlet only): the inflow is capped
+                at Qmax, p(0) falls below P_w while capped; inf (default): no pump limit
+    t_max       the largest time (in T*, the same for every ray of a plan) a ray is followed
+                to: a leak-off ray may arrest or slow down and never reach l_max; inf: none
+    stop_at_arrest  end a run at its first arrest after a plug or caused by leak-off (true),
+                or follow it to l_max / t_max (false, default: an arrest at the start of a ray
+                can be transient, the fracture refills and propagates again)
     positions   number of sample points along each ray in the cube
-    bisect_Phi  Phi values whose lam_c is bisected (empty: none)
+    bisect_Phi  Phi values whose lam_c is bisected, at every C of the plan (empty: none)
     bisect_lo, bisect_hi, bisect_tol, bisect_lam_min, bisect_lam_max   the bisection controls
+    bisect_below  the ray kinds on the small-lam side of the bisected switch (sweeps.bisect),
+                among entry, mid, tip, none, leakoff_arrest: ["entry"] (default) is the
+                paper's lam_c (entry plug -> not entry); ["entry", "mid"] where the plugs on the
+                mouth side stop; ["entry", "mid", "tip"] where plugging stops
 """
 import json
 import math
@@ -53,9 +75,11 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from solver.params import InputError
-from solver.simulate import (BLOCKING_AT, PAPER, SCHEMES, TRANSPORT_STEPPING, TRANSPORTS, Options,
-                             n_tip_max)
+from solver.params import INLETS, InputError
+from solver.simulate import (BLOCKING_AT, PAPER, SCHEMES, STARTS, TRANSPORT_STEPPING, TRANSPORTS,
+                             Options, n_tip_max)
+
+from .bisect import KINDS as BISECT_KINDS
 
 DEFAULT_START_LK = 1.04 / 32.0
 # the [scheme] keys' defaults (a plan's own value wins); see the module docstring
@@ -89,6 +113,15 @@ class Plan:
     blocking_at: str = None
     plug_phib: float = None
     transport_stepping: str = "auto"
+    plug_entry_max: float = 1.0 / 3.0
+    plug_tip_min: float = 2.0 / 3.0
+    start: str = "closed"
+    C: tuple = (0.0,)
+    fluid_inlet: str = "pressure"
+    Qr: float = 0.0
+    Qn: float = math.inf
+    t_max: float = math.inf
+    stop_at_arrest: bool = False
     positions: int = 64
     bisect_Phi: tuple = ()
     bisect_lo: float = 1.0
@@ -96,6 +129,7 @@ class Plan:
     bisect_tol: float = 0.02
     bisect_lam_min: float = 0.05
     bisect_lam_max: float = 2000.0
+    bisect_below: tuple = ("entry",)
 
     def __post_init__(self):
         _check(self)
@@ -196,27 +230,70 @@ def _check(p):
     # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0)
     Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
             mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max)
+    _check_leakoff(p)
     if p.scheme == "converged":          # the paper scheme's fixed elements have no grading
-        _check_finest_ray(p)
+        _check_finest_ray(p)             # after the leak-off keys: its Options carry them
 
 
 def _check_finest_ray(p):
     """The finest grading any ray of the plan gets (the longest ray: tip_cell adds tip cells as
     l grows) must be one Options accept, within the explicit transport sub-step budget
-    (solver.simulate.check_substep_budget): refused here, before any worker runs it."""
-    from sweeps.rays import ray_end, ray_n_tip
-    lam = min(p.lams())
-    l_end = ray_end(p, lam)
-    k = ray_n_tip(p, l_end)
+    (solver.simulate.check_substep_budget): refused here, before any worker runs it. Its
+    Options are built as the run builds them (sweeps.rays.ray_options of its spec, with the
+    plan's start, t_max, stop_at_arrest and plug thresholds; Phi and C do not enter them). The
+    bisection's rays reach down to bisect_lam_min, so that bound counts when it bisects."""
+    from sweeps.rays import ray_options, ray_spec
+    lam = min(p.lams() + ((p.bisect_lam_min,) if p.bisect_Phi else ()))
+    spec = ray_spec(p, lam, 0.0, p.C[-1], what="plug")
+    k, l_end = spec["n_tip"], spec["l_end"]
     try:
-        Options(n=p.n, n_tip=k, l_end=l_end, transport=p.transport, blocking_at=p.blocking_at,
-                plug_phib=p.plug_phib)
+        ray_options(spec)
     except InputError as e:
         if k == p.n_tip:
             raise
         raise InputError("n_tip", f"one whose finest ray Options accept: tip_cell = "
                          f"{p.tip_cell:g} grows it to {k} on the ray lam = {lam:g} (to l = "
                          f"{l_end:g} l0), and there {e}", p.n_tip) from None
+
+
+def _check_leakoff(p):
+    """The leak-off, inlet and end-rule keys (see the module docstring)."""
+    C = _floats("C", p.C, 0.0, math.inf, lo_open=False)
+    if not C:
+        raise InputError("C", "a non-empty list of leak-off numbers >= 0", list(p.C))
+    object.__setattr__(p, "C", tuple(sorted(set(C))))
+    for name in ("plug_entry_max", "plug_tip_min"):
+        _floats(name, getattr(p, name), 0.0, 1.0, lo_open=False, hi_open=False)
+        object.__setattr__(p, name, float(getattr(p, name)))
+    if p.plug_tip_min < p.plug_entry_max:
+        raise InputError("plug_tip_min", f"in [plug_entry_max = {p.plug_entry_max:g}, 1]",
+                         p.plug_tip_min)
+    if p.start not in STARTS:
+        raise InputError("start", " or ".join(STARTS), p.start)
+    if p.fluid_inlet not in INLETS:
+        raise InputError("fluid_inlet", " or ".join(INLETS), p.fluid_inlet)
+    if p.fluid_inlet == "rate":
+        _floats("Qr", p.Qr, 0.0, math.inf)
+    elif not (isinstance(p.Qr, (int, float)) and p.Qr == 0):
+        raise InputError("Qr", "0 (left out) with fluid_inlet = pressure (a rate number is "
+                         "for the rate inlet)", p.Qr)
+    object.__setattr__(p, "Qr", float(p.Qr))
+    if isinstance(p.Qn, bool) or not isinstance(p.Qn, (int, float)) or not p.Qn > 0:
+        raise InputError("Qn", "> 0 (the pump number Qmax/K0^4; inf: no pump limit)", p.Qn)
+    if p.Qn != math.inf and p.fluid_inlet != "pressure":
+        raise InputError("Qn", "inf (left out) with fluid_inlet = rate (a pump limit is for "
+                         "the pressure inlet; the rate inlet already fixes the inflow)", p.Qn)
+    object.__setattr__(p, "Qn", float(p.Qn))
+    if isinstance(p.t_max, bool) or not isinstance(p.t_max, (int, float)) or not p.t_max > 0:
+        raise InputError("t_max", "> 0 (in T*; inf: no time limit)", p.t_max)
+    object.__setattr__(p, "t_max", float(p.t_max))
+    if not isinstance(p.stop_at_arrest, bool):
+        raise InputError("stop_at_arrest", "true or false", p.stop_at_arrest)
+    below = p.bisect_below if isinstance(p.bisect_below, (list, tuple)) else (p.bisect_below,)
+    if not below or any(k not in BISECT_KINDS for k in below) or set(below) == set(BISECT_KINDS):
+        raise InputError("bisect_below", "a non-empty list of kinds among " +
+                         ", ".join(BISECT_KINDS) + ", not all of them", list(below))
+    object.__setattr__(p, "bisect_below", tuple(k for k in BISECT_KINDS if k in below))
 
 
 FIELDS = {f.name: f for f in fields(Plan)}

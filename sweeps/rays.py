@@ -12,12 +12,13 @@ import numpy as np
 from solver.params import Dimensionless
 from solver.simulate import FAILED, n_tip_max, scheme_options, simulate, tip_graded_faces
 
-# state along a ray (cube variable `state`): integer codes with a not_run code 0 (new codes
-# only ever go at the end, so old cubes decode; "mid" is the solver's plug kind between the
-# inner and outer thirds of the wing, solver.simulate.Options.plug_entry_max / plug_tip_min)
+# state along a ray (cube variable `state`): integer codes with a not_run code 0, each name one
+# CF flag_meanings word; new codes only ever go at the end, so old cubes decode
 STATE_CODES = {"not_run": 0, "O": 1, "H": 2, "transport": 3, "entry_plugged": 4, "tip_plugged": 5,
-               "mid_plugged": 6}
-PLUG_CODES = {"not_run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4, "mid": 5}
+               "mid_plugged": 6, "leakoff_arrested": 7}
+# what a ray ends in (cube variable `plug`): a plug kind, or a leak-off arrest (not a plug)
+PLUG_CODES = {"not_run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4, "mid": 5,
+              "leakoff_arrest": 6}
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 
 
@@ -31,7 +32,8 @@ def tip_cells(n, n_tip, l_end, tip_cell, ratio=1.5):
 
 
 def ray_end(plan, lam):
-    """l_end (in l0) of the ray lam: l_max, or where l/L_a reaches La_max."""
+    """l_end (in l0) of the ray lam: l_max, or where l/L_a reaches La_max (a leak-off ray may
+    also end earlier, at the plan's t_max or, with stop_at_arrest, at an arrest)."""
     return float(min(plan.l_max, plan.La_max * (plan.K0 * plan.K0 / lam)))   # La_max A0
 
 
@@ -41,11 +43,13 @@ def ray_n_tip(plan, l_end):
                                                                   plan.tip_cell)
 
 
-def ray_spec(plan, lam, Phi, *, what="trajectory"):
-    """The inputs of one run of `plan` on the ray lam at Phi (all that decides its result).
+def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
+    """The inputs of one run of `plan` on the ray lam at Phi and leak-off number C (all that
+    decides its result).
 
     what="trajectory" samples the series along the ray (figures); "plug" keeps only the plug
-    kind, time and place (bisection), and both stop at the plug."""
+    kind, time and place (bisection), and both stop at the plug. A spec written before the
+    leak-off keys existed lacks them: `run_ray` reads it as C = 0 with the paper's inlet."""
     K0 = plan.K0
     A0 = K0 * K0 / lam
     l_end = ray_end(plan, lam)
@@ -53,7 +57,10 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
                 inlet=plan.inlet, plug_phib=plan.plug_phib, transport=plan.transport,
                 blocking_at=plan.blocking_at, transport_stepping=plan.transport_stepping,
                 positions=plan.positions if what == "trajectory" else 0,
-                logl_max=math.log10(plan.l_max))
+                logl_max=math.log10(plan.l_max),
+                C=float(C), fluid_inlet=plan.fluid_inlet, Qr=plan.Qr, Qn=plan.Qn,
+                start=plan.start, t_max=plan.t_max, stop_at_arrest=plan.stop_at_arrest,
+                plug_entry_max=plan.plug_entry_max, plug_tip_min=plan.plug_tip_min)
     if plan.scheme == "paper":           # the paper's fixed elements: no n, n_tip
         spec.update(scheme="paper", dx=plan.dx)
     else:
@@ -61,10 +68,36 @@ def ray_spec(plan, lam, Phi, *, what="trajectory"):
     return spec
 
 
+# the keys a spec from before leak-off lacks, and what they meant then (and before the implicit
+# transport, a spec without transport_stepping ran explicitly)
+SPEC_DEFAULTS = dict(C=0.0, fluid_inlet="pressure", Qr=0.0, Qn=math.inf, start="closed",
+                     t_max=math.inf, stop_at_arrest=False, plug_entry_max=0.5, plug_tip_min=0.5,
+                     scheme="converged", transport_stepping="explicit")
+
+
 def positions(spec):
     """Sample points along the ray, common to every ray of a plan: log10(l/l0) from 0 to
     log10(l_max) (a ray whose l_end is shorter is not_run beyond it)."""
     return np.linspace(0.0, spec["logl_max"], spec["positions"])
+
+
+def final_arrest(res):
+    """The arrest a run ends in (the last arrest with no propagation after it), or None. A run
+    can arrest and propagate again (a crack started at the propagation threshold that leak-off
+    drains, then refills): only an arrest that lasts to the end of the run is its outcome."""
+    last = None
+    for e in res.events:
+        if e["kind"] == "arrest":
+            last = e
+        elif e["kind"] == "propagation":
+            last = None
+    return last
+
+
+def ends_in_leakoff_arrest(res):
+    """The run ends arrested by leak-off, with no plug (solver.simulate: not a plug)."""
+    a = final_arrest(res)
+    return res.event("plug") is None and a is not None and a.get("cause") == "leakoff"
 
 
 def _states(res):
@@ -77,6 +110,8 @@ def _states(res):
         code[t >= entry["t"]] = STATE_CODES["transport"]
     if plug is not None:
         code[t >= plug["t"]] = STATE_CODES[plug["where"] + "_plugged"]
+    elif ends_in_leakoff_arrest(res):
+        code[t >= final_arrest(res)["t"]] = STATE_CODES["leakoff_arrested"]
     return code
 
 
@@ -89,8 +124,8 @@ def _sample(res, spec):
     reached = (pos <= logl[-1] + 1e-12) & (idx >= 0)
     idx = np.clip(idx, 0, logl.size - 1)
     state = _states(res)[idx]
-    plug = res.event("plug")
-    if plug is not None:                 # past the plug, to the ray's end: the plugged region
+    if res.event("plug") is not None or ends_in_leakoff_arrest(res):
+        # past the plug (or the leak-off arrest), to the ray's end: the plugged (arrested) region
         reached = reached | ((pos > logl[-1]) & (pos <= math.log10(spec["l_end"]) + 1e-12))
     state = np.where(reached, state, STATE_CODES["not_run"])
     lp = np.asarray(res.lp)[idx] / np.asarray(res.l)[idx]
@@ -100,22 +135,41 @@ def _sample(res, spec):
 
     return dict(state=[int(s) for s in state],
                 lp_over_l=[float(v) if r else None for v, r in zip(lp, reached)],
-                t=col(res.t), q0=col(res.q0), logl_reached=float(logl[-1]))
+                t=col(res.t), q0=col(res.q0), p0=col(res.p0), logl_reached=float(logl[-1]))
+
+
+def ray_kind(rec):
+    """What a ray record ends in, as a PLUG_CODES name: its plug kind, "leakoff_arrest", "none"
+    or "failed" (a record from before leak-off has no outcome: its plug kind)."""
+    if rec["plug"] != "none":
+        return rec["plug"]
+    return "leakoff_arrest" if rec.get("outcome") == "leakoff_arrest" else "none"
+
+
+def ray_options(spec):
+    """The solver Options of the run of a spec (a spec from before leak-off: SPEC_DEFAULTS).
+    Options check the explicit transport sub-step budget (solver.simulate.check_substep_budget),
+    so sweeps.plan builds its finest ray's Options here, as the run will."""
+    s = {**SPEC_DEFAULTS, **spec}
+    mesh = dict(dx=s["dx"]) if s["scheme"] == "paper" else dict(n=s["n"], n_tip=s["n_tip"])
+    return scheme_options(s["scheme"], l_end=s["l_end"], t_end=s["t_max"], start=s["start"],
+                          inlet_blocking=s["inlet"] == "blocked", plug_phib=s["plug_phib"],
+                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],
+                          transport=s["transport"], blocking_at=s["blocking_at"],
+                          transport_stepping=s["transport_stepping"], stop_at_plug=True,
+                          stop_at_arrest=s["stop_at_arrest"], max_steps=400_000, **mesh)
 
 
 def run_ray(spec):
     """Simulate one ray to its plug or its end; a JSON-able record."""
     t0 = time.perf_counter()
-    prm = Dimensionless(K0=spec["K0"], A0=spec["A0"], Phi=spec["Phi"])
-    scheme = spec.get("scheme", "converged")
-    mesh = dict(dx=spec["dx"]) if scheme == "paper" else dict(n=spec["n"], n_tip=spec["n_tip"])
-    # old specs, from before the implicit transport, ran explicitly
-    opt = scheme_options(scheme, l_end=spec["l_end"], inlet_blocking=spec["inlet"] == "blocked",
-                         plug_phib=spec["plug_phib"], transport=spec["transport"],
-                         blocking_at=spec["blocking_at"], stop_at_plug=True, max_steps=400_000,
-                         transport_stepping=spec.get("transport_stepping", "explicit"), **mesh)
-    res = simulate(prm, opt)
-    plug, entry, arrest = res.event("plug"), res.event("entry"), res.event("arrest")
+    s = {**SPEC_DEFAULTS, **spec}
+    K0 = s["K0"]
+    prm = Dimensionless.from_ray(K0, s["lam"], s["Phi"], Cn=s["C"], Qn=s["Qn"],
+                                 inlet=s["fluid_inlet"], Q=s["Qr"] * K0 ** 4)
+    res = simulate(prm, ray_options(s))
+    plug, entry, arrest = res.event("plug"), res.event("entry"), final_arrest(res)
+    pump = [e for e in res.events if e["kind"] == "pump_limit"]
     finite = all(np.all(np.isfinite(getattr(res, k))) for k in ("t", "l", "w0", "p0", "q0"))
     failed = res.status == FAILED or not finite
     rec = dict(spec=spec, status=STATUS_NAMES.get(res.status, "failed") if finite else "failed",
@@ -125,7 +179,14 @@ def run_ray(spec):
                t_plug=plug["t"] if plug else None, l_plug=plug["l"] if plug else None,
                x_plug=plug["x"] if plug else None,
                t_entry=entry["t"] if entry else None, l_entry=entry["l"] if entry else None,
-               t_arrest=arrest["t"] if arrest else None,
+               t_arrest=arrest["t"] if arrest else None, l_arrest=arrest["l"] if arrest else None,
+               arrest_cause=arrest.get("cause") if arrest else None,
+               outcome=("failed" if failed and plug is None else "plug" if plug else
+                        "leakoff_arrest" if ends_in_leakoff_arrest(res) else "none"),
+               n_arrests=sum(e["kind"] == "arrest" for e in res.events),
+               pump_switches=len(pump), t_pump=pump[0]["t"] if pump else None,
+               efficiency=float(res.efficiency), leaked=float(res.leaked),
+               l_end_reached=float(res.l[-1]), t_end_reached=float(res.t[-1]),
                phib_max=float(res.phib_max), n_steps=int(res.n_steps), substeps=int(res.substeps),
                transport_work=int(res.transport_work),
                transport_fallbacks=int(res.transport_fallbacks),
