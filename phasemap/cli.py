@@ -456,7 +456,7 @@ def _leakoff_report(res, phys):
     if res is None or res.status == 1:
         return dict(outcome="none", arrest_cause=None, efficiency=None, leaked=None,
                     pump_switches=0)
-    a = res.event("arrest")
+    a = res.final_arrest
     return dict(outcome=res.outcome, arrest_cause=a.get("cause") if a else None,
                 efficiency=_finite_or_none(res.efficiency),
                 leaked=_finite_or_none(res.leaked * phys.W_scale * phys.l0),

@@ -54,7 +54,10 @@ class Options:
     tip_ratio toward the front), elasticity computed once; "fixed": the paper's cells of size
     dx, one cell added per propagating step (dt is then the unknown).
     growth: target relative growth dl/l per step (bounded mesh); dw_max: target largest relative
-    change of a cell opening per step. start="closed": the crack of length l0 is closed (opening
+    change of a cell opening per step; dphib_max: target largest change of a cell's phibar per
+    step (phibar is frozen over the fluid step, eq. 4.1; a slurry that dehydrates in a crack
+    at rest changes it fast while w hardly moves).
+    start="closed": the crack of length l0 is closed (opening
     closed_eps times the Griffith one) when the wellbore is pressurised at t = 0 (the paper's
     start); "griffith": uniformly pressurised at t = 0.
     inlet_blocking: the injected particle flux is Phi q^s times B(w(0)/a) (held in the wellbore
@@ -97,6 +100,7 @@ class Options:
     dx: float = 0.1
     growth: float = 0.002
     dw_max: float = 0.05
+    dphib_max: float = 0.05
     start: str = "closed"
     closed_eps: float = 1e-3
     t_end: float = math.inf
@@ -155,6 +159,7 @@ class Options:
             raise InputError("dx", "at most l0/4 (four elements on the initial crack)", self.dx)
         positive("growth", self.growth)
         positive("dw_max", self.dw_max)
+        positive("dphib_max", self.dphib_max)
         if any(not (math.isfinite(float(t)) and t >= 0) for t in self.profile_times):
             raise InputError("profile_times", "finite times >= 0", self.profile_times)
         if self.transport not in TRANSPORTS:
@@ -231,6 +236,7 @@ class Result:
     fallbacks: int = 0      # fixed mesh: steps in which the one-element advance failed and the
                             # front was held for one frozen step (counted, not an arrest)
     leaked: float = 0.0     # fluid lost to leak-off, both wings (solver.leakoff)
+    volume0: float = 0.0    # the initial crack's fluid volume, both wings
     floor_source: float = 0.0   # fluid the floor rule added where a closing tip pushed the
                                 # last fluid out of a dried cell (solver.flow; both wings)
 
@@ -250,17 +256,32 @@ class Result:
 
     @property
     def outcome(self):
-        """'plug' (a plug formed), 'leakoff_arrest' (the front stopped with no jammed cell
-        because leak-off took the fluid: not a plug) or 'none'."""
+        """'plug' (a plug formed), 'leakoff_arrest' (the run ends with its front stopped and no
+        jammed cell because leak-off took the fluid: not a plug) or 'none'."""
         if self.event("plug"):
             return "plug"
-        a = self.event("arrest")
+        a = self.final_arrest
         return "leakoff_arrest" if a is not None and a.get("cause") == "leakoff" else "none"
 
     @property
+    def final_arrest(self):
+        """The arrest the run ends in (the last one with no propagation after it), or None: an
+        early arrest can be transient (leak-off drains a crack near its threshold, which then
+        refills and propagates again)."""
+        last = None
+        for e in self.events:
+            if e["kind"] == "arrest":
+                last = e
+            elif e["kind"] == "propagation":
+                last = None
+        return last
+
+    @property
     def efficiency(self):
-        """Fluid stored / fluid injected (1 without leak-off)."""
-        return self.volume / self.injected if self.injected > 0.0 else 1.0
+        """Fluid in the fracture / all fluid that entered it (the initial crack's included, so
+        that an open start that leak-off drains reads in [0, 1]); 1 without leak-off."""
+        total = self.injected + self.volume0
+        return (self.volume + self.volume0) / total if total > 0.0 else 1.0
 
     @property
     def particle_mass_error(self):
@@ -691,7 +712,9 @@ def simulate(params, options=None):
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
+        phib_before = part.phib[: w.size].copy()
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0)
+        dphib = float(np.max(np.abs(part.phib[: w.size] - phib_before))) if part.on else 0.0
         history.advance(l, t, l_new, t + dt_new)
         w_prev, dt_prev = (w, dt_new) if w_new.size == w.size else (None, 0.0)
         w, l, t = w_new, l_new, t + dt_new
@@ -725,9 +748,16 @@ def simulate(params, options=None):
             status, message = SUCCESS, f"stopped at the arrest ({cause})"
             break
         factor = min(2.0, opt.dw_max / dw) if dw > 0 else 2.0
+        if dphib > 0.0:                 # phibar is frozen over the fluid step (eq. 4.1)
+            factor = min(factor, opt.dphib_max / dphib)
         if growth > 0 and not fixed:
             factor = min(factor, opt.growth / growth)
         dt = dt_new * max(0.3, factor)
+    if (prm.C0 > 0.0 and status == SUCCESS and part.event_plug is None and not propagating
+            and not any(e["kind"] in ("propagation", "arrest") for e in events)):
+        # the front never moved: leak-off took the fluid from the start (K0 < 4 sqrt 2, so
+        # without it the crack would have propagated), a leak-off arrest from t = 0
+        events.append(dict(kind="arrest", t=0.0, l=1.0, cause="leakoff", never_propagated=True))
     rec["q0"][0] = rec["q0"][1] if len(rec["q0"]) > 1 and opt.start != "closed" else rec["q0"][0]
     arr = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
     return Result(status, message, prm, opt, t=arr["t"], l=arr["l"], w0=arr["w0"], p0=arr["p0"],
@@ -740,7 +770,7 @@ def simulate(params, options=None):
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, transport_work=part.work,
                   transport_fallbacks=part.fallbacks, profiles=profiles, fallbacks=int(fallbacks),
-                  leaked=leaked, floor_source=floor_source)
+                  leaked=leaked, floor_source=floor_source, volume0=volume0)
 
 
 def _predictor(w, w_prev, l, dt, dt_prev, V_front):

@@ -82,16 +82,8 @@ def positions(spec):
 
 
 def final_arrest(res):
-    """The arrest a run ends in (the last arrest with no propagation after it), or None. A run
-    can arrest and propagate again (a crack started at the propagation threshold that leak-off
-    drains, then refills): only an arrest that lasts to the end of the run is its outcome."""
-    last = None
-    for e in res.events:
-        if e["kind"] == "arrest":
-            last = e
-        elif e["kind"] == "propagation":
-            last = None
-    return last
+    """The arrest a run ends in (solver.simulate.Result.final_arrest), or None."""
+    return res.final_arrest
 
 
 def ends_in_leakoff_arrest(res):

@@ -319,10 +319,12 @@ def test_plan_bad_overrides_raise_input_error(case, param):
 @pytest.mark.parametrize("case", [["n=96", "n_tip=32"], ["n_tip=28"], ["tip_cell=1e-6"]])
 def test_plan_refuses_a_grading_over_the_substep_budget(case):
     """n_tip (given, or grown by tip_cell on the plan's longest ray) whose smallest cell needs
-    more explicit transport sub-steps than the budget: refused naming n_tip, before any run."""
+    more explicit transport sub-steps than the budget: refused naming n_tip, before any run
+    (the budget is the explicit kernel's: the implicit default has none)."""
     from solver.simulate import SUBSTEP_BUDGET
+    load(PLANS / "default.toml", case + ["transport_stepping=\"implicit\""])
     with pytest.raises(InputError) as e:
-        load(PLANS / "default.toml", case)
+        load(PLANS / "default.toml", case + ["transport_stepping=\"explicit\""])
     assert e.value.param == "n_tip" and "sub-steps" in str(e.value)
     assert f"{SUBSTEP_BUDGET:.0e}" in str(e.value)
 
@@ -709,8 +711,9 @@ def test_plan_budget_covers_the_bisection_rays():
     """The bisection reaches down to bisect_lam_min, whose ray is longer than any swept one, so
     tip_cell grows its grading further: with short swept rays (lam = 100 to l/L_a = 10, 3.1 l0:
     12 tip cells) but bisection rays to 2000 l0 (28 tip cells at tip_cell = 1e-3, over the
-    27 the budget allows at n = 24) the plan is refused naming n_tip; without bisection it is not."""
-    base = ["lam=[100.0]", "La_max=10.0", "tip_cell=1e-3"]
+    27 the budget allows at n = 24, explicit transport) the plan is refused naming n_tip;
+    without bisection it is not."""
+    base = ["lam=[100.0]", "La_max=10.0", "tip_cell=1e-3", 'transport_stepping="explicit"']
     assert load(PLANS / "default.toml", base + ["bisect_Phi=[]"]).bisect_Phi == ()
     with pytest.raises(InputError) as e:
         load(PLANS / "default.toml", base)
