@@ -158,14 +158,19 @@ def test_kgd_tends_to_the_leakoff_vertex():
     an exposure history t0 = t (x/l)^2) gives l_mt = Q0 t^{1/2}/(pi C'). The shortfall of l
     below l_mt is the stored fraction (efficiency eta) to first order; the rest is the
     exposure history, which lags the t^{1/2} law by a relative O(eta) too: required
-    |l/l_mt - 1| <= 2 eta, and the shortfall must shrink as eta does."""
-    ph, r = _kgd_leak(1e-4, 2000.0)
-    t = r.t * ph.T_star
-    eta_end = r.efficiency
-    l_mt = ph.Q0 * np.sqrt(t[-1]) / (np.pi * ph.Cp)
-    err_end = abs(r.l[-1] * ph.l0 / l_mt - 1.0)
-    assert eta_end < 0.2
-    assert err_end <= 2.0 * eta_end
+    0 < 1 - l/l_mt <= 2 eta at 500 and 2000 s, and the shortfall shrinks as eta does (measured:
+    0.101 at eta = 0.111, 0.074 at eta = 0.082)."""
+    shortfall, eta = [], []
+    for t_end in (500.0, 2000.0):
+        ph, r = _kgd_leak(1e-4, t_end)
+        l_mt = ph.Q0 * np.sqrt(t_end) / (np.pi * ph.Cp)
+        shortfall.append(1.0 - r.l[-1] * ph.l0 / l_mt)
+        eta.append(r.efficiency)
+        assert r.mass_error < 1e-10
+    assert eta[1] < eta[0] < 0.2
+    for s, e in zip(shortfall, eta):
+        assert 0.0 < s <= 2.0 * e
+    assert shortfall[1] < shortfall[0]
 
 
 def test_leakoff_runs_step_the_transport_explicitly_by_default():
