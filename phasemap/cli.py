@@ -45,9 +45,9 @@ VALID = {
     "t-end": "> 0 [s]",
     "l-end": "> l0 [m]",
     "n": "an integer >= 4",
-    "n-tip": "an integer >= 0 (at most 27 at n = 24, 24 at n = 96: a finer grading needs more "
-             "explicit transport sub-steps than the budget solver.simulate.SUBSTEP_BUDGET; and "
-             "the smallest tip cell must stay >= 1e-9 of l)",
+    "n-tip": "an integer >= 0 (the smallest tip cell must stay >= 1e-9 of l, about 40 cells; "
+             "with --transport-stepping explicit at most 27 at n = 24, 24 at n = 96, the "
+             "sub-step budget solver.simulate.SUBSTEP_BUDGET)",
     "dx": "> 0 [m], with l0/dx an integer",
 }
 REQUIRED = ("E", "nu", "KIc", "mu", "Pw", "l0")
@@ -114,8 +114,9 @@ def build_parser():
     m.add_argument("--n", metavar="N", help="cells on the bounded (moving) mesh, >= 4")
     m.add_argument("--dx", metavar="M", help="cell size [m] of the fixed mesh; l0/dx an integer")
     g.add_argument("--n-tip", dest="n_tip", metavar="K",
-                   help="tip-graded cells added to the bounded mesh, >= 0 (at most 27 at n = 24: "
-                   "a finer grading needs more explicit transport sub-steps than the budget). "
+                   help="tip-graded cells added to the bounded mesh, >= 0 (at most about 40: "
+                   "the smallest cell stays >= 1e-9 of l; with --transport-stepping explicit at "
+                   "most 27 at n = 24, the sub-step budget). "
                    "Default: 0 for clean fluid (with n = 48); with particles the sweeps' "
                    "resolution (n = 24 and at least 8 tip cells, as many as make the smallest "
                    "<= 0.1 l0 at --l-end), "
@@ -134,6 +135,11 @@ def build_parser():
                    "on its l0 = 0.1 m, closed start, its printed flux rule with each element's "
                    "own B, explicit CFL sub-steps, plug at phibar = 1); --dx, --start, "
                    "--particle-inlet still override")
+    g.add_argument("--transport-stepping", dest="transport_stepping",
+                   choices=("implicit", "explicit"),
+                   help="implicit (default): one monotone backward-Euler particle update per "
+                   "step; explicit: CFL sub-steps (their number, set by the smallest tip cell, "
+                   "is budgeted: --n-tip is refused above it)")
     g.add_argument("--stop-at-plug", dest="stop_at_plug", action="store_true",
                    help="end the run at the plug (only the plug kind is needed)")
     g.add_argument("--stop-at-arrest", dest="stop_at_arrest", action="store_true",
@@ -257,6 +263,8 @@ def resolve_inputs(args):
     # --stop-at-plug were parsed but never reached the Options
     if getattr(args, "particle_inlet", None) is not None:
         values["particle_inlet"] = args.particle_inlet
+    if getattr(args, "transport_stepping", None) is not None:
+        values["transport_stepping"] = args.transport_stepping
     for k in ("stop_at_plug", "stop_at_arrest"):
         if getattr(args, k, False):
             values[k] = True
@@ -372,6 +380,8 @@ def make_options(values, phys):
         kw["start"] = values["start"]
     if values.get("particle_inlet") is not None:
         kw["inlet_blocking"] = values["particle_inlet"] == "blocked"
+    if values.get("transport_stepping") is not None:
+        kw["transport_stepping"] = values["transport_stepping"]
     if values.get("stop_at_plug"):
         kw["stop_at_plug"] = True
     if values.get("stop_at_arrest"):
@@ -455,11 +465,12 @@ def _leakoff_report(res, phys):
     """outcome, arrest_cause, efficiency, leaked (SI, m^2 both wings), pump switches."""
     if res is None or res.status == 1:
         return dict(outcome="none", arrest_cause=None, efficiency=None, leaked=None,
-                    pump_switches=0)
+                    floor_source=None, pump_switches=0)
     a = res.final_arrest
     return dict(outcome=res.outcome, arrest_cause=a.get("cause") if a else None,
                 efficiency=_finite_or_none(res.efficiency),
                 leaked=_finite_or_none(res.leaked * phys.W_scale * phys.l0),
+                floor_source=_finite_or_none(res.floor_source * phys.W_scale * phys.l0),
                 pump_switches=sum(e["kind"] == "pump_limit" for e in res.events))
 
 

@@ -224,6 +224,15 @@ def observe(result):
     l, q0, p0 = series["l"], series["q0"], series["p0"]
     dl = np.diff(l) if l is not None and l.size > 1 else np.zeros(0)
     p = _arr(result.p)
+    ph = _arr(getattr(result, "phib", None))
+    w = _arr(result.w)
+    if p is not None and ph is not None and w is not None and ph.size == p.size == w.size:
+        # a jammed cell (phibar >= plug_phib) or a cell dried to its floor by leak-off
+        # (solver.leakoff): its walls rest on the pack or on each other, so C w / l there is a
+        # contact stress, not a fluid pressure
+        from solver.leakoff import W_FLOOR
+        jam = getattr(getattr(result, "options", None), "plug_phib", 1.0)
+        p = np.where((ph >= jam) | (w <= W_FLOOR * (1.0 + 1e-6)), -np.inf, p)
     over_p = bool(p is not None and p.size and np.any(p > 1.0 + P_TOL))   # NaN: "finite"'s job
     q_last = float(q0[-1]) if q0 is not None and q0.size else float("nan")
     # a record with p0 > 1: backflow where the inlet flux there is negative, else a violation
@@ -363,6 +372,14 @@ def run_case(case, time_limit=60.0):
         rec["error"] = f"no result after {time_limit:g} s"
         rec["status"] = "timeout"
     except Exception as e:          # noqa: BLE001 - any exception is the finding
+        if isinstance(e.__cause__ or e.__context__, CaseTimeout):
+            # the alarm fired inside a compiled kernel, which numba re-raises as SystemError
+            violated["timeout"] = True
+            rec["error"] = f"no result after {time_limit:g} s"
+            rec["status"] = "timeout"
+            rec["wall_s"] = time.perf_counter() - t0
+            rec["violated"] = [k for k in INVARIANTS if violated[k]]
+            return rec
         violated["raised"] = True
         rec["error"] = f"{type(e).__name__}: {e}"
         rec["status"] = "raised"

@@ -39,7 +39,7 @@ SCHEMES = ("converged", "paper")
 # paper_flux) with each element's own B, explicit CFL sub-steps, a plug at phibar = 1.
 PAPER = dict(scheme="paper", mesh="fixed", dx=0.1, start="closed", transport="paper",
              blocking_at="element", plug_phib=1.0)
-TRANSPORT_STEPPING = ("auto", "implicit", "explicit")
+TRANSPORT_STEPPING = ("implicit", "explicit")
 IMPLICIT_MAX_NEWTON = 30     # Newton iterations of one backward-Euler transport piece before
 IMPLICIT_MIN_FRACTION = 1.0 / 1024   # it is split; below this fraction of dt: explicit
 IMPLICIT_EXPLICIT_UPTO = 4   # a step the explicit kernel does in <= 4 CFL sub-steps stays
@@ -76,13 +76,11 @@ class Options:
     output: the paper's scheme as §4 describes it, a diagnostic. `Options.paper(**overrides)`
     (or `scheme_options("paper", ...)`) expands the preset PAPER; scheme="paper" requires
     transport="paper" and transport="paper" requires scheme="paper".
-    transport_stepping: "auto" (default): "implicit" without leak-off, "explicit" with it;
-    "implicit": one backward-Euler transport update per fluid
+    transport_stepping: "implicit" (default): one backward-Euler transport update per fluid
     step, monotone at any Courant number (solver.transport_implicit), except in steps that
-    the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps (its first-order time
-    error is negligible for the near-steady tip pile without leak-off, but a dehydrating pile
-    is not steady: table2-screenout's tip plug comes at 20.5 s implicit, 12.1 s explicit, 12.0
-    s implicit at a quarter of the step, so leak-off runs step explicitly); "explicit": CFL
+    the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps (with the fluid step
+    limited by dphib_max, its time error on a dehydrating pile is that of the explicit
+    kernel: table2-screenout's tip plug at 16.97 s implicit, 16.38 s explicit); "explicit": CFL
     sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)). The donor and paper
     fluxes always step explicitly (they are not monotone, so the implicit argument fails).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
@@ -100,7 +98,7 @@ class Options:
     dx: float = 0.1
     growth: float = 0.002
     dw_max: float = 0.05
-    dphib_max: float = 0.05
+    dphib_max: float = 0.01
     start: str = "closed"
     closed_eps: float = 1e-3
     t_end: float = math.inf
@@ -113,7 +111,7 @@ class Options:
     profile_times: tuple = ()
     blocking_at: str = "face"
     transport: str = "godunov"
-    transport_stepping: str = "auto"
+    transport_stepping: str = "implicit"
     cfl: float = 0.5
     plug_phib: float = 0.99
     plug_entry_max: float = 1.0 / 3.0
@@ -516,10 +514,7 @@ class _Particles:
         self.substeps = 0
         self.work = 0
         self.fallbacks = 0
-        stepping = opt.transport_stepping
-        if stepping == "auto":
-            stepping = "explicit" if prm.C0 > 0.0 else "implicit"
-        self.implicit = stepping == "implicit" and opt.transport == "godunov"
+        self.implicit = opt.transport_stepping == "implicit" and opt.transport == "godunov"
         self.phib_max = 0.0
         self.event_entry = None
         self.event_plug = None
@@ -668,7 +663,7 @@ def simulate(params, options=None):
         advance = V_tip > 0.0
         front_free = advance            # K_I > K_Ic at the fixed mesh's tip: not an arrest
         leak = (prm.C0, t) + history.arrays() + (tables,)
-        switched = False
+        switched = 0
         guess = not fixed               # start Newton from the predictor (bounded mesh)
         for _ in range(30):
             inlet, inlet_value = pump.inlet() if pump is not None else (inlet, inlet_value)
@@ -686,11 +681,14 @@ def simulate(params, options=None):
                 q_in = _inflow(new_mesh, w_new, l_new, dt_new, x_old, V_old, inlet, inlet_value,
                                np.append(part.phib, 0.0) if new_mesh is not mesh else part.phib,
                                part.A, loss[0])
-                # the pump limit switches the inlet (either way) at most once per step, and the
-                # step is solved again under the inlet it switched to
-                if pump is not None and not switched and pump.switch(
-                        q_in, np.dot(new_mesh.row0, w_new) / l_new):
-                    switched = True
+                # the pump limit switches the inlet (either way) and the step is solved again
+                # under the inlet it switched to; after two switches only back to the pressure,
+                # so that where the two limits contradict each other within one step (the free
+                # inflow exceeds Qmax, the capped one needs p(0) > P_w) the step ends on the
+                # pressure inlet: p(0) never exceeds P_w
+                if pump is not None and switched < 3 and pump.switch(
+                        q_in, np.dot(new_mesh.row0, w_new) / l_new, final=switched == 2):
+                    switched += 1
                     events.append(dict(kind="pump_limit", t=t, l=l, on=pump.on))
                     continue
                 break
@@ -796,11 +794,12 @@ class _PumpLimit:
     def inlet(self):
         return (flow.INLET_RATE, self.Qmax) if self.on else (flow.INLET_PRESSURE, 1.0)
 
-    def switch(self, q_in, p0):
-        """Whether the converged step asks for the other inlet (and switch to it)."""
+    def switch(self, q_in, p0, final=False):
+        """Whether the converged step asks for the other inlet (and switch to it); final: only
+        from the pump limit back to the pressure."""
         if self.Qmax == math.inf:
             return False
-        if (not self.on and q_in > self.Qmax) or (self.on and p0 > 1.0):
+        if (not self.on and q_in > self.Qmax and not final) or (self.on and p0 > 1.0):
             self.on = not self.on
             return True
         return False

@@ -37,8 +37,7 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
                 with scheme "paper" also "element" (its default: each element's own B)
     plug_phib   [scheme] the jamming concentration that marks a plug (solver.simulate.Options;
                 0.99 converged, 1.0 paper)
-    transport_stepping  "auto" (default: implicit without leak-off, explicit with it, see
-                solver.simulate.Options), "implicit" (one monotone backward-Euler update per
+    transport_stepping  "implicit" (default: one monotone backward-Euler update per
                 step, solver.transport_implicit) or "explicit" (CFL sub-steps, whose work
                 grows like 1/(smallest tip cell)); the donor and paper fluxes always step
                 explicitly
@@ -112,7 +111,7 @@ class Plan:
     transport: str = None
     blocking_at: str = None
     plug_phib: float = None
-    transport_stepping: str = "auto"
+    transport_stepping: str = "implicit"
     plug_entry_max: float = 1.0 / 3.0
     plug_tip_min: float = 2.0 / 3.0
     start: str = "closed"

@@ -159,8 +159,8 @@ BAD = [
     ("n-tip", BASE + ["--n-tip", "many"]),
     ("n-tip", BASE + ["--n-tip", "80"]),                   # beyond the ~40 the mesh allows
     ("n-tip", BASE + ["--dx", "0.01", "--n-tip", "4"]),     # the fixed mesh has no tip grading
-    ("n-tip", BASE + ["--n", "96", "--n-tip", "32"]),       # over the transport sub-step budget
-    ("n-tip", BASE + ["--n-tip", "28"]),                    # the same at the default n = 24
+    ("n-tip", BASE + ["--n", "96", "--n-tip", "32", "--transport-stepping", "explicit"]),
+    ("n-tip", BASE + ["--n-tip", "28", "--transport-stepping", "explicit"]),   # n = 24
     ("mesh", BASE + ["--mesh", "adaptive"]),
     ("start", BASE + ["--start", "open"]),
 ]
@@ -200,12 +200,13 @@ def test_bad_input_subprocess(flag, value, tmp_path):
 
 @pytest.mark.parametrize("extra", [[], ["--a", "1.183e-4", "--Phi", "0.2"]])
 def test_n_tip_over_the_substep_budget_is_refused_at_once(extra, tmp_path):
-    """The 96 + 32 grading that once ran for more than 11 minutes: exit 2 at once, one line
-    naming n-tip, the budget and the largest n-tip allowed at that n (24); nothing written."""
+    """The 96 + 32 grading that once ran for more than 11 minutes with the explicit transport:
+    exit 2 at once, one line naming n-tip, the budget and the largest n-tip allowed at that n
+    (24); nothing written. (The implicit default has no sub-step budget.)"""
     from solver.simulate import SUBSTEP_BUDGET
     out = tmp_path / "series.csv"
     p = phasemap("run", *BASE, *extra, "--l-end", "200", "--n", "96", "--n-tip", "32",
-                 "--series", str(out))
+                 "--transport-stepping", "explicit", "--series", str(out))
     assert p.returncode == 2 and p.stdout == "", p.stderr
     line, = p.stderr.strip().splitlines()
     assert "n-tip" in line and "sub-steps" in line and f"{SUBSTEP_BUDGET:.0e}" in line, line

@@ -171,16 +171,3 @@ def test_kgd_tends_to_the_leakoff_vertex():
     for s, e in zip(shortfall, eta):
         assert 0.0 < s <= 2.0 * e
     assert shortfall[1] < shortfall[0]
-
-
-def test_leakoff_runs_step_the_transport_explicitly_by_default():
-    """transport_stepping="auto" is the explicit kernel with leak-off (a dehydrating pile is
-    not steady, and backward Euler's time error delays its jam) and the implicit one without:
-    the same run, bit for bit, as the stepping it resolves to."""
-    prm = Dimensionless(K0=5.55, A0=12.32, Phi=0.2, C0=0.03)
-    kw = dict(n=12, n_tip=4, start="griffith", l_end=30.0)
-    auto = simulate(prm, Options(**kw))
-    expl = simulate(prm, Options(transport_stepping="explicit", **kw))
-    assert auto.particles_injected > 0.0
-    np.testing.assert_array_equal(auto.phib, expl.phib)
-    assert auto.transport_work == expl.transport_work
