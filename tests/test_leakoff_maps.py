@@ -113,7 +113,7 @@ def test_plan_leakoff_keys_valid():
     r = load(None, ["fluid_inlet=rate", "Qr=0.5"])
     assert (r.fluid_inlet, r.Qr, r.Qn) == ("rate", 0.5, math.inf)
     assert load(None, ["C=0.3"]).C == (0.3,)
-    assert load(PLANS / "leakoff.toml").C == (0.0, 0.01, 0.1, 1.0)
+    assert load(PLANS / "leakoff.toml").C == (0.0, 0.03, 0.1, 0.2, 0.3)   # the shipped plan
     assert load(None, ['bisect_below=["tip","entry","mid"]']).bisect_below == ("entry", "mid", "tip")
     assert Plan().bisect_below == ("entry",)
 
@@ -146,7 +146,7 @@ def test_ray_spec_carries_the_leakoff_keys():
     s = ray_spec(plan, 2.5, 0.2, 0.05)
     assert (s["C"], s["Qn"], s["fluid_inlet"], s["Qr"]) == (0.05, 1.0, "pressure", 0.0)
     assert (s["start"], s["t_max"], s["stop_at_arrest"]) == ("griffith", 30.0, True)
-    assert set(SPEC_DEFAULTS) <= set(s)
+    assert set(SPEC_DEFAULTS) - {"scheme"} <= set(s)    # a converged spec names no scheme
     assert [x["C"] for x in jobs.sweep_specs(plan)] == [0.0] * len(plan.lams()) + [0.05] * len(plan.lams())
 
 
@@ -628,10 +628,11 @@ def test_reproduce_only_leakoff(tmp_path):
 def test_leakoff_plan_refuses_a_grading_over_the_substep_budget(case):
     """The leak-off plan's rays (open start, t_max, pump limit, per C) are built by the same
     sweeps.rays.ray_options the run uses, so the explicit transport sub-step budget
-    (solver.simulate.check_substep_budget) refuses their grading too, naming n_tip."""
+    (solver.simulate.check_substep_budget) refuses their grading too, naming n_tip, when the
+    transport steps explicitly."""
     from solver.simulate import SUBSTEP_BUDGET
     with pytest.raises(InputError) as e:
-        load(PLANS / "leakoff.toml", case)
+        load(PLANS / "leakoff.toml", case + ['transport_stepping="explicit"'])
     assert e.value.param == "n_tip" and f"{SUBSTEP_BUDGET:.0e}" in str(e.value)
 
 
