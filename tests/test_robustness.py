@@ -17,6 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ["n=8", "n_tip=2", "l_max=20", "positions=8", "Phi=[0.2]", "lam=[1.0,10.0]", "bisect_Phi=[]"]
+EXPLICIT = 'transport_stepping="explicit"'
 RUN = ["run", "--E", "20e9", "--nu", "0.2", "--KIc", "1e6", "--mu", "0.05", "--Pw", "2e6", "--l0", "0.1"]
 
 
@@ -69,9 +70,10 @@ MALFORMED = [
     (["sweep", "{plan:bad_inlet}", "--out", "o.nc"], "inlet"),
     (["sweep", "missing.toml", "--out", "o.nc"], "plan"),
     (["sweep", "default", "n=3", "--out", "o.nc"], "n"),
-    (["sweep", "default", "n=96", "n_tip=32", "--out", "o.nc"], "n_tip"),      # sub-step budget
-    (["sweep", "default", "tip_cell=1e-6", "--out", "o.nc"], "n_tip"),         # grown past it
-    (["bisect", "--Phi", "0.2", "n_tip=28"], "n_tip"),
+    # the explicit transport's sub-step budget (the implicit default has none)
+    (["sweep", "default", "n=96", "n_tip=32", EXPLICIT, "--out", "o.nc"], "n_tip"),
+    (["sweep", "default", "tip_cell=1e-6", EXPLICIT, "--out", "o.nc"], "n_tip"),  # grown past it
+    (["bisect", "--Phi", "0.2", "n_tip=28", EXPLICIT], "n_tip"),
     (["sweep", "default", "lam_max=0.1", "--out", "o.nc"], "lam_max"),
     (["sweep", "default", "noequals", "--out", "o.nc"], "override"),
     (["sweep", "default", "--out", "o.txt"], "out"),
