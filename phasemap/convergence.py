@@ -243,6 +243,57 @@ def plug_threshold_rows(thresholds=(0.95, 0.99, 0.999)):
     return rows
 
 
+LEAKOFF_CASES = ("table2-screenout", "table2-midplug")
+# (n, n_tip, tip_ratio, growth, dphib_max): the default, the grading halved (every cell, the
+# graded zone's span kept), and the time step quartered
+LEAKOFF_LADDER = ((12, 6, 1.5, 0.002, 0.01), (24, 12, 1.5, 0.002, 0.01),
+                  (48, 24, 1.5 ** 0.5, 0.002, 0.01), (24, 12, 1.5, 0.0005, 0.0025))
+KIND_THRESHOLDS = ((1.0 / 3.0, 2.0 / 3.0), (0.25, 0.75), (0.4, 0.6))
+
+
+def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER):
+    """The named leak-off plugs on a ladder (issue 12: kind, t_plug, l_plug at the default
+    resolution and finer, in SI; error against the last rung but one, the finest mesh), the
+    plug's kind under other entry/mid/tip thresholds on x_plug/l (plug_entry_max,
+    plug_tip_min), and t_plug against the jamming threshold plug_phib."""
+    from . import cases as named
+    rows = []
+    for name in cases:
+        ph, kw = named.physical(name), named.get(name)
+        got = []
+        for n, nt, ratio, growth, dphib in ladder:
+            opt = Options(n=n, n_tip=nt, tip_ratio=ratio, growth=growth, dphib_max=dphib,
+                          t_end=kw["t_end"] / ph.T_star, stop_at_plug=True, max_steps=400_000)
+            r, wall = _timed(simulate, ph, opt)
+            p = r.event("plug")
+            got.append((f"n={n}+{nt} r={ratio:.3g} growth={growth:g} dphib={dphib:g}", r, p, wall))
+        ref = got[2][2]
+        for res, r, p, wall in got:
+            kind = r.plug
+            if p is not None:
+                xl = p["x"] / p["l"]
+                other = "/".join(("entry" if xl < a else "tip" if xl > b else "mid")
+                                 for a, b in KIND_THRESHOLDS[1:])
+                kind = f"{r.plug} (x/l={xl:.2f}; at thirds 1/4-3/4, 0.4-0.6: {other})"
+            for q, key, scale in (("t_plug [s]", "t", ph.T_star), ("l_plug [m]", "l", ph.l0)):
+                v = p[key] * scale if p else np.nan
+                rv = ref[key] * scale if ref else np.nan
+                err = abs(v / rv - 1) if np.isfinite(v) and np.isfinite(rv) else np.nan
+                rows.append((f"leak-off {name} {q} -> {kind}", "bounded", res, v, rv, err, wall))
+        for th in (0.95, 0.999):
+            n, nt, ratio, growth, dphib = ladder[1]
+            r, wall = _timed(simulate, ph, Options(n=n, n_tip=nt, tip_ratio=ratio, plug_phib=th,
+                                                   t_end=kw["t_end"] / ph.T_star,
+                                                   stop_at_plug=True, max_steps=400_000))
+            p, p0 = r.event("plug"), got[1][2]
+            v = p["t"] * ph.T_star if p else np.nan
+            rv = p0["t"] * ph.T_star if p0 else np.nan
+            err = abs(v / rv - 1) if np.isfinite(v) and np.isfinite(rv) else np.nan
+            rows.append((f"leak-off {name} plug_phib sensitivity -> {r.plug}", "bounded",
+                         f"plug_phib={th}", v, rv, err, wall))
+    return rows
+
+
 def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
     from sweeps.bisect import Bracket
     from sweeps.plan import Plan
@@ -354,7 +405,7 @@ def run(quick=False, out="outputs"):
              lambda: fig6_rows(plot_path=fig6), table5_rows,
              lambda: table5_rows(RATIO_LADDER, l_end=2000.0, start="griffith",
                                  label="table5 200 m (halving)"),
-             plug_threshold_rows, lambda_c_rows, paper_rows, paper_lambda_c_rows]
+             plug_threshold_rows, leakoff_rows, lambda_c_rows, paper_rows, paper_lambda_c_rows]
     if quick:
         parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
@@ -362,6 +413,7 @@ def run(quick=False, out="outputs"):
                  lambda: fig6_rows(dxs=(0.02, 0.01), ladder=((24, 8), (48, 16)), plot_path=fig6),
                  lambda: table5_rows(ladder=((12, 4, 1.5), (24, 8, 1.5)), l_end=200.0),
                  plug_threshold_rows,
+                 lambda: leakoff_rows(ladder=LEAKOFF_LADDER[:2]),
                  lambda: lambda_c_rows(ladder=((8, 2), (12, 4))),
                  lambda: paper_rows(dxs=(0.02, 0.01)),
                  lambda: paper_lambda_c_rows(dxs=(0.2, 0.1))]
