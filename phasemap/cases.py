@@ -18,6 +18,10 @@ import math
 _GRIFFITH_KIC = 1e6 * math.sqrt(math.pi * 5.0)     # 3.963 MPa m^0.5 for Pw = 1 MPa, l0 = 5 m;
 # table1-griffith takes 4.0 MPa m^0.5 > this (asserted below), i.e. the O-regime
 
+# table 2's rate-driven KGD with particles, the base of the leak-off screen-out cases
+_TABLE2_SLURRY = dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, a=5e-5, Phi=0.2,
+                      inlet="rate", Q0=5e-4, t_end=2000.0)
+
 CASES = {
     "table1-griffith": dict(
         description="static Griffith crack, E=20 GPa, p0=1 MPa, L=5 m: run as a pressure-inlet "
@@ -89,15 +93,13 @@ CASES = {
                     "Phi = 0.2) and Carter leak-off C_L = 3e-5 m/s^0.5: a tip screen-out; to "
                     "t = 2000 s",
         table="Table 2 + particles + leak-off (issue 12)",
-        params=dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, a=5e-5, Phi=0.2,
-                    inlet="rate", Q0=5e-4, CL=3e-5, t_end=2000.0),
+        params=dict(_TABLE2_SLURRY, CL=3e-5),
     ),
     "table2-midplug": dict(
         description="the same with C_L = 1e-4 m/s^0.5 (efficiency ~0.27): the slurry "
                     "dehydrates half-way along the fracture, a mid plug; to t = 2000 s",
         table="Table 2 + particles + leak-off (issue 12)",
-        params=dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, a=5e-5, Phi=0.2,
-                    inlet="rate", Q0=5e-4, CL=1e-4, t_end=2000.0),
+        params=dict(_TABLE2_SLURRY, CL=1e-4),
     ),
 }
 

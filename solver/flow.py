@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from . import tip_leakoff as _tl
-from .leakoff import W_FLOOR, carter_losses_d
+from .leakoff import W_FLOOR, carter_losses_d, step_prefixes
 from .rheology import Qs_hat_d
 from .tip import front_speed, tip_volume  # noqa: F401 (front_speed lives in tip: re-exported)
 
@@ -222,14 +222,26 @@ def _step_size(dX, n, w, l, dt, wscale, mode):
 
 
 @njit(cache=True, nogil=True)
-def step_losses(l, dt, mode, xi_f, leak, l_old):
+def leak_prefixes(leak, dt):
+    """The history's exposure prefixes of a step (solver.leakoff.step_prefixes), once per Newton
+    solve; empty without leak-off."""
+    C0, t_old, X, T0, m, _T = leak
+    if C0 == 0.0:
+        return np.zeros(0), np.zeros(0)
+    return step_prefixes(X, T0, m, t_old, dt)
+
+
+@njit(cache=True, nogil=True)
+def step_losses(l, dt, mode, xi_f, leak, l_old, prefixes):
     """The leak-off term of every cell at the iterate (l, dt) and its derivative in the step's
-    last unknown; leak = (C0, t_old, X, T0, m, T) (solver.leakoff), C0 = 0: no leak-off."""
+    last unknown; leak = (C0, t_old, X, T0, m, T) (solver.leakoff), C0 = 0: no leak-off;
+    prefixes = leak_prefixes(leak, dt) of the solve."""
     C0, t_old, X, T0, m, _T = leak
     n = xi_f.size - 1
     if C0 == 0.0:
         return np.zeros(n), np.zeros(n)
-    return carter_losses_d(xi_f, X, T0, m, l_old, t_old, l, dt, C0, mode == PROPAGATE_L)
+    return carter_losses_d(xi_f, X, T0, m, prefixes[0], prefixes[1], l_old, t_old, l, dt, C0,
+                           mode == PROPAGATE_L)
 
 
 @njit(cache=True, nogil=True)
@@ -251,7 +263,8 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     w = w0.copy()
     l = l0
     dt = dt0
-    loss, dloss = step_losses(l, dt, mode, xi_f, leak, l_old)
+    prefixes = leak_prefixes(leak, dt)
+    loss, dloss = step_losses(l, dt, mode, xi_f, leak, l_old, prefixes)
     R, J, dried = residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet,
                                     inlet_value, tip_scale, row0, phib, A, loss, dloss, leak[0],
                                     leak[5], packed)
@@ -283,7 +296,7 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
             w_try = w + alpha * dX[:n]
             l_try = l + alpha * dX[n] if mode == PROPAGATE_L else l
             dt_try = dt + alpha * dX[n] if mode == PROPAGATE_DT else dt
-            loss_try, dloss_try = step_losses(l_try, dt_try, mode, xi_f, leak, l_old)
+            loss_try, dloss_try = step_losses(l_try, dt_try, mode, xi_f, leak, l_old, prefixes)
             R_try, J_try, dried_try = residual_jacobian(
                 w_try, l_try, dt_try, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
                 tip_scale, row0, phib, A, loss_try, dloss_try, leak[0], leak[5], packed)

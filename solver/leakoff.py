@@ -61,65 +61,106 @@ def _sqrt_piece(a, b, xa, ta, xb, tb, T):
 
 
 @njit(cache=True, nogil=True)
+def exposure_prefix(X, T0, m, T):
+    """P[k] = int_0^{X[k]} (T - t0(x))^{1/2}_+ dx over the history's m points (X non-decreasing,
+    X[0] = 0). O(m), once per time T; exposure_upto then reads any x in O(log m)."""
+    P = np.zeros(m)
+    for k in range(m - 1):
+        P[k + 1] = P[k] + _sqrt_piece(X[k], X[k + 1], X[k], T0[k], X[k + 1], T0[k + 1], T)
+    return P
+
+
+@njit(cache=True, nogil=True)
+def exposure_upto(x, X, T0, m, P, T):
+    """int_0^x (T - t0)^{1/2}_+ dx with P = exposure_prefix(X, T0, m, T); t0 = inf beyond X[m-1]."""
+    if x <= 0.0:
+        return 0.0
+    if x >= X[m - 1]:
+        return P[m - 1]
+    k = np.searchsorted(X[:m], x, side="right") - 1      # X[k] <= x < X[k + 1]
+    return P[k] + _sqrt_piece(X[k], x, X[k], T0[k], X[k + 1], T0[k + 1], T)
+
+
+@njit(cache=True, nogil=True)
 def exposure_integrals(x_f, X, T0, m, T):
     """I_i = int over cell i = [x_f[i], x_f[i+1]] of (T - t0(x))^{1/2}_+ dx, with t0 piecewise
     linear through the m points (X[k], T0[k]) (X non-decreasing, X[0] = 0), t0 = inf beyond
-    X[m-1]. One merged sweep over cells and pieces: O(cells + pieces)."""
+    X[m-1]."""
+    P = exposure_prefix(X, T0, m, T)
     n = x_f.size - 1
-    out = np.zeros(n)
-    k = 0
+    out = np.empty(n)
+    g0 = exposure_upto(x_f[0], X, T0, m, P, T)
     for i in range(n):
-        a = x_f[i]
-        b = x_f[i + 1]
-        while k < m - 2 and X[k + 1] <= a:
-            k += 1
-        j = k
-        lo = a
-        while lo < b and j < m - 1:
-            hi = min(b, X[j + 1])
-            if hi > lo:
-                out[i] += _sqrt_piece(lo, hi, X[j], T0[j], X[j + 1], T0[j + 1], T)
-            lo = max(lo, hi)
-            if lo >= X[j + 1]:
-                j += 1
+        g1 = exposure_upto(x_f[i + 1], X, T0, m, P, T)
+        out[i] = g1 - g0
+        g0 = g1
     return out
+
+
+@njit(cache=True, nogil=True)
+def step_prefixes(X, T0, m, t_old, dt):
+    """The exposure prefixes of a step at t_old and t_old + dt (exposure_prefix): what the loss
+    of any cell over the step needs from the history, computed once per Newton solve."""
+    return exposure_prefix(X, T0, m, t_old), exposure_prefix(X, T0, m, t_old + dt)
+
+
+@njit(cache=True, nogil=True)
+def losses_from_prefixes(x_f, X, T0, m, P_old, P_new, l_old, t_old, l, dt, C0):
+    """carter_losses with the step's prefixes given (P_new for this dt): O(cells log m)."""
+    t_new = t_old + dt
+    n = x_f.size - 1
+    loss = np.empty(n)
+
+    def upto(x):
+        d = (exposure_upto(x, X, T0, m, P_new, t_new) - exposure_upto(x, X, T0, m, P_old, t_old))
+        if l > l_old and x > l_old:
+            # the stretch the front crossed in this step: t0 linear from t_old at l_old to
+            # t_new at l, exposed only after t_old
+            d += _sqrt_piece(l_old, min(x, l), l_old, t_old, l, t_new, t_new)
+        return d
+
+    d0 = upto(x_f[0])
+    for i in range(n):
+        d1 = upto(x_f[i + 1])
+        loss[i] = max(2.0 * C0 * (d1 - d0), 0.0)
+        d0 = d1
+    return loss
 
 
 @njit(cache=True, nogil=True)
 def carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0):
     """Fluid volume (per wing) each cell of faces x_f would lose by Carter's law over the step
-    from t_old to t_old + dt while the front runs from l_old to l: X, T0 hold the front history
-    up to l_old in their first m entries (room for two more). The floor rule (module docstring)
-    is applied by the fluid balance, solver.flow."""
-    mm = m
-    if l > l_old:
-        # the front leaves l_old at t_old (after an arrest this is later than the time it got
-        # there: a zero-width step of t0 at l_old) and reaches l at t_old + dt
-        X[m] = l_old
-        T0[m] = t_old
-        X[m + 1] = l
-        T0[m + 1] = t_old + dt
-        mm = m + 2
-    new = exposure_integrals(x_f, X, T0, mm, t_old + dt)
-    old = exposure_integrals(x_f, X, T0, m, t_old)
-    return np.maximum(2.0 * C0 * (new - old), 0.0)
+    from t_old to t_old + dt while the front runs from l_old to l (after an arrest it leaves
+    l_old at t_old, later than the time it got there): X, T0 hold the front history up to
+    l_old in their first m entries. The floor rule (module docstring) is applied by the fluid
+    balance, solver.flow."""
+    P_old, P_new = step_prefixes(X, T0, m, t_old, dt)
+    return losses_from_prefixes(x_f, X, T0, m, P_old, P_new, l_old, t_old, l, dt, C0)
 
 
 @njit(cache=True, nogil=True)
-def carter_losses_d(xi_f, X, T0, m, l_old, t_old, l, dt, C0, wrt_l):
+def carter_losses_d(xi_f, X, T0, m, P_old, P_new, l_old, t_old, l, dt, C0, wrt_l):
     """carter_losses on the faces l xi_f and its derivative in the step's last unknown (l when
     wrt_l, else dt), by a central difference (relative step 1e-7: the loss is smooth in both,
-    so the difference is good to ~1e-8, enough for Newton)."""
-    loss = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt, C0)
+    so the difference is good to ~1e-8, enough for Newton). P_old, P_new: the step's prefixes
+    (step_prefixes); with wrt_l the step's dt is fixed and P_new is reused, with dt the
+    unknown the prefix at each dt is recomputed."""
     if wrt_l:
+        loss = losses_from_prefixes(l * xi_f, X, T0, m, P_old, P_new, l_old, t_old, l, dt, C0)
         h = 1e-7 * max(l - l_old, 1e-6 * l)
         lo = max(l - h, l_old)
-        lp = carter_losses((l + h) * xi_f, X, T0, m, l_old, t_old, l + h, dt, C0)
-        lm = carter_losses(lo * xi_f, X, T0, m, l_old, t_old, lo, dt, C0)
+        lp = losses_from_prefixes((l + h) * xi_f, X, T0, m, P_old, P_new, l_old, t_old, l + h,
+                                  dt, C0)
+        lm = losses_from_prefixes(lo * xi_f, X, T0, m, P_old, P_new, l_old, t_old, lo, dt, C0)
         return loss, (lp - lm) / (l + h - lo)
+    x_f = l * xi_f
     h = 1e-7 * dt
-    lp = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt + h, C0)
-    lm = carter_losses(l * xi_f, X, T0, m, l_old, t_old, l, dt - h, C0)
+    loss = losses_from_prefixes(x_f, X, T0, m, P_old, exposure_prefix(X, T0, m, t_old + dt),
+                                l_old, t_old, l, dt, C0)
+    lp = losses_from_prefixes(x_f, X, T0, m, P_old, exposure_prefix(X, T0, m, t_old + dt + h),
+                              l_old, t_old, l, dt + h, C0)
+    lm = losses_from_prefixes(x_f, X, T0, m, P_old, exposure_prefix(X, T0, m, t_old + dt - h),
+                              l_old, t_old, l, dt - h, C0)
     return loss, (lp - lm) / (2.0 * h)
 
 
@@ -134,16 +175,18 @@ class FrontHistory:
         self.m = 2
 
     def arrays(self):
-        """(X, T0, m) with room for the step's own two points at indices m, m + 1."""
+        """(X, T0, m): the history's points so far in the first m entries."""
+        return self.X, self.T0, self.m
+
+    def _room(self):
         if self.m + 2 >= self.X.size:
             self.X = np.concatenate([self.X, np.zeros(self.X.size)])
             self.T0 = np.concatenate([self.T0, np.zeros(self.T0.size)])
-        return self.X, self.T0, self.m
 
     def advance(self, l_old, t_old, l, t):
         """The step from t_old to t took the front from l_old to l."""
         if l > l_old:
-            self.arrays()
+            self._room()
             if self.T0[self.m - 1] < t_old:       # it stood at l_old until t_old
                 self.X[self.m] = l_old
                 self.T0[self.m] = t_old

@@ -710,7 +710,7 @@ def simulate(params, options=None):
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
-        phib_before = part.phib[: w.size].copy()
+        phib_before = part.phib[: w.size].copy() if part.on else None
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0)
         dphib = float(np.max(np.abs(part.phib[: w.size] - phib_before))) if part.on else 0.0
         history.advance(l, t, l_new, t + dt_new)

@@ -73,8 +73,8 @@ RAY_VARS = {
     "t_arrest": ("T*", "time of the arrest the ray ends in (a plug or leak-off)"),
     "l_arrest": ("l0", "half-length at the arrest the ray ends in"),
     "n_arrests": ("1", "arrests in the run (an early one can be transient)"),
-    "efficiency": ("1", "fluid stored / fluid injected at the end of the ray (an open start's "
-                        "initial volume counts as stored, not injected)"),
+    "efficiency": ("1", "fluid in the fracture / all fluid that entered it, the initial "
+                        "crack's included, at the end of the ray"),
     "leaked": ("P_w l0^2/E'", "fluid lost to leak-off, both wings, at the end of the ray"),
     "pump_switches": ("1", "switches of the inlet to the pump limit and back"),
     "t_pump": ("T*", "time the inflow first reached the pump limit"),
@@ -82,7 +82,8 @@ RAY_VARS = {
     "t_end_reached": ("T*", "time at the end of the run"),
     "phib_max": ("1", "largest phibar in the run"),
     "wall_s": ("s", "wall time of the run"),
-    "mass_error": ("1", "fluid mass balance error |stored + leaked - injected|/injected"),
+    "mass_error": ("1", "fluid mass balance error |stored + leaked - injected - floor_source| "
+                        "relative to the largest term"),
     "particle_mass_error": ("1", "particle mass balance error"),
 }
 LAMBDA_C_VARS = ("lambda_c", "lambda_c_lo", "lambda_c_hi", "lambda_c_err", "bisect_runs",

@@ -81,17 +81,6 @@ def positions(spec):
     return np.linspace(0.0, spec["logl_max"], spec["positions"])
 
 
-def final_arrest(res):
-    """The arrest a run ends in (solver.simulate.Result.final_arrest), or None."""
-    return res.final_arrest
-
-
-def ends_in_leakoff_arrest(res):
-    """The run ends arrested by leak-off, with no plug (solver.simulate: not a plug)."""
-    a = final_arrest(res)
-    return res.event("plug") is None and a is not None and a.get("cause") == "leakoff"
-
-
 def _states(res):
     """State code at every recorded state of a solver Result."""
     t = np.asarray(res.t)
@@ -102,8 +91,8 @@ def _states(res):
         code[t >= entry["t"]] = STATE_CODES["transport"]
     if plug is not None:
         code[t >= plug["t"]] = STATE_CODES[plug["where"] + "_plugged"]
-    elif ends_in_leakoff_arrest(res):
-        code[t >= final_arrest(res)["t"]] = STATE_CODES["leakoff_arrested"]
+    elif res.outcome == "leakoff_arrest":
+        code[t >= res.final_arrest["t"]] = STATE_CODES["leakoff_arrested"]
     return code
 
 
@@ -116,7 +105,7 @@ def _sample(res, spec):
     reached = (pos <= logl[-1] + 1e-12) & (idx >= 0)
     idx = np.clip(idx, 0, logl.size - 1)
     state = _states(res)[idx]
-    if res.event("plug") is not None or ends_in_leakoff_arrest(res):
+    if res.event("plug") is not None or res.outcome == "leakoff_arrest":
         # past the plug (or the leak-off arrest), to the ray's end: the plugged (arrested) region
         reached = reached | ((pos > logl[-1]) & (pos <= math.log10(spec["l_end"]) + 1e-12))
     state = np.where(reached, state, STATE_CODES["not_run"])
@@ -160,7 +149,7 @@ def run_ray(spec):
     prm = Dimensionless.from_ray(K0, s["lam"], s["Phi"], Cn=s["C"], Qn=s["Qn"],
                                  inlet=s["fluid_inlet"], Q=s["Qr"] * K0 ** 4)
     res = simulate(prm, ray_options(s))
-    plug, entry, arrest = res.event("plug"), res.event("entry"), final_arrest(res)
+    plug, entry, arrest = res.event("plug"), res.event("entry"), res.final_arrest
     pump = [e for e in res.events if e["kind"] == "pump_limit"]
     finite = all(np.all(np.isfinite(getattr(res, k))) for k in ("t", "l", "w0", "p0", "q0"))
     failed = res.status == FAILED or not finite
@@ -174,7 +163,7 @@ def run_ray(spec):
                t_arrest=arrest["t"] if arrest else None, l_arrest=arrest["l"] if arrest else None,
                arrest_cause=arrest.get("cause") if arrest else None,
                outcome=("failed" if failed and plug is None else "plug" if plug else
-                        "leakoff_arrest" if ends_in_leakoff_arrest(res) else "none"),
+                        "leakoff_arrest" if res.outcome == "leakoff_arrest" else "none"),
                n_arrests=sum(e["kind"] == "arrest" for e in res.events),
                pump_switches=len(pump), t_pump=pump[0]["t"] if pump else None,
                efficiency=float(res.efficiency), leaked=float(res.leaked),

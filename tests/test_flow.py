@@ -19,15 +19,15 @@ K0 = 1.5          # a propagating front: the speed is positive and smooth in the
 def _leak(on):
     """Carter leak-off with a front history (the initial crack, then a front at 1.0 l0 since
     t = 0.3); C0 = 0: the term is off."""
-    X = np.array([0.0, 1.0, 0.0, 0.0])
-    T0 = np.zeros(4)
+    X = np.array([0.0, 1.0])
+    T0 = np.zeros(2)
     return (0.3 if on else 0.0, 0.5, X, T0, 2, tip_leakoff.tables() if on else tip_leakoff.NO_TABLES)
 
 
 def _residual_jacobian(w, l, dt, mode, args, leak):
     """flow.residual_jacobian with the leak-off term evaluated at (l, dt), as Newton does."""
     xi_f, l_old, phib = args[1], args[4], args[10]
-    loss, dloss = flow.step_losses(l, dt, mode, xi_f, leak, l_old)
+    loss, dloss = flow.step_losses(l, dt, mode, xi_f, leak, l_old, flow.leak_prefixes(leak, dt))
     return flow.residual_jacobian(w, l, dt, mode, *args, loss, dloss, leak[0], leak[5],
                                   np.zeros(w.size))[:2]
 
