@@ -48,9 +48,10 @@ def _timed(prm, opt, repeat):
     return r, best
 
 
-def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md", plug_case="dense-entry"):
+def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md",
+              plug_case=("dense-entry", "table2-midplug")):
     """Print the table (and write it to `path`, atomically); return its rows. plug_case: the
-    plugged ray of the fixed-against-bounded t_plug comparison (a key of PLUG_CASES)."""
+    plugged rays of the fixed-against-bounded t_plug comparison (keys of PLUG_CASES)."""
     lines = []
 
     def emit(text):
@@ -66,7 +67,7 @@ def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md", plug_
     return rows
 
 
-def _bench(quick, paper, out, plug_case="dense-entry"):
+def _bench(quick, paper, out, plug_case=("dense-entry",)):
     """The measurements (dx in metres; lengths otherwise in units of l0)."""
     prm = Physical(**TABLE4)
     start = "griffith"      # time the propagation, not the closed crack's filling transient
@@ -106,7 +107,8 @@ def _bench(quick, paper, out, plug_case="dense-entry"):
             l_error(r.t, r.l, t_ref, l_ref), wall, r.mass_error)
     rows += _bench_table5(quick, out)
     if not quick:
-        rows += _bench_plug(plug_case, out)
+        for case in ((plug_case,) if isinstance(plug_case, str) else plug_case):
+            rows += _bench_plug(case, out)
     return rows
 
 
@@ -216,34 +218,45 @@ def _bench_table5(quick, out, ladder=None, repeat=3):
 
 # Plugged rays for the t_plug comparison, in the solver's units (lengths in l0). Without leak-off
 # the converged model does not plug on table 5 (README), so the default is a dense slurry that
-# entry-plugs with the Godunov flux (phasemap stress case #60, closed start); a leak-off case can
-# be added here. paper_dx: the paper's element size (0.01 m on l0 = 0.1 m, §6).
+# entry-plugs with the Godunov flux (phasemap stress case #60, closed start), and the named
+# leak-off mid plug (case: a phasemap.cases name, its horizon t_end_s in seconds). paper_dx: the
+# paper's element size (0.01 m on l0 = 0.1 m, §6; 0.05 m on table 2's l0 = 0.5 m).
 PLUG_CASES = {
     "dense-entry": dict(prm=dict(K0=0.1262789179401319, A0=0.05481467450925798,
                                  Phi=0.9897146955263355),
                         options=dict(l_end=1.346151, t_end=10.958012), paper_dx=0.1),
+    "table2-midplug": dict(case="table2-midplug", t_end_s=12.0, paper_dx=0.1),
 }
+
+
+def _plug_case(spec):
+    """(Dimensionless, Options keywords) of a PLUG_CASES entry."""
+    from solver.params import Dimensionless
+    if "case" not in spec:
+        return Dimensionless(**spec["prm"]), spec["options"]
+    from . import cases as named
+    ph = named.physical(spec["case"])
+    return ph.dimensionless(), dict(t_end=spec["t_end_s"] / ph.T_star)
 
 
 def _bench_plug(case, out, bounded=((12, 4), (24, 8), (48, 16), (96, 32)), halvings=4):
     """t_plug of a plugged ray on the paper's fixed elements (paper_dx, halved `halvings` - 1
     times) beside the bounded mesh (implicit transport), errors against the finest bounded run;
     then the cheapest run of each mesh within 1 % (or that it was not reached)."""
-    from solver.params import Dimensionless
     spec = PLUG_CASES[case]
-    prm = Dimensionless(**spec["prm"])
+    prm, options = _plug_case(spec)
     configs = [("bounded", f"n={n}+{nt}", dict(n=n, n_tip=nt)) for n, nt in bounded]
     configs += [("fixed", f"dx={spec['paper_dx'] / 2 ** k:g} l0",
                  dict(mesh="fixed", dx=spec["paper_dx"] / 2 ** k)) for k in range(halvings)]
     runs = []
     for mesh, res, kw in configs:
-        r, wall = _timed(prm, Options(stop_at_plug=True, **spec["options"], **kw), 1)
+        r, wall = _timed(prm, Options(stop_at_plug=True, **options, **kw), 1)
         p = r.event("plug")
         runs.append((mesh, res, r, p["t"] if p else np.nan, p["where"] if p else r.plug, wall))
     ref = [t for mesh, _, _, t, _, _ in runs if mesh == "bounded"][-1]
     out("")
-    out(f"# plugged ray '{case}' ({spec['prm']}): t_plug on the paper's fixed elements and the "
-        "bounded mesh, errors against the finest bounded run; wall: one run")
+    out(f"# plugged ray '{case}' ({spec.get('prm', spec.get('case'))}): t_plug on the paper's "
+        "fixed elements and the bounded mesh, errors against the finest bounded run; wall: one run")
     out(f"| {'mesh':7s} | {'resolution':14s} | {'steps':>5s} | {'plug':5s} | {'t_plug T*':>9s} | "
         f"{'err':>7s} | {'wall s':>6s} |")
     out("|---|---|---:|---|---:|---:|---:|")

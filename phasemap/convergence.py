@@ -243,55 +243,106 @@ def plug_threshold_rows(thresholds=(0.95, 0.99, 0.999)):
     return rows
 
 
-LEAKOFF_CASES = ("table2-screenout", "table2-midplug")
-# (n, n_tip, tip_ratio, growth, dphib_max): the default, the grading halved (every cell, the
-# graded zone's span kept), and the time step quartered
-LEAKOFF_LADDER = ((12, 6, 1.5, 0.002, 0.01), (24, 12, 1.5, 0.002, 0.01),
-                  (48, 24, 1.5 ** 0.5, 0.002, 0.01), (24, 12, 1.5, 0.0005, 0.0025))
+# the named leak-off cases: how far (in s) their ladder runs (past the first jam and the first
+# arrest at every rung; the screen-out jams, releases and re-jams: a stick-slip) and when the
+# tip pile's peak phibar is compared (while it grows, before any rung jams)
+LEAKOFF_CASES = {"table2-screenout": (25.0, 5.0), "table2-midplug": (12.0, 7.0)}
+# (n, n_tip, tip_ratio, growth, dphib_max, transport): the default, then every cell halved
+# (n, n_tip doubled, tip_ratio -> its square root: the graded zone's span kept) together with
+# the time step (growth, dphib_max halved: backward-Euler transport has a time diffusion of its
+# own that refining space alone leaves behind); the last rung is the reference
+LEAKOFF_LADDER = ((24, 12, 1.5, 0.002, 0.01, "godunov"),
+                  (48, 24, 1.5 ** 0.5, 0.001, 0.005, "godunov"),
+                  (96, 48, 1.5 ** 0.25, 0.0005, 0.0025, "godunov"))
+# the same meshes with the second-order MUSCL transport (explicit CFL sub-steps): it resolves
+# the deposit about as the first-order flux does on twice the cells, and the plug still moves
+LEAKOFF_LADDER_MUSCL = tuple((n, nt, r, 0.002, 0.01, "muscl") for n, nt, r, *_ in LEAKOFF_LADDER)
+LEAKOFF_CROSSINGS = (0.9, 0.95)   # the pile's peak phibar: first crossings (beside plug_phib)
 KIND_THRESHOLDS = ((1.0 / 3.0, 2.0 / 3.0), (0.25, 0.75), (0.4, 0.6))
 
 
-def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER):
-    """The named leak-off plugs on a ladder (issue 12: kind, t_plug, l_plug at the default
-    resolution and finer, in SI; error against the last rung but one, the finest mesh), the
-    plug's kind under other entry/mid/tip thresholds on x_plug/l (plug_entry_max,
-    plug_tip_min), and t_plug against the jamming threshold plug_phib."""
+def _first_arrest(res):
+    """The first arrest after particles entered (the jam or the choking pile stops the front),
+    or None."""
+    entry = res.event("entry")
+    return next((e for e in res.events if e["kind"] == "arrest" and entry is not None
+                 and e["t"] >= entry["t"]), None)
+
+
+def _first_crossing(r, c):
+    """The first recorded time at which the largest cell phibar reaches c, or NaN."""
+    k = int(np.argmax(r.phib_peak >= c))
+    return float(r.t[k]) if r.phib_peak[k] >= c else np.nan
+
+
+def _at(series, t, when):
+    """The series' value at the last recorded state at or before `when` (no interpolation)."""
+    k = int(np.searchsorted(np.asarray(t), when, side="right")) - 1
+    return float(np.asarray(series)[max(k, 0)])
+
+
+def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True):
+    """The named leak-off plugs on a ladder (issue 12: at the default resolution and finer,
+    errors against the last rung, in SI): the plug (first cell at phibar >= plug_phib) with its
+    kind, time and length; the first arrest after entry; the pile's peak phibar at the case's
+    probe time (LEAKOFF_CASES); the plug's kind under other entry/mid/tip thresholds on x_plug/l
+    (plug_entry_max, plug_tip_min), and t_plug against the jamming threshold plug_phib."""
     from . import cases as named
     rows = []
-    for name in cases:
-        ph, kw = named.physical(name), named.get(name)
+    for name, (horizon, probe) in cases.items():
+        ph = named.physical(name)
         got = []
-        for n, nt, ratio, growth, dphib in ladder:
+        for n, nt, ratio, growth, dphib, transport in ladder:
             opt = Options(n=n, n_tip=nt, tip_ratio=ratio, growth=growth, dphib_max=dphib,
-                          t_end=kw["t_end"] / ph.T_star, stop_at_plug=True, max_steps=400_000)
+                          t_end=horizon / ph.T_star, max_steps=800_000, transport=transport,
+                          transport_stepping="implicit" if transport == "godunov" else "explicit")
             r, wall = _timed(simulate, ph, opt)
-            p = r.event("plug")
-            got.append((f"n={n}+{nt} r={ratio:.3g} growth={growth:g} dphib={dphib:g}", r, p, wall))
-        ref = got[2][2]
-        for res, r, p, wall in got:
-            kind = r.plug
-            if p is not None:
-                xl = p["x"] / p["l"]
-                other = "/".join(("entry" if xl < a else "tip" if xl > b else "mid")
-                                 for a, b in KIND_THRESHOLDS[1:])
-                kind = f"{r.plug} (x/l={xl:.2f}; at thirds 1/4-3/4, 0.4-0.6: {other})"
-            for q, key, scale in (("t_plug [s]", "t", ph.T_star), ("l_plug [m]", "l", ph.l0)):
-                v = p[key] * scale if p else np.nan
-                rv = ref[key] * scale if ref else np.nan
+            res = f"{transport} n={n}+{nt} r={ratio:.3g} growth={growth:g} dphib={dphib:g}"
+            got.append((f"{res}: {_plug_kind(r)}", r, wall, _leakoff_quantities(r, ph, probe)))
+        ref = got[-1][3]
+        tag = "" if ladder[-1][5] == "godunov" else f" [{ladder[-1][5]}]"
+        for res, r, wall, qs in got:
+            for q, v in qs.items():
+                rv = ref.get(q, np.nan)
                 err = abs(v / rv - 1) if np.isfinite(v) and np.isfinite(rv) else np.nan
-                rows.append((f"leak-off {name} {q} -> {kind}", "bounded", res, v, rv, err, wall))
-        for th in (0.95, 0.999):
-            n, nt, ratio, growth, dphib = ladder[1]
+                rows.append((f"leak-off {name}{tag} {q}", "bounded", res, v, rv, err, wall))
+        for th in (0.95, 0.999) if sensitivity else ():
+            n, nt, ratio, growth, dphib, _ = ladder[0]
             r, wall = _timed(simulate, ph, Options(n=n, n_tip=nt, tip_ratio=ratio, plug_phib=th,
-                                                   t_end=kw["t_end"] / ph.T_star,
-                                                   stop_at_plug=True, max_steps=400_000))
-            p, p0 = r.event("plug"), got[1][2]
+                                                   growth=growth, dphib_max=dphib,
+                                                   t_end=horizon / ph.T_star,
+                                                   stop_at_plug=True, max_steps=800_000))
+            p, p0 = r.event("plug"), got[0][1].event("plug")
             v = p["t"] * ph.T_star if p else np.nan
             rv = p0["t"] * ph.T_star if p0 else np.nan
             err = abs(v / rv - 1) if np.isfinite(v) and np.isfinite(rv) else np.nan
             rows.append((f"leak-off {name} plug_phib sensitivity -> {r.plug}", "bounded",
                          f"plug_phib={th}", v, rv, err, wall))
     return rows
+
+
+def _plug_kind(r):
+    """The plug's kind, with x_plug/l and the kinds under the other place thresholds."""
+    p = r.event("plug")
+    if p is None:
+        return r.plug
+    xl = p["x"] / p["l"]
+    other = "/".join(("entry" if xl < lo else "tip" if xl > hi else "mid")
+                     for lo, hi in KIND_THRESHOLDS[1:])
+    return f"{r.plug} (x/l={xl:.2f}; at 1/4-3/4, 0.4-0.6: {other})"
+
+
+def _leakoff_quantities(r, ph, probe):
+    """The ladder's quantities of one leak-off run, in SI (NaN where the event is missing)."""
+    p, a = r.event("plug"), _first_arrest(r)
+    nan = np.nan
+    return {"t_plug [s]": p["t"] * ph.T_star if p else nan,
+            "l_plug [m]": p["l"] * ph.l0 if p else nan,
+            "t_arrest [s] (first after entry)": a["t"] * ph.T_star if a else nan,
+            "l_arrest [m] (first after entry)": a["l"] * ph.l0 if a else nan,
+            **{f"t of peak phibar >= {c:g} [s]": _first_crossing(r, c) * ph.T_star
+               for c in LEAKOFF_CROSSINGS},
+            f"peak phibar at {probe:g} s": _at(r.phib_peak, r.t * ph.T_star, probe)}
 
 
 def lambda_c_rows(ladder=((8, 2), (12, 4), (24, 8)), Phi=0.2):
@@ -405,7 +456,9 @@ def run(quick=False, out="outputs"):
              lambda: fig6_rows(plot_path=fig6), table5_rows,
              lambda: table5_rows(RATIO_LADDER, l_end=2000.0, start="griffith",
                                  label="table5 200 m (halving)"),
-             plug_threshold_rows, leakoff_rows, lambda_c_rows, paper_rows, paper_lambda_c_rows]
+             plug_threshold_rows, leakoff_rows,
+             lambda: leakoff_rows(ladder=LEAKOFF_LADDER_MUSCL, sensitivity=False),
+             lambda_c_rows, paper_rows, paper_lambda_c_rows]
     if quick:
         parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),

@@ -221,6 +221,7 @@ class Result:
     wall_s: float
     events: list = field(default_factory=list)
     lp: np.ndarray = None
+    phib_peak: np.ndarray = None    # series: the largest cell phibar at each recorded state
     phib: np.ndarray = None
     particles_in: float = 0.0
     particles_injected: float = 0.0
@@ -610,7 +611,7 @@ def simulate(params, options=None):
     t = 0.0
     dt = 1e-6 if opt.start == "closed" else 1e-3 * opt.growth
     injected = 0.0
-    rec = dict(t=[], l=[], w0=[], p0=[], q0=[], K=[], prop=[], lp=[])
+    rec = dict(t=[], l=[], w0=[], p0=[], q0=[], K=[], prop=[], lp=[], peak=[])
     events = []
     n_newton = 0
     status, message = MAX_STEPS, "step budget exhausted"
@@ -633,6 +634,7 @@ def simulate(params, options=None):
         rec["K"].append(stress_intensity(w[-1], mesh.xi_f, l))
         rec["prop"].append(propagating)
         rec["lp"].append(part.front(l, 0.5 * (mesh.xi_f[1:] + mesh.xi_f[:-1])))
+        rec["peak"].append(float(part.phib.max()) if part.on else 0.0)
 
     pending = sorted(float(x) for x in opt.profile_times)
     profiles = []
@@ -764,6 +766,7 @@ def simulate(params, options=None):
                   p=flow.pressures(mesh.C, w, l), volume=2.0 * np.sum(w * mesh.dxi * l) - volume0,
                   injected=injected, n_steps=steps, n_newton=n_newton,
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
+                  phib_peak=arr["peak"],
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, transport_work=part.work,

@@ -48,8 +48,8 @@ def donor_flux(kappa, phL, phR):
 
 
 # transport_step's flux codes (solver.simulate.TRANSPORTS maps the names onto them)
-GODUNOV, DONOR, PAPER = 0, 1, 2
-FLUX_CODES = {"godunov": GODUNOV, "donor": DONOR, "paper": PAPER}
+GODUNOV, DONOR, PAPER, MUSCL = 0, 1, 2, 3
+FLUX_CODES = {"godunov": GODUNOV, "donor": DONOR, "paper": PAPER, "muscl": MUSCL}
 
 
 @njit(cache=True, nogil=True)
@@ -183,40 +183,86 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     dth = 1.0 / m
     ph = np.empty(n)
     flux = np.zeros(n + 1)
+    stage = np.empty(n)
     phmax = 0.0
     injected = 0.0
     for k in range(m):
         theta = k * dth
-        for i in range(n):
-            V = V_old[i] + theta * (V_new[i] - V_old[i])
-            ph[i] = N[i] / V if V > 0.0 else 0.0
-            if ph[i] > phmax:
-                phmax = ph[i]
-        if flux_code != GODUNOV:
-            flux[0] = dt * donor_flux(kappa_in, phi_in, ph[0])
+        phmax = max(phmax, _fluxes(N, V_old, V_new, theta, kappa, kappa_r, swept, kappa_in,
+                                   phi_in, dt, phstar, flux_code, ph, flux))
+        if flux_code == MUSCL:
+            # Heun (SSP-RK2): the mean of the state and of two forward-Euler stages, a convex
+            # combination of forward-Euler steps, so as bounded as one of them (Shu & Osher)
+            for i in range(n):
+                stage[i] = N[i] + dth * (flux[i] - flux[i + 1])
+            injected += 0.5 * dth * flux[0]
+            _fluxes(stage, V_old, V_new, theta + dth, kappa, kappa_r, swept, kappa_in, phi_in,
+                    dt, phstar, flux_code, ph, flux)
+            injected += 0.5 * dth * flux[0]
+            for i in range(n):
+                N[i] = 0.5 * (N[i] + stage[i] + dth * (flux[i] - flux[i + 1]))
         else:
-            flux[0] = dt * godunov(kappa_in, phi_in, ph[0], phstar)
-        injected += dth * flux[0]
-        for f in range(1, n):
-            if flux_code == PAPER:
-                flux[f] = dt * paper_flux(kappa[f], kappa_r[f], ph[f - 1], ph[f])
-            elif flux_code == DONOR:
-                flux[f] = dt * donor_flux(kappa[f], ph[f - 1], ph[f])
-            else:
-                flux[f] = dt * godunov(kappa[f], ph[f - 1], ph[f], phstar)
-            # ALE: a face moving towards +x hands the content of the cell ahead to the one behind
-            s = swept[f]
-            flux[f] -= s * (ph[f] if s > 0.0 else ph[f - 1])
-        flux[n] = 0.0
-        for i in range(n):
-            N[i] += dth * (flux[i] - flux[i + 1])
-        if flux_code == GODUNOV:
+            injected += dth * flux[0]
+            for i in range(n):
+                N[i] += dth * (flux[i] - flux[i + 1])
+        if flux_code == GODUNOV or flux_code == MUSCL:
             injected -= squeeze(N, V_old, V_new, theta + dth)
     for i in range(n):
         ph[i] = N[i] / V_new[i] if V_new[i] > 0.0 else 0.0
         if ph[i] > phmax:
             phmax = ph[i]
     return N, ph, m, phmax, injected
+
+
+@njit(cache=True, nogil=True)
+def _fluxes(N, V_old, V_new, theta, kappa, kappa_r, swept, kappa_in, phi_in, dt, phstar,
+            flux_code, ph, flux):
+    """The face fluxes (times dt; flux[0] the injected one) of contents N at the fraction theta
+    of the step, into `flux`; phibar into `ph`. Returns the largest phibar."""
+    n = N.size
+    phmax = 0.0
+    for i in range(n):
+        V = V_old[i] + theta * (V_new[i] - V_old[i])
+        ph[i] = N[i] / V if V > 0.0 else 0.0
+        if ph[i] > phmax:
+            phmax = ph[i]
+    if flux_code == DONOR or flux_code == PAPER:
+        flux[0] = dt * donor_flux(kappa_in, phi_in, ph[0])
+    else:
+        flux[0] = dt * godunov(kappa_in, phi_in, ph[0], phstar)
+    for f in range(1, n):
+        phl, phr = ph[f - 1], ph[f]
+        if flux_code == MUSCL:
+            phl, phr = muscl_states(ph, f)
+        if flux_code == PAPER:
+            flux[f] = dt * paper_flux(kappa[f], kappa_r[f], ph[f - 1], ph[f])
+        elif flux_code == DONOR:
+            flux[f] = dt * donor_flux(kappa[f], ph[f - 1], ph[f])
+        else:
+            flux[f] = dt * godunov(kappa[f], phl, phr, phstar)
+        # ALE: a face moving towards +x hands the content of the cell ahead to the one behind
+        s = swept[f]
+        flux[f] -= s * (phr if s > 0.0 else phl)
+    flux[n] = 0.0
+    return phmax
+
+
+@njit(cache=True, nogil=True)
+def _minmod(a, b):
+    if a * b <= 0.0:
+        return 0.0
+    return a if abs(a) < abs(b) else b
+
+
+@njit(cache=True, nogil=True)
+def muscl_states(ph, f):
+    """Face f's left and right states, each cell's phibar moved to the face by half its minmod
+    slope (zero in the first and last cells): between their neighbours' values, so in [0, 1]."""
+    n = ph.size
+    i = f - 1
+    sl = _minmod(ph[i] - ph[i - 1], ph[i + 1] - ph[i]) if i >= 1 else 0.0
+    sr = _minmod(ph[f] - ph[f - 1], ph[f + 1] - ph[f]) if f + 1 < n else 0.0
+    return ph[i] + 0.5 * sl, ph[f] - 0.5 * sr
 
 
 @njit(cache=True, nogil=True)

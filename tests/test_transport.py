@@ -15,7 +15,8 @@ import pytest
 
 from solver.rheology import Qp
 from solver.simulate import IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION
-from solver.transport import DONOR, DQP_MAX, GODUNOV, PHIB_STAR, godunov, transport_step
+from solver.transport import (DONOR, DQP_MAX, GODUNOV, MUSCL, PHIB_STAR, godunov, muscl_states,
+                              transport_step)
 from solver.transport_implicit import godunov_d, transport_implicit
 
 
@@ -62,13 +63,15 @@ def implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt):
                               IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, 0.5, DQP_MAX)
 
 
-def run(uL, uR, M, T, kappa=1.0, wall=None, L=2.0, x0=1.0, implicit_courant=None):
+def run(uL, uR, M, T, kappa=1.0, wall=None, L=2.0, x0=1.0, implicit_courant=None,
+        flux=GODUNOV, profile=None):
     """March cells of width dx = L/M (w = 1, so V = dx) to time T with the project's kernel:
-    the explicit one at Courant number 0.4, or, with implicit_courant, the implicit one
-    (solver.transport_implicit) at that Courant number kappa max|Q^p'| dt/dx."""
+    the explicit one at Courant number 0.4 (flux GODUNOV or MUSCL), or, with implicit_courant,
+    the implicit one (solver.transport_implicit) at that Courant number kappa max|Q^p'| dt/dx.
+    profile: an initial phibar(x) instead of the step u_L | u_R."""
     dx = L / M
     xc = (np.arange(M) + 0.5) * dx
-    ph = np.where(xc < x0, uL, uR)
+    ph = np.where(xc < x0, uL, uR) if profile is None else profile(xc)
     V = np.full(M, dx)
     N = ph * V
     kap = np.full(M + 1, kappa)
@@ -82,7 +85,7 @@ def run(uL, uR, M, T, kappa=1.0, wall=None, L=2.0, x0=1.0, implicit_courant=None
     for _ in range(steps):
         if implicit_courant is None:
             N, ph, m, phmax, inj = transport_step(N, V, V, kap, swept, kappa, uL, dt, 0.9,
-                                                  PHIB_STAR, DQP_MAX, GODUNOV, kap)
+                                                  PHIB_STAR, DQP_MAX, flux, kap)
         else:
             N, ph, m, phmax, inj, work, expl = implicit(N, V, V, kap, swept, kappa, uL, dt)
             assert expl == 0                 # Newton converged: no explicit fallback
@@ -375,3 +378,66 @@ def test_steady_travelling_pile_is_a_fixed_point():
             N1, ph1 = transport_step(N, V, V_new, kap, swept, kin, ph[0], dt, 0.5, PHIB_STAR,
                                      DQP_MAX, GODUNOV, kap)[:2]
         assert np.max(np.abs(ph1 - ph)) < 1e-12, (kernel, np.max(np.abs(ph1 - ph)))
+
+
+# --- MUSCL (minmod slopes, explicit): the diagnostic that shows the leak-off pile is smeared --
+
+def test_muscl_face_states_stay_between_neighbours():
+    """The reconstructed states lie between the face's neighbour values (hence in [0, 1]) and
+    are the cell values at a local extremum and in the first and last cells."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        ph = rng.random(12)
+        for f in range(1, 12):
+            a, b = muscl_states(ph, f)
+            i = f - 1
+            lo_l, hi_l = sorted((ph[i], ph[i + 1]))
+            assert min(lo_l, ph[i]) - 1e-15 <= a <= max(hi_l, ph[i]) + 1e-15
+            lo_r, hi_r = sorted((ph[f - 1], ph[f]))
+            assert min(lo_r, ph[f]) - 1e-15 <= b <= max(hi_r, ph[f]) + 1e-15
+    ph = np.array([0.1, 0.5, 0.2, 0.2, 0.7])
+    assert muscl_states(ph, 1) == (0.1, 0.5)          # first cell; cell 1 a local maximum
+    assert muscl_states(ph, 4)[1] == 0.7              # last cell
+
+
+@pytest.mark.parametrize("uL,uR", [(0.2, 0.0), (0.0, 0.6), (0.3, 0.9), (0.9, 0.2), (0.6, 0.1)])
+def test_muscl_riemann_problems_converge_conservative_and_bounded(uL, uR):
+    """The Riemann problems of test_riemann_problems_converge with MUSCL: the L1 error against
+    the exact entropy solution falls (observed order >= 0.5, the bound for any consistent
+    monotone-limited scheme on discontinuous data), content changes exactly by the inflow, and
+    0 <= phibar <= 1 (minmod at Courant 0.4 <= 1/2, the TVD limit of the forward-Euler MUSCL
+    step)."""
+    T, L, x0 = 2.0, 6.0, 3.0
+    errs = []
+    for M in (300, 600, 1200):
+        xc, ph, N, total_in = run(uL, uR, M, T, L=L, x0=x0, flux=MUSCL)
+        ex = exact_riemann(uL, uR, 1.0, (xc - x0) / T)
+        band = np.abs(xc - x0) < 1.5
+        errs.append(np.sum(np.abs(ph - ex)[band]) * (L / M))
+        assert ph.min() >= -1e-14 and ph.max() <= 1.0 + 1e-14
+        assert abs(N.sum() - (np.where(xc < x0, uL, uR).sum() * (L / M) + total_in)) < 1e-12
+    order = np.log2(errs[0] / errs[1]), np.log2(errs[1] / errs[2])
+    assert min(order) > 0.5, (errs, order)
+
+
+def test_muscl_is_second_order_on_a_smooth_profile_godunov_first():
+    """A smooth bump phibar = 0.3 + 0.1 sin^2 (pi x / 2) on a periodic-free interior, advected for
+    a time short of shock formation (|Q^p''| max phibar_x T ~ 0.2): the L1 error over the bump's
+    band (away from the closed end face, where a pile forms) against an 8x finer run of the same
+    flux falls at observed order >= 1.7 for MUSCL (second order away from the extremum, where
+    minmod clips; measured 1.88 / 1.93) and < 1.5 for Godunov (first order; measured 1.02 / 1.09,
+    a little above 1 from the reference's own error)."""
+    prof = lambda x: 0.3 + 0.1 * np.sin(0.5 * np.pi * np.clip(x - 2.0, 0.0, 2.0)) ** 2
+    T, L = 0.5, 6.0
+    orders = {}
+    for flux in (GODUNOV, MUSCL):
+        ref = run(0.3, 0.3, 6400, T, L=L, profile=prof, flux=flux)[1]
+        errs = []
+        for M in (200, 400, 800):
+            xc, ph = run(0.3, 0.3, M, T, L=L, profile=prof, flux=flux)[:2]
+            r = ref.reshape(M, -1).mean(axis=1)          # the fine run's cell means
+            band = np.abs(xc - 3.0) < 1.5
+            errs.append(np.sum(np.abs(ph - r)[band]) * (L / M))
+        orders[flux] = np.log2(errs[0] / errs[1]), np.log2(errs[1] / errs[2])
+    assert min(orders[MUSCL]) >= 1.7, orders
+    assert max(orders[GODUNOV]) < 1.5, orders
