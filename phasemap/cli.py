@@ -135,6 +135,10 @@ def build_parser():
                    "on its l0 = 0.1 m, closed start, its printed flux rule with each element's "
                    "own B, explicit CFL sub-steps, plug at phibar = 1); --dx, --start, "
                    "--particle-inlet still override")
+    g.add_argument("--transport", choices=("godunov", "muscl"),
+                   help="the particle flux of the converged scheme: godunov (default; first "
+                   "order, monotone) or muscl (minmod slopes, second order on smooth data, "
+                   "explicit CFL sub-steps: a diagnostic of the pile's resolution)")
     g.add_argument("--transport-stepping", dest="transport_stepping",
                    choices=("implicit", "explicit"),
                    help="implicit (default): one monotone backward-Euler particle update per "
@@ -265,6 +269,11 @@ def resolve_inputs(args):
         values["particle_inlet"] = args.particle_inlet
     if getattr(args, "transport_stepping", None) is not None:
         values["transport_stepping"] = args.transport_stepping
+    if getattr(args, "transport", None) is not None:
+        if args.transport == "muscl" and values.get("transport_stepping") == "implicit":
+            raise UsageError("invalid transport-stepping='implicit': --transport muscl steps "
+                             "explicitly (the implicit update is the Godunov flux's)")
+        values["transport"] = args.transport
     for k in ("stop_at_plug", "stop_at_arrest"):
         if getattr(args, k, False):
             values[k] = True
@@ -325,7 +334,8 @@ def _tip_cells(values, kw, phys):
     n = kw.get("n", plan.n)
     if n_tip is None:
         l_end = kw["l_end"]
-        n_tip = plan.n_tip if math.isinf(l_end) else tip_cells(n, plan.n_tip, l_end, plan.tip_cell)
+        n_tip = plan.n_tip if math.isinf(l_end) else tip_cells(n, plan.n_tip, l_end, plan.tip_cell,
+                                                                     plan.tip_ratio)
     return dict(n=n, n_tip=n_tip)
 
 
@@ -382,6 +392,10 @@ def make_options(values, phys):
         kw["inlet_blocking"] = values["particle_inlet"] == "blocked"
     if values.get("transport_stepping") is not None:
         kw["transport_stepping"] = values["transport_stepping"]
+    if values.get("transport") is not None:
+        kw["transport"] = values["transport"]
+        if values["transport"] == "muscl":
+            kw["transport_stepping"] = "explicit"
     if values.get("stop_at_plug"):
         kw["stop_at_plug"] = True
     if values.get("stop_at_arrest"):
@@ -550,6 +564,7 @@ def build_report(phys, opt, res, values, case, error=None):
                     "n_tip": int(opt.n_tip) if opt.mesh == "bounded" else None,
                     "dx": opt.dx * phys.l0 if opt.mesh == "fixed" else None,
                     "start": opt.start, "scheme": opt.scheme, "transport": opt.transport,
+                    "transport_stepping": opt.transport_stepping,
                     "blocking_at": opt.blocking_at, "inlet_blocking": opt.inlet_blocking,
                     "plug_phib": opt.plug_phib},
         "series": series,

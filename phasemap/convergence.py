@@ -251,9 +251,9 @@ LEAKOFF_CASES = {"table2-screenout": (25.0, 5.0), "table2-midplug": (12.0, 7.0)}
 # (n, n_tip doubled, tip_ratio -> its square root: the graded zone's span kept) together with
 # the time step (growth, dphib_max halved: backward-Euler transport has a time diffusion of its
 # own that refining space alone leaves behind); the last rung is the reference
-LEAKOFF_LADDER = ((24, 12, 1.5, 0.002, 0.01, "godunov"),
-                  (48, 24, 1.5 ** 0.5, 0.001, 0.005, "godunov"),
-                  (96, 48, 1.5 ** 0.25, 0.0005, 0.0025, "godunov"))
+LEAKOFF_LADDER = ((24, 8, 1.5, 0.002, 0.01, "godunov"),
+                  (48, 16, 1.5 ** 0.5, 0.001, 0.005, "godunov"),
+                  (96, 32, 1.5 ** 0.25, 0.0005, 0.0025, "godunov"))
 # the same meshes with the second-order MUSCL transport (explicit CFL sub-steps): it resolves
 # the deposit about as the first-order flux does on twice the cells, and the plug still moves
 LEAKOFF_LADDER_MUSCL = tuple((n, nt, r, 0.002, 0.01, "muscl") for n, nt, r, *_ in LEAKOFF_LADDER)

@@ -19,6 +19,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     n, n_tip    resolution of the bounded mesh (uniform cells, at least n_tip tip-graded cells);
                 refused (n_tip named) when the finest ray's grading needs more explicit
                 transport sub-steps than solver.simulate.SUBSTEP_BUDGET
+    tip_ratio   the tip grading's ratio of neighbouring cells (default 1.5; in (1, 3]): the
+                tip pile's peak phibar depends on it, not on n (README, "The tip pile is not
+                converged in the tip grading"); 1.5 ** 0.25 halves every graded cell twice
     tip_cell    the largest size (in l0) of the smallest tip cell at the end of a ray: more
                 graded cells are added until it holds, so that the blocked zone behind the tip
                 (where w < 6a, of a fixed physical size) stays resolved as l grows; inf: off
@@ -104,6 +107,7 @@ class Plan:
     La_max: float = 300.0
     n: int = 24
     n_tip: int = 8
+    tip_ratio: float = 1.5
     tip_cell: float = 0.1
     inlet: str = "blocked"
     scheme: str = "converged"
@@ -209,9 +213,11 @@ def _check(p):
     object.__setattr__(p, "start_Lk", float(p.start_Lk))
     if p.l_max <= 1.0:
         raise InputError("l_max", "> 1 (l/l0 at the end of a ray)", p.l_max)
+    _floats("tip_ratio", p.tip_ratio, 1.0, 3.0, hi_open=False)
+    object.__setattr__(p, "tip_ratio", float(p.tip_ratio))
     for name, lo, hi in (("lam_num", 1, 10_000), ("n", 4, 2000), ("positions", 2, 100_000),
                          ("n_tip", 0, None)):
-        hi = n_tip_max(p.n) if hi is None else hi        # n is checked by now
+        hi = n_tip_max(p.n, p.tip_ratio) if hi is None else hi   # n is checked by now
         v = getattr(p, name)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
             raise InputError(name, f"an integer in [{lo}, {hi}]", v)

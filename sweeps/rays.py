@@ -40,7 +40,7 @@ def ray_end(plan, lam):
 def ray_n_tip(plan, l_end):
     """The tip-graded cells of a ray to l_end: plan.n_tip, or more as tip_cell needs."""
     return plan.n_tip if math.isinf(plan.tip_cell) else tip_cells(plan.n, plan.n_tip, l_end,
-                                                                  plan.tip_cell)
+                                                                  plan.tip_cell, plan.tip_ratio)
 
 
 def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
@@ -64,15 +64,16 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
     if plan.scheme == "paper":           # the paper's fixed elements: no n, n_tip
         spec.update(scheme="paper", dx=plan.dx)
     else:
-        spec.update(n=plan.n, n_tip=ray_n_tip(plan, l_end))
+        spec.update(n=plan.n, n_tip=ray_n_tip(plan, l_end), tip_ratio=plan.tip_ratio)
     return spec
 
 
 # the keys a spec from before leak-off lacks, and what they meant then (and before the implicit
-# transport, a spec without transport_stepping ran explicitly)
+# transport, a spec without transport_stepping ran explicitly; before the plan key tip_ratio,
+# every ray was graded by 1.5)
 SPEC_DEFAULTS = dict(C=0.0, fluid_inlet="pressure", Qr=0.0, Qn=math.inf, start="closed",
                      t_max=math.inf, stop_at_arrest=False, plug_entry_max=0.5, plug_tip_min=0.5,
-                     scheme="converged", transport_stepping="explicit")
+                     scheme="converged", transport_stepping="explicit", tip_ratio=1.5)
 
 
 def positions(spec):
@@ -132,7 +133,8 @@ def ray_options(spec):
     Options check the explicit transport sub-step budget (solver.simulate.check_substep_budget),
     so sweeps.plan builds its finest ray's Options here, as the run will."""
     s = {**SPEC_DEFAULTS, **spec}
-    mesh = dict(dx=s["dx"]) if s["scheme"] == "paper" else dict(n=s["n"], n_tip=s["n_tip"])
+    mesh = (dict(dx=s["dx"]) if s["scheme"] == "paper" else
+            dict(n=s["n"], n_tip=s["n_tip"], tip_ratio=s["tip_ratio"]))
     return scheme_options(s["scheme"], l_end=s["l_end"], t_end=s["t_max"], start=s["start"],
                           inlet_blocking=s["inlet"] == "blocked", plug_phib=s["plug_phib"],
                           plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],

@@ -163,6 +163,8 @@ BAD = [
     ("n-tip", BASE + ["--n-tip", "28", "--transport-stepping", "explicit"]),   # n = 24
     ("mesh", BASE + ["--mesh", "adaptive"]),
     ("start", BASE + ["--start", "open"]),
+    ("transport-stepping", BASE + ["--transport", "muscl", "--transport-stepping", "implicit"]),
+    ("scheme", BASE + ["--scheme", "paper", "--transport", "muscl"]),
 ]
 
 
@@ -465,3 +467,13 @@ def test_particle_runs_default_to_the_sweeps_resolution():
     values, _ = cli.resolve_inputs(args)
     opt = cli.make_options(values, cli.make_physical(values))
     assert (opt.n, opt.n_tip) == (48, 0)
+
+
+def test_muscl_transport_reaches_the_options_and_the_json(capsys):
+    """--transport muscl runs the second-order flux with explicit sub-steps, as the JSON says."""
+    code, out, err = main_io(capsys, "run", "--case", "table2-midplug", "--transport", "muscl",
+                             "--t-end", "2", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["options"]["transport"] == "muscl"
+    assert d["options"]["transport_stepping"] == "explicit"

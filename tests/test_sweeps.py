@@ -301,6 +301,8 @@ def test_plan_lams_merge_the_KA_grid():
     (["bisect_tol=1.5"], "bisect_tol"),
     (["inlet=sideways"], "inlet"),
     (["transport_stepping=leapfrog"], "transport_stepping"),
+    (["tip_ratio=1.0"], "tip_ratio"),
+    (["tip_ratio=4"], "tip_ratio"),
     (["l_max=1"], "l_max"),
     (["start_Lk=0.01"], "start_Lk"),
     (["K=[1.0]"], "K"),
@@ -327,6 +329,19 @@ def test_plan_refuses_a_grading_over_the_substep_budget(case):
         load(PLANS / "default.toml", case + ["transport_stepping=\"explicit\""])
     assert e.value.param == "n_tip" and "sub-steps" in str(e.value)
     assert f"{SUBSTEP_BUDGET:.0e}" in str(e.value)
+
+
+def test_plan_tip_ratio_reaches_the_rays_options():
+    """The plan's tip_ratio grades every ray (and the tip_cell rule counts its cells at that
+    ratio); a spec written before the key existed is read as graded by 1.5."""
+    from sweeps.rays import ray_options, ray_spec, tip_cells
+    p = load(PLANS / "default.toml", ["tip_ratio=1.2"])
+    spec = ray_spec(p, 2.5, 0.2, what="plug")
+    opt = ray_options(spec)
+    assert opt.tip_ratio == 1.2 and spec["tip_ratio"] == 1.2
+    assert opt.n_tip == tip_cells(p.n, p.n_tip, spec["l_end"], p.tip_cell, 1.2) > p.n_tip
+    old = {k: v for k, v in spec.items() if k != "tip_ratio"}
+    assert ray_options(old).tip_ratio == 1.5
 
 
 def test_plan_accepts_the_finest_grading_within_the_budget():
