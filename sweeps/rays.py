@@ -4,12 +4,13 @@
 store can key it by content and any worker can do it. It never raises for physics: a solver
 failure comes back as status "failed" with the solver's message.
 """
+import dataclasses
 import math
 import time
 
 import numpy as np
 
-from solver.params import Dimensionless
+from solver.params import Dimensionless, InputError
 from solver.simulate import FAILED, n_tip_max, scheme_options, simulate, tip_graded_faces
 
 # state along a ray (cube variable `state`): integer codes with a not_run code 0, each name one
@@ -127,18 +128,44 @@ def ray_kind(rec):
     return "leakoff_arrest" if rec.get("outcome") == "leakoff_arrest" else "none"
 
 
+# the step limiters that `refine` divides (Options.growth, dphib_max, dw_max): together they set
+# every fluid step, so dividing all three divides the time step wherever it is controlled
+REFINED_STEP = ("growth", "dphib_max", "dw_max")
+
+
+def refine_options(opt, f):
+    """Options with every cell and the time step divided by the integer f >= 1: n and n_tip
+    times f, tip_ratio -> tip_ratio^(1/f) (the graded zone keeps its span, as
+    phasemap.bench.halving_ladder), and the step limiters REFINED_STEP over f (refining space
+    alone leaves the backward-Euler transport's time error), and max_steps times f (the step
+    budget, not a resolution). The bounded mesh only."""
+    if not (isinstance(f, (int, np.integer)) and f >= 1):
+        raise InputError("refine", "an integer >= 1", f)
+    if f == 1:
+        return opt
+    if opt.mesh != "bounded":
+        raise InputError("refine", "1 on the paper scheme's fixed mesh", f)
+    return dataclasses.replace(opt, n=opt.n * f, n_tip=opt.n_tip * f,
+                               tip_ratio=opt.tip_ratio ** (1.0 / f),
+                               max_steps=opt.max_steps * f,
+                               **{k: getattr(opt, k) / f for k in REFINED_STEP})
+
+
 def ray_options(spec):
     """The solver Options of the run of a spec (a spec from before leak-off: SPEC_DEFAULTS).
     Options check the explicit transport sub-step budget (solver.simulate.check_substep_budget),
-    so sweeps.plan builds its finest ray's Options here, as the run will."""
+    so sweeps.plan builds its finest ray's Options here, as the run will. A spec with the key
+    `refine` (a resolution ladder's, phasemap.plug_ladder; ray_spec never writes it, so no plan
+    changes) runs on `refine_options(..., refine)`."""
     s = {**SPEC_DEFAULTS, **spec}
     mesh = dict(dx=s["dx"]) if s["scheme"] == "paper" else dict(n=s["n"], n_tip=s["n_tip"])
-    return scheme_options(s["scheme"], l_end=s["l_end"], t_end=s["t_max"], start=s["start"],
-                          inlet_blocking=s["inlet"] == "blocked", plug_phib=s["plug_phib"],
-                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],
-                          transport=s["transport"], blocking_at=s["blocking_at"],
-                          transport_stepping=s["transport_stepping"], stop_at_plug=True,
-                          stop_at_arrest=s["stop_at_arrest"], max_steps=400_000, **mesh)
+    opt = scheme_options(s["scheme"], l_end=s["l_end"], t_end=s["t_max"], start=s["start"],
+                         inlet_blocking=s["inlet"] == "blocked", plug_phib=s["plug_phib"],
+                         plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],
+                         transport=s["transport"], blocking_at=s["blocking_at"],
+                         transport_stepping=s["transport_stepping"], stop_at_plug=True,
+                         stop_at_arrest=s["stop_at_arrest"], max_steps=400_000, **mesh)
+    return refine_options(opt, spec.get("refine", 1))
 
 
 def run_ray(spec):
