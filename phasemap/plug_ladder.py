@@ -9,12 +9,13 @@ T* and l_plug in l0, against the finest rung: error = |value/reference - 1|.
 `phib_trace` follows a run's largest phibar step by step (a diagnostic of why a plug time moves).
 """
 import contextlib
-import math
+import json
 
 import numpy as np
 
 from solver import simulate as _simulate
-from sweeps.rays import ray_kind, ray_options, ray_spec, run_ray
+from solver.simulate import simulate
+from sweeps.rays import ray_kind, ray_options, ray_params, ray_spec, run_ray
 
 DEFAULT_LADDER = (1, 2)      # the plan's resolution and twice it (issue 12); (1, 2, 4) adds 4x
 AGREE = 0.02                 # issue 12's "within 2 %"
@@ -95,15 +96,28 @@ def plan_plug_rows(plan, ladder=DEFAULT_LADDER, rays=None, client=None):
     return rows
 
 
-def agreement(rows, tol=AGREE):
-    """Per ray (quantity without its t_plug/l_plug part): whether every rung has the same kind
-    and both t_plug and l_plug agree with the finest rung within tol."""
-    out = {}
+def agreement(rows, tol=AGREE, pair=None):
+    """Per ray (the quantity without its t_plug/l_plug part): whether the rungs have the same
+    kind and t_plug, l_plug agree within tol. pair=None: every rung against the finest (the
+    rows' error column); pair=(i, j): rung i against rung j (issue 12's test is (0, 1), the
+    plan's resolution against twice it)."""
+    runs = {}
     for q, _, res, v, ref, err, _ in rows:
-        ray = q.split(" t_plug")[0].split(" l_plug")[0]
-        same_kind = "/" not in q.split(" -> ")[-1]
-        ok = same_kind and np.isfinite(err) and err <= tol
-        out[ray] = out.get(ray, True) and ok
+        ray, quantity = q.split(" -> ")[0].rsplit(" ", 2)[0], q.split(" -> ")[0]
+        runs.setdefault(ray, {}).setdefault(quantity, []).append((res.split(": ")[-1], v, err))
+    out = {}
+    for ray, quantities in runs.items():
+        ok = True
+        for got in quantities.values():
+            if pair is None:
+                ok &= len({k for k, _, _ in got}) == 1 and all(np.isfinite(e) and e <= tol
+                                                                for _, _, e in got)
+            elif len(got) <= max(pair):
+                ok = False
+            else:
+                (ki, vi, _), (kj, vj, _) = got[pair[0]], got[pair[1]]
+                ok &= ki == kj and np.isfinite(vi) and np.isfinite(vj) and abs(vi / vj - 1) <= tol
+        out[ray] = bool(ok)
     return out
 
 
@@ -132,12 +146,31 @@ def _traced(trace):
 
 
 def phib_trace(spec):
-    """A diagnostic: (record, array of (t [T*], l [l0], max phibar, its x/l) per step) of one
-    ray spec (run_ray under _traced)."""
+    """A diagnostic: (solver Result, array of (t [T*], l [l0], max phibar, its x/l) per step)
+    of one ray spec, run as run_ray runs it."""
     trace = []
     with _traced(trace):
-        rec = run_ray(spec)
-    return rec, np.array(trace).reshape(-1, 4)
+        res = simulate(ray_params(spec), ray_options(spec))
+    return res, np.array(trace).reshape(-1, 4)
+
+
+def diagnose(spec):
+    """What the largest phibar and the front do on one ray spec, up to its plug: the plug
+    (kind, t, l, x/l), the particle front l_p/l and the largest phibar in each third of the
+    crack at the end, `trace_summary`, and the step-by-step largest phibar at 25 / 50 / 75 /
+    90 / 95 % of the run's time."""
+    res, tr = phib_trace(spec)
+    p, l = res.event("plug"), res.l[-1]
+    xl = res.x / l
+    thirds = [float(res.phib[(xl >= a) & (xl < b)].max(initial=0.0))
+              for a, b in ((0.0, 1 / 3), (1 / 3, 2 / 3), (2 / 3, 1.01))]
+    at = {fr: float(tr[min(np.searchsorted(tr[:, 0], fr * tr[-1, 0]), len(tr) - 1), 2])
+          if tr.size else 0.0 for fr in (0.25, 0.5, 0.75, 0.9, 0.95)}
+    return dict(kind=res.plug, t_plug=p["t"] if p else None, l_plug=p["l"] if p else None,
+                x_over_l=p["x"] / p["l"] if p else None, lp_over_l=float(res.lp[-1] / l),
+                propagated=bool(np.any(res.propagating)), thirds_max=thirds,
+                t_entry=(res.event("entry") or {}).get("t"), steps=int(res.n_steps),
+                phib_max_at=at, **trace_summary(tr))
 
 
 def trace_summary(tr, phib=0.99, near=0.98):
@@ -157,15 +190,52 @@ def trace_summary(tr, phib=0.99, near=0.98):
                 first_jam=first(tr[:, 2] >= phib), releases=releases)
 
 
+def summary(rows, tol=AGREE):
+    """One markdown line per ray: the kind, t_plug and l_plug on each rung, the plan's
+    resolution against twice it (issue 12's test), the last rung but one against the finest,
+    and the wall time per rung."""
+    runs = {}
+    for q, _, res, v, ref, err, wall in rows:
+        ray, quantity = q.split(" -> ")[0].rsplit(" ", 2)[0], q.split(" -> ")[0].rsplit(" ", 2)[1]
+        r = runs.setdefault(ray, {"kind": [], "wall": []})
+        r.setdefault(quantity, []).append(v)
+        if quantity == "t_plug":
+            r["kind"].append(res.split(": ")[-1])
+            r["wall"].append(wall)
+    twice = agreement(rows, tol, pair=(0, 1))
+
+    def rel(a, b):
+        return "n/a" if not (np.isfinite(a) and np.isfinite(b)) else f"{abs(a / b - 1):.2%}"
+
+    lines = ["| ray | kind | t_plug [T*] | l_plug [l0] | t, l: 1x vs 2x | t, l: finest but one "
+             "vs finest | 1x vs 2x within 2 % | wall s |", "|---|---|---|---|---|---|---|---|"]
+    for ray, r in runs.items():
+        t, l = r["t_plug"], r["l_plug"]
+        fmt = " / ".join
+        lines.append(f"| {ray.replace('leak-off plan ray ', '')} | {fmt(r['kind'])} | "
+                     f"{fmt(f'{v:.4g}' for v in t)} | {fmt(f'{v:.4g}' for v in l)} | "
+                     f"{rel(t[0], t[1])}, {rel(l[0], l[1])} | {rel(t[-2], t[-1])}, "
+                     f"{rel(l[-2], l[-1])} | {'yes' if twice[ray] else 'no'} | "
+                     f"{fmt(f'{w:.2g}' for w in r['wall'])} |")
+    return lines
+
+
 def print_rows(rows, out=print):
-    """The rows as a markdown table, then the verdict per ray."""
+    """The rows as a markdown table, then the verdicts per ray: the plan's resolution against
+    twice it (issue 12), and every rung against the finest; then the summary per ray."""
     out("| quantity | resolution | value | reference | error | wall s |")
     out("|---|---|---:|---:|---:|---:|")
     for q, _, res, v, ref, err, wall in rows:
         e = "n/a" if not np.isfinite(err) else f"{err:.2%}"
         out(f"| {q} | {res} | {v:.6g} | {ref:.6g} | {e} | {wall:.2f} |")
-    for ray, ok in agreement(rows).items():
-        out(f"- {ray}: {'agrees' if ok else 'does NOT agree'} within {AGREE:.0%}")
+    twice, finest = agreement(rows, pair=(0, 1)), agreement(rows)
+    for ray in twice:
+        out(f"- {ray}: default vs 2x {'agree' if twice[ray] else 'do NOT agree'} within "
+            f"{AGREE:.0%} (kind, t_plug, l_plug); every rung vs the finest: "
+            f"{'agree' if finest[ray] else 'do NOT agree'}")
+    out("")
+    for line in summary(rows):
+        out(line)
 
 
 def main(argv=None):
@@ -177,12 +247,23 @@ def main(argv=None):
     ap.add_argument("plan", nargs="?", default=str(PLANS / "leakoff.toml"))
     ap.add_argument("--ladder", default="1,2", help="refine factors, e.g. 1,2,4")
     ap.add_argument("--rays", default=None, help="lam:C pairs, e.g. 53.3484:0.1,4.00056:0.2")
+    ap.add_argument("--diagnose", action="store_true",
+                    help="instead of the rows: `diagnose` per ray and rung (one JSON line each)")
     args = ap.parse_args(argv)
     ladder = tuple(int(f) for f in args.ladder.split(","))
     rays = None if args.rays is None else [tuple(map(float, p.split(":")))
                                            for p in args.rays.split(",")]
     _simulate.load_kernels()
-    print_rows(plan_plug_rows(load(args.plan), ladder, rays))
+    plan = load(args.plan)
+    if not args.diagnose:
+        print_rows(plan_plug_rows(plan, ladder, rays))
+        return
+    todo = ([(Phi, lam, C) for Phi, lam, C, _ in plugged_rays(plan)] if rays is None else
+            [(Phi, lam, C) for Phi in plan.Phi for lam, C in rays])
+    for Phi, lam, C in todo:
+        for f in ladder:
+            spec = dict(ray_spec(plan, lam, Phi, C, what="plug"), refine=f)
+            print(json.dumps(dict(lam=lam, Phi=Phi, C=C, refine=f, **diagnose(spec))), flush=True)
 
 
 if __name__ == "__main__":

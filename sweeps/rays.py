@@ -168,14 +168,19 @@ def ray_options(spec):
     return refine_options(opt, spec.get("refine", 1))
 
 
+def ray_params(spec):
+    """The solver's Dimensionless parameters of the run of a spec."""
+    s = {**SPEC_DEFAULTS, **spec}
+    K0 = s["K0"]
+    return Dimensionless.from_ray(K0, s["lam"], s["Phi"], Cn=s["C"], Qn=s["Qn"],
+                                  inlet=s["fluid_inlet"], Q=s["Qr"] * K0 ** 4)
+
+
 def run_ray(spec):
     """Simulate one ray to its plug or its end; a JSON-able record."""
     t0 = time.perf_counter()
     s = {**SPEC_DEFAULTS, **spec}
-    K0 = s["K0"]
-    prm = Dimensionless.from_ray(K0, s["lam"], s["Phi"], Cn=s["C"], Qn=s["Qn"],
-                                 inlet=s["fluid_inlet"], Q=s["Qr"] * K0 ** 4)
-    res = simulate(prm, ray_options(s))
+    res = simulate(ray_params(s), ray_options(s))
     plug, entry, arrest = res.event("plug"), res.event("entry"), res.final_arrest
     pump = [e for e in res.events if e["kind"] == "pump_limit"]
     finite = all(np.all(np.isfinite(getattr(res, k))) for k in ("t", "l", "w0", "p0", "q0"))

@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from phasemap.plug_ladder import agreement, plan_plug_rows
+from phasemap.plug_ladder import agreement, diagnose, plan_plug_rows, summary
 from solver.params import InputError
 from solver.simulate import tip_graded_faces
 from sweeps.plan import load
-from sweeps.rays import REFINED_STEP, ray_options, ray_spec, refine_options
+from sweeps.rays import REFINED_STEP, ray_options, ray_spec, refine_options, run_ray
 
 PLANS = Path(__file__).resolve().parents[1] / "sweeps" / "plans"
 LAM, C = 300.0, 0.1
@@ -82,8 +82,26 @@ def test_plan_plug_rows_shape_and_errors(plan):
     verdict = agreement(rows)
     assert list(verdict) == [f"leak-off plan ray lam={LAM:g} C={C:g}"]
     assert verdict[list(verdict)[0]] == (len(kinds) == 1 and all(r[5] <= 0.02 for r in rows))
+    # on two rungs, "default vs twice it" is "every rung vs the finest"
+    assert agreement(rows, pair=(0, 1)) == verdict
+    lines = summary(rows)                              # header, separator, one ray
+    assert len(lines) == 3 and lines[2].count("|") == 9
+    assert lines[2].split(" | ")[1] == " / ".join(r[2].split(": ")[-1] for r in t_rows)
 
 
 def test_plan_plug_rows_refuses_a_bad_ladder(plan):
     with pytest.raises(ValueError, match="ladder"):
         plan_plug_rows(plan, ladder=(2, 1), rays=[(LAM, C)])
+
+
+def test_diagnose_traces_the_same_run(plan):
+    """The step trace wraps the particle update without changing the run: the traced run's plug
+    is run_ray's, and the trace's clock (the sum of the accepted steps) first sees phibar >=
+    plug_phib at the plug's own time (to round-off of the sum)."""
+    spec = ray_spec(plan, LAM, plan.Phi[0], C, what="plug")
+    rec = run_ray(spec)
+    d = diagnose(spec)
+    assert d["kind"] == rec["plug"] and d["t_plug"] == rec["t_plug"]
+    assert d["l_plug"] == rec["l_plug"]
+    assert d["first_jam"]["t"] == pytest.approx(rec["t_plug"], rel=1e-12)
+    assert d["phib_max"] >= plan.plug_phib > max(d["phib_max_at"].values())  # at 95 % of t: below
