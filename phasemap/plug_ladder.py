@@ -77,18 +77,26 @@ def ray_rows(lam, Phi, C, recs, multi_Phi=False):
     return rows
 
 
+def plan_lam(plan, lam, rel=1e-5):
+    """The plan's own ray slope nearest lam when within rel (so that lam=53.3484, as the rows
+    print it, is the plan's 53.34838...), else lam itself."""
+    near = min(plan.lams(), key=lambda v: abs(v / lam - 1.0))
+    return near if abs(near / lam - 1.0) <= rel else float(lam)
+
+
 def plan_plug_rows(plan, ladder=DEFAULT_LADDER, rays=None, client=None):
     """Rows (quantity, mesh, resolution, value, reference, error, wall_s) for every ray of the
     plan that plugs at its own resolution, on each rung of `ladder` (refine factors, coarse to
     fine; the reference is the finest). rays: a list of (lam, C) pairs to take as the plugged
-    ones instead of running the whole plan (each at every Phi of the plan; a pair that does not
-    plug at the plan's resolution still gets its rows, with NaN values)."""
+    ones instead of running the whole plan (each at every Phi of the plan, lam snapped to the
+    plan's own value by `plan_lam`; a pair that does not plug at the plan's resolution still
+    gets its rows, with NaN values)."""
     if list(ladder) != sorted(set(ladder)) or ladder[0] < 1:
         raise ValueError(f"ladder: increasing refine factors >= 1, got {ladder}")
     if rays is None:
         todo = [(Phi, lam, C, rec) for Phi, lam, C, rec in plugged_rays(plan, client)]
     else:
-        todo = [(Phi, float(lam), float(C), None) for Phi in plan.Phi for lam, C in rays]
+        todo = [(Phi, plan_lam(plan, lam), float(C), None) for Phi in plan.Phi for lam, C in rays]
     rows = []
     for Phi, lam, C, base in todo:
         recs = ladder_records(plan, lam, Phi, C, ladder, client, base)
@@ -212,11 +220,14 @@ def summary(rows, tol=AGREE):
     for ray, r in runs.items():
         t, l = r["t_plug"], r["l_plug"]
         fmt = " / ".join
-        lines.append(f"| {ray.replace('leak-off plan ray ', '')} | {fmt(r['kind'])} | "
-                     f"{fmt(f'{v:.4g}' for v in t)} | {fmt(f'{v:.4g}' for v in l)} | "
-                     f"{rel(t[0], t[1])}, {rel(l[0], l[1])} | {rel(t[-2], t[-1])}, "
-                     f"{rel(l[-2], l[-1])} | {'yes' if twice[ray] else 'no'} | "
-                     f"{fmt(f'{w:.2g}' for w in r['wall'])} |")
+        head = (f"| {ray.replace('leak-off plan ray ', '')} | {fmt(r['kind'])} | "
+                f"{fmt(f'{v:.4g}' for v in t)} | {fmt(f'{v:.4g}' for v in l)} | ")
+        walls = f"{fmt(f'{w:.2g}' for w in r['wall'])} |"
+        if len(t) < 2:
+            lines.append(head + "n/a | n/a | n/a | " + walls)
+            continue
+        lines.append(head + f"{rel(t[0], t[1])}, {rel(l[0], l[1])} | {rel(t[-2], t[-1])}, "
+                     f"{rel(l[-2], l[-1])} | {'yes' if twice[ray] else 'no'} | " + walls)
     return lines
 
 
@@ -250,16 +261,24 @@ def main(argv=None):
     ap.add_argument("--diagnose", action="store_true",
                     help="instead of the rows: `diagnose` per ray and rung (one JSON line each)")
     args = ap.parse_args(argv)
-    ladder = tuple(int(f) for f in args.ladder.split(","))
-    rays = None if args.rays is None else [tuple(map(float, p.split(":")))
-                                           for p in args.rays.split(",")]
+    try:
+        ladder = tuple(int(f) for f in args.ladder.split(","))
+        if list(ladder) != sorted(set(ladder)) or ladder[0] < 1:
+            raise ValueError
+    except ValueError:
+        ap.error(f"--ladder: increasing integers >= 1 separated by commas, got {args.ladder!r}")
+    try:
+        rays = None if args.rays is None else [(float(a), float(b)) for a, b in
+                                               (p.split(":") for p in args.rays.split(","))]
+    except ValueError:
+        ap.error(f"--rays: lam:C pairs separated by commas, got {args.rays!r}")
     _simulate.load_kernels()
     plan = load(args.plan)
     if not args.diagnose:
         print_rows(plan_plug_rows(plan, ladder, rays))
         return
     todo = ([(Phi, lam, C) for Phi, lam, C, _ in plugged_rays(plan)] if rays is None else
-            [(Phi, lam, C) for Phi in plan.Phi for lam, C in rays])
+            [(Phi, plan_lam(plan, lam), C) for Phi in plan.Phi for lam, C in rays])
     for Phi, lam, C in todo:
         for f in ladder:
             spec = dict(ray_spec(plan, lam, Phi, C, what="plug"), refine=f)

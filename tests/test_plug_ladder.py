@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from phasemap.plug_ladder import agreement, diagnose, plan_plug_rows, summary
+from phasemap.plug_ladder import agreement, diagnose, plan_lam, plan_plug_rows, summary
 from solver.params import InputError
 from solver.simulate import tip_graded_faces
 from sweeps.plan import load
@@ -105,3 +105,9 @@ def test_diagnose_traces_the_same_run(plan):
     assert d["l_plug"] == rec["l_plug"]
     assert d["first_jam"]["t"] == pytest.approx(rec["t_plug"], rel=1e-12)
     assert d["phib_max"] >= plan.plug_phib > max(d["phib_max_at"].values())  # at 95 % of t: below
+
+
+def test_plan_lam_snaps_printed_slopes_to_the_plan(plan):
+    lam = plan.lams()[6]                                  # 53.34838...
+    assert lam != 53.3484 and plan_lam(plan, float(f"{lam:g}")) == lam
+    assert plan_lam(plan, 50.0) == 50.0
