@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from solver.params import Physical
-from solver.simulate import Options, simulate, tip_graded_faces
+from solver.simulate import FAILED, Options, simulate, tip_graded_faces
 
 TABLE4 = dict(E=50e9, nu=0.2, KIc=2.4e6, mu=0.05, Pw=16e6, l0=0.1)
 GROWTH = 100.0          # l_end / l0
@@ -184,7 +184,7 @@ def _bench_table5(quick, out, ladder=None, repeat=3):
     out("")
     out("# table 5 entry case (lam = 2.5, Phi = 0.2, Griffith start) to its plug or to l = 200 m; "
         f"errors against the finest implicit run; wall: best of {repeat} (1 above n = 48)")
-    out(f"| {'resolution':18s} | {'transport':9s} | {'steps':>5s} | {'substeps':>8s} | "
+    out(f"| {'resolution':24s} | {'transport':9s} | {'steps':>5s} | {'substeps':>8s} | "
         f"{'work':>9s} | {'t_entry s':>9s} | {'err':>7s} | {'peak phib':>9s} | {'err':>6s} | "
         f"{'plug':5s} | {'t_plug s':>8s} | {'wall s':>6s} |")
     out("|---|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|")
@@ -201,7 +201,7 @@ def _bench_table5(quick, out, ladder=None, repeat=3):
                    wall_s=wall)
         rows.append(row)
         tp_s = "-" if not np.isfinite(tp) else f"{tp:8.2f}"
-        out(f"| {res:18s} | {stepping:9s} | {r.n_steps:5d} | {r.substeps:8d} | "
+        out(f"| {res:24s} | {stepping:9s} | {r.n_steps:5d} | {r.substeps:8d} | "
             f"{r.transport_work:9d} | {te:9.3f} | {100 * row['err_t_entry']:6.3f}% | "
             f"{r.phib_max:9.5f} | {row['err_phib_max']:6.4f} | {r.plug:5s} | {tp_s:>8s} | "
             f"{wall:6.3f} |")
@@ -225,8 +225,13 @@ PLUG_CASES = {
     "dense-entry": dict(prm=dict(K0=0.1262789179401319, A0=0.05481467450925798,
                                  Phi=0.9897146955263355),
                         options=dict(l_end=1.346151, t_end=10.958012), paper_dx=0.1),
-    "table2-midplug": dict(case="table2-midplug", t_end_s=12.0, paper_dx=0.1),
+    # every cell and the step halved per rung (as the convergence ladder and sweeps.rays.
+    # refine_options do): at a fixed step the mesh's and the step's errors cancel on this plug
+    "table2-midplug": dict(case="table2-midplug", t_end_s=12.0, paper_dx=0.1,
+                           bounded=tuple((n, nt, r, 2 ** k) for k, (n, nt, r) in
+                                         enumerate(halving_ladder(24, 8, 1.5, 3)))),
 }
+STEP_KEYS = ("growth", "dphib_max", "dw_max")     # divided by a bounded rung's step factor
 
 
 def _plug_case(spec):
@@ -239,25 +244,35 @@ def _plug_case(spec):
     return ph.dimensionless(), dict(t_end=spec["t_end_s"] / ph.T_star)
 
 
-def _bench_plug(case, out, bounded=((12, 4), (24, 8), (48, 16), (96, 32)), halvings=4):
+def _bench_plug(case, out, bounded=LADDER, halvings=4):
     """t_plug of a plugged ray on the paper's fixed elements (paper_dx, halved `halvings` - 1
-    times) beside the bounded mesh (implicit transport), errors against the finest bounded run;
-    then the cheapest run of each mesh within 1 % (or that it was not reached)."""
+    times) beside the bounded mesh (implicit transport; (n, n_tip, tip_ratio) meshes, the
+    case's own `bounded` if it has one), errors against the finest bounded run that plugged;
+    then the cheapest run of each mesh within 1 % (or that it was not reached). A run that
+    fails is shown with its status, not as a plug time."""
     spec = PLUG_CASES[case]
     prm, options = _plug_case(spec)
-    configs = [("bounded", f"n={n}+{nt}", dict(n=n, n_tip=nt)) for n, nt in bounded]
+    bounded = [b if len(b) == 4 else (*b, 1) for b in spec.get("bounded", bounded)]
+    configs = [("bounded", f"n={n}+{nt}" + ("" if r == 1.5 else f" r={r:.4g}") +
+                ("" if f == 1 else f" step/{f}"),
+                dict(n=n, n_tip=nt, tip_ratio=r, max_steps=200_000 * f,
+                     **{k: getattr(Options, k) / f for k in STEP_KEYS}))
+               for n, nt, r, f in bounded]
     configs += [("fixed", f"dx={spec['paper_dx'] / 2 ** k:g} l0",
                  dict(mesh="fixed", dx=spec["paper_dx"] / 2 ** k)) for k in range(halvings)]
+    # one untimed run first: the leak-off tip tables and the kernels a case loads on first use
+    simulate(prm, Options(stop_at_plug=True, **options, **configs[0][2]))
     runs = []
     for mesh, res, kw in configs:
         r, wall = _timed(prm, Options(stop_at_plug=True, **options, **kw), 1)
         p = r.event("plug")
-        runs.append((mesh, res, r, p["t"] if p else np.nan, p["where"] if p else r.plug, wall))
-    ref = [t for mesh, _, _, t, _, _ in runs if mesh == "bounded"][-1]
+        kind = p["where"] if p else ("FAILED" if r.status == FAILED else r.plug)
+        runs.append((mesh, res, r, p["t"] if p else np.nan, kind, wall))
+    ref = [t for mesh, _, _, t, _, _ in runs if mesh == "bounded" and np.isfinite(t)][-1]
     out("")
     out(f"# plugged ray '{case}' ({spec.get('prm', spec.get('case'))}): t_plug on the paper's "
         "fixed elements and the bounded mesh, errors against the finest bounded run; wall: one run")
-    out(f"| {'mesh':7s} | {'resolution':14s} | {'steps':>5s} | {'plug':5s} | {'t_plug T*':>9s} | "
+    out(f"| {'mesh':7s} | {'resolution':24s} | {'steps':>5s} | {'plug':6s} | {'t_plug T*':>9s} | "
         f"{'err':>7s} | {'wall s':>6s} |")
     out("|---|---|---:|---|---:|---:|---:|")
     rows = []
@@ -265,9 +280,9 @@ def _bench_plug(case, out, bounded=((12, 4), (24, 8), (48, 16), (96, 32)), halvi
         err = abs(t / ref - 1.0) if np.isfinite(t) else np.nan
         rows.append(dict(mesh=mesh, resolution=f"plug {case} {res}", steps=r.n_steps, plug=kind,
                          t_plug=t, err_t_plug=err, wall_s=wall))
-        out(f"| {mesh:7s} | {res:14s} | {r.n_steps:5d} | {kind:5s} | {t:9.5f} | "
+        out(f"| {mesh:7s} | {res:24s} | {r.n_steps:5d} | {kind:6s} | {t:9.5f} | "
             f"{100 * err:6.2f}% | {wall:6.3f} |")
-    finest = [row for row in rows if row["mesh"] == "bounded"][-1]
+    finest = [row for row in rows if row["mesh"] == "bounded" and row["t_plug"] == ref][-1]
     for mesh in ("bounded", "fixed"):
         ok = [row for row in rows if row is not finest and row["mesh"] == mesh
               and row["err_t_plug"] <= 0.01]

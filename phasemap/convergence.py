@@ -17,6 +17,10 @@ the finest run with a Richardson estimate where the observed order is clear):
                l and w(0) at t = 70.1 s on its fixed elements 0.02 / 0.01 / 0.005 m and on the
                bounded mesh, vs the finest bounded run;
   plug_phib    the plug's kind and time against its jamming threshold (0.95, 0.99, 0.999);
+  leak-off     the named leak-off plugs (table2-screenout, table2-midplug) on a ladder that
+               halves every cell and the step (24 + 8 -> 96 + 32), Godunov and MUSCL; and
+               every plugged ray of the leak-off plan at its resolution and twice it
+               (phasemap.plug_ladder);
   lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions;
   paper        the paper scheme (solver.simulate.PAPER, a diagnostic) at its element sizes
                0.02 / 0.01 / 0.005 m: table 5 (lam = 2.50 and 4.00) and the rays either side
@@ -321,6 +325,15 @@ def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True):
     return rows
 
 
+def leakoff_plan_rows():
+    """Every plugged ray of the leak-off plan (sweeps/plans/leakoff.toml) at its resolution
+    and at twice it (phasemap.plug_ladder.plan_plug_rows; about 1.5 min)."""
+    from sweeps.plan import load
+    from .cli_maps import PLANS
+    from .plug_ladder import plan_plug_rows
+    return plan_plug_rows(load(PLANS / "leakoff.toml"), ladder=(1, 2))
+
+
 def _plug_kind(r):
     """The plug's kind, with x_plug/l and the kinds under the other place thresholds."""
     p = r.event("plug")
@@ -458,7 +471,7 @@ def run(quick=False, out="outputs"):
                                  label="table5 200 m (halving)"),
              plug_threshold_rows, leakoff_rows,
              lambda: leakoff_rows(ladder=LEAKOFF_LADDER_MUSCL, sensitivity=False),
-             lambda_c_rows, paper_rows, paper_lambda_c_rows]
+             leakoff_plan_rows, lambda_c_rows, paper_rows, paper_lambda_c_rows]
     if quick:
         parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
                  lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
