@@ -273,6 +273,15 @@ def _first_arrest(res):
                  and e["t"] >= entry["t"]), None)
 
 
+def _relative_error(v, ref):
+    """|v / ref - 1|; NaN where either is missing, or where ref = 0 and v is not (0 if both)."""
+    if not (np.isfinite(v) and np.isfinite(ref)):
+        return np.nan
+    if ref == 0.0:
+        return 0.0 if v == 0.0 else np.nan
+    return abs(v / ref - 1.0)
+
+
 def _first_crossing(r, c):
     """The first recorded time at which the largest cell phibar reaches c, or NaN."""
     k = int(np.argmax(r.phib_peak >= c))
@@ -308,8 +317,8 @@ def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True):
         for res, r, wall, qs in got:
             for q, v in qs.items():
                 rv = ref.get(q, np.nan)
-                err = abs(v / rv - 1) if np.isfinite(v) and np.isfinite(rv) else np.nan
-                rows.append((f"leak-off {name}{tag} {q}", "bounded", res, v, rv, err, wall))
+                rows.append((f"leak-off {name}{tag} {q}", "bounded", res, v, rv,
+                             _relative_error(v, rv), wall))
         for th in (0.95, 0.999) if sensitivity else ():
             n, nt, ratio, growth, dphib, _ = ladder[0]
             r, wall = _timed(simulate, ph, Options(n=n, n_tip=nt, tip_ratio=ratio, plug_phib=th,

@@ -649,3 +649,26 @@ def test_ray_options_are_the_runs_options():
     old = {k: v for k, v in spec.items() if k not in SPEC_DEFAULTS}
     o2 = ray_options(old)
     assert (o2.start, o2.plug_entry_max, o2.plug_tip_min) == ("closed", 0.5, 0.5)
+
+
+def test_leakoff_ladder_rows_shape_and_errors():
+    """`phasemap convergence`'s leak-off ladder (plumbing): every quantity on every rung, the
+    error column |value / reference - 1| against the last rung, NaN where an event is missing
+    (a horizon before the plug) or the reference is 0 and the value not, the pile's peak at the probe time finite and in [0, 1]."""
+    import math
+    from phasemap.convergence import leakoff_rows
+    ladder = ((8, 2, 1.5, 0.004, 0.02, "godunov"), (8, 2, 1.5, 0.004, 0.02, "muscl"))
+    rows = leakoff_rows(cases={"table2-midplug": (3.0, 2.5)}, ladder=ladder, sensitivity=False)
+    names = {r[0] for r in rows}
+    assert len(rows) == 2 * len(names) and len(names) == 7
+    for q, mesh, res, v, ref, err, wall in rows:
+        assert res.startswith(("godunov n=8+2", "muscl n=8+2")) and wall > 0
+        if "peak phibar at" in q:
+            assert 0.0 <= v <= 1.0
+        if math.isfinite(v) and math.isfinite(ref) and ref != 0.0:
+            assert err == abs(v / ref - 1.0)
+        elif ref == 0.0:                     # no particles yet on the reference rung
+            assert err == 0.0 if v == 0.0 else math.isnan(err)
+        else:
+            assert math.isnan(err)
+    assert any("t_plug" in r[0] and math.isnan(r[3]) for r in rows)   # no plug by 3 s
