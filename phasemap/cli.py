@@ -456,9 +456,12 @@ def _si_events(events, phys):
 
 
 def _plug_report(res, phys):
-    """plug, t_plug, l_plug, x_plug, t_entry, l_entry, t_arrest (SI; null when absent)."""
+    """plug, t_plug, l_plug, x_plug, t_entry, l_entry, t_arrest (SI; null when absent); how the
+    jam was approached: t_near_jam (first time the largest phibar came within 0.01 of
+    plug_phib) and near_jam_releases (falls back below that before the plug; Result.near_jam)."""
     out = dict(plug="none", t_plug=None, l_plug=None, x_plug=None, t_entry=None, l_entry=None,
-               t_arrest=None, particle_mass_error=None, phib_max=None)
+               t_arrest=None, particle_mass_error=None, phib_max=None, t_near_jam=None,
+               near_jam_releases=0)
     if res is None or res.status == 1:
         return out
     out["plug"] = res.plug
@@ -472,6 +475,9 @@ def _plug_report(res, phys):
             out[k] = _finite_or_none(vals[k.split("_")[0]])
     out["particle_mass_error"] = _finite_or_none(res.particle_mass_error)
     out["phib_max"] = _finite_or_none(res.phib_max)
+    t_near, releases = res.near_jam()
+    out["t_near_jam"] = None if t_near is None else _finite_or_none(t_near * phys.T_star)
+    out["near_jam_releases"] = releases
     return out
 
 

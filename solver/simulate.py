@@ -253,6 +253,24 @@ class Result:
         e = self.event("plug")
         return e["where"] if e else "none"
 
+    def near_jam(self, band=0.01):
+        """How the plug was approached: (t, releases), t the first recorded time the largest cell
+        phibar came within `band` of plug_phib, releases how often it fell back below that before
+        the plug (or the run's end); (None, 0) if it never came that close. A plug reached long
+        after t, or after releases, is the crossing of a slowly creeping or stick-slipping pile:
+        ill-conditioned (README, "Leak-off: plugs that are physical")."""
+        if self.phib_peak is None or self.phib_peak.size == 0:
+            return None, 0
+        near = self.phib_peak >= self.options.plug_phib - band
+        plug = self.event("plug")
+        if plug is not None:
+            near = near[self.t <= plug["t"]]
+        if not near.any():
+            return None, 0
+        first = int(np.argmax(near))
+        releases = int(np.sum(near[first:-1] & ~near[first + 1:]))
+        return float(self.t[first]), releases
+
     @property
     def outcome(self):
         """'plug' (a plug formed), 'leakoff_arrest' (the run ends with its front stopped and no

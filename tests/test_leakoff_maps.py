@@ -672,3 +672,21 @@ def test_leakoff_ladder_rows_shape_and_errors():
         else:
             assert math.isnan(err)
     assert any("t_plug" in r[0] and math.isnan(r[3]) for r in rows)   # no plug by 3 s
+
+
+def test_near_jam_counts_the_approach_and_its_releases():
+    """Result.near_jam on a made-up peak series: the first time within 0.01 of plug_phib, and
+    each fall back below that before the plug; a plug at t cuts the series there."""
+    import dataclasses
+    from solver.simulate import Options, simulate
+    from solver.params import Dimensionless
+    r = simulate(Dimensionless(K0=5.0, A0=10.0, Phi=0.2), Options(n=8, l_end=1.05))
+    t = np.arange(8.0)
+    peak = np.array([0.5, 0.985, 0.975, 0.982, 0.97, 0.981, 0.992, 0.999])
+    fake = dataclasses.replace(r, t=t, phib_peak=peak, events=[])
+    assert fake.near_jam() == (1.0, 2)
+    plug = dict(kind="plug", t=6.0, l=1.0, x=0.5, where="mid", phib=0.992, by="jam")
+    assert dataclasses.replace(fake, events=[plug]).near_jam() == (1.0, 2)
+    assert dataclasses.replace(fake, phib_peak=0.5 * peak).near_jam() == (None, 0)
+    cut = dict(plug, t=2.0)                     # nothing after the plug counts
+    assert dataclasses.replace(fake, events=[cut]).near_jam() == (1.0, 1)
