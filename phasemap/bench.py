@@ -225,13 +225,11 @@ PLUG_CASES = {
     "dense-entry": dict(prm=dict(K0=0.1262789179401319, A0=0.05481467450925798,
                                  Phi=0.9897146955263355),
                         options=dict(l_end=1.346151, t_end=10.958012), paper_dx=0.1),
-    # every cell and the step halved per rung (as the convergence ladder and sweeps.rays.
-    # refine_options do): at a fixed step the mesh's and the step's errors cancel on this plug
+    # 24 + 8 with every cell and the step divided by 1, 2, 4 (sweeps.rays.refine_options, as
+    # the convergence ladder): at a fixed step the mesh's and the step's errors cancel here
     "table2-midplug": dict(case="table2-midplug", t_end_s=12.0, paper_dx=0.1,
-                           bounded=tuple((n, nt, r, 2 ** k) for k, (n, nt, r) in
-                                         enumerate(halving_ladder(24, 8, 1.5, 3)))),
+                           bounded=((24, 8, 1.5, 1), (24, 8, 1.5, 2), (24, 8, 1.5, 4))),
 }
-STEP_KEYS = ("growth", "dphib_max", "dw_max")     # divided by a bounded rung's step factor
 
 
 def _plug_case(spec):
@@ -246,25 +244,28 @@ def _plug_case(spec):
 
 def _bench_plug(case, out, bounded=LADDER, halvings=4):
     """t_plug of a plugged ray on the paper's fixed elements (paper_dx, halved `halvings` - 1
-    times) beside the bounded mesh (implicit transport; (n, n_tip, tip_ratio) meshes, the
-    case's own `bounded` if it has one), errors against the finest bounded run that plugged;
+    times) beside the bounded mesh (implicit transport; (n, n_tip, tip_ratio[, f]) meshes, the
+    case's own `bounded` if it has one, f refining every cell and the step by
+    sweeps.rays.refine_options), errors against the finest bounded run that plugged;
     then the cheapest run of each mesh within 1 % (or that it was not reached). A run that
     fails is shown with its status, not as a plug time."""
     spec = PLUG_CASES[case]
     prm, options = _plug_case(spec)
-    bounded = [b if len(b) == 4 else (*b, 1) for b in spec.get("bounded", bounded)]
-    configs = [("bounded", f"n={n}+{nt}" + ("" if r == 1.5 else f" r={r:.4g}") +
-                ("" if f == 1 else f" step/{f}"),
-                dict(n=n, n_tip=nt, tip_ratio=r, max_steps=200_000 * f,
-                     **{k: getattr(Options, k) / f for k in STEP_KEYS}))
-               for n, nt, r, f in bounded]
+    from sweeps.rays import refine_options
+    run = dict(stop_at_plug=True, **options)
+    configs = []
+    for n, nt, r, f in (b if len(b) == 4 else (*b, 1) for b in spec.get("bounded", bounded)):
+        o = refine_options(Options(n=n, n_tip=nt, tip_ratio=r, **run), f)
+        configs.append(("bounded", f"n={o.n}+{o.n_tip}" +
+                        ("" if f == 1 else f" r={o.tip_ratio:.4g} step/{f}"), o))
     configs += [("fixed", f"dx={spec['paper_dx'] / 2 ** k:g} l0",
-                 dict(mesh="fixed", dx=spec["paper_dx"] / 2 ** k)) for k in range(halvings)]
+                 Options(mesh="fixed", dx=spec["paper_dx"] / 2 ** k, **run))
+                for k in range(halvings)]
     # one untimed run first: the leak-off tip tables and the kernels a case loads on first use
-    simulate(prm, Options(stop_at_plug=True, **options, **configs[0][2]))
+    simulate(prm, configs[0][2])
     runs = []
-    for mesh, res, kw in configs:
-        r, wall = _timed(prm, Options(stop_at_plug=True, **options, **kw), 1)
+    for mesh, res, opt in configs:
+        r, wall = _timed(prm, opt, 1)
         p = r.event("plug")
         kind = p["where"] if p else ("FAILED" if r.status == FAILED else r.plug)
         runs.append((mesh, res, r, p["t"] if p else np.nan, kind, wall))

@@ -394,8 +394,6 @@ def make_options(values, phys):
         kw["transport_stepping"] = values["transport_stepping"]
     if values.get("transport") is not None:
         kw["transport"] = values["transport"]
-        if values["transport"] == "muscl":
-            kw["transport_stepping"] = "explicit"
     if values.get("stop_at_plug"):
         kw["stop_at_plug"] = True
     if values.get("stop_at_arrest"):

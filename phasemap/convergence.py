@@ -251,16 +251,15 @@ def plug_threshold_rows(thresholds=(0.95, 0.99, 0.999)):
 # arrest at every rung; the screen-out jams, releases and re-jams: a stick-slip) and when the
 # tip pile's peak phibar is compared (while it grows, before any rung jams)
 LEAKOFF_CASES = {"table2-screenout": (25.0, 5.0), "table2-midplug": (12.0, 7.0)}
-# (n, n_tip, tip_ratio, growth, dphib_max, transport): the default, then every cell halved
-# (n, n_tip doubled, tip_ratio -> its square root: the graded zone's span kept) together with
-# the time step (growth, dphib_max halved: backward-Euler transport has a time diffusion of its
-# own that refining space alone leaves behind); the last rung is the reference
-LEAKOFF_LADDER = ((24, 8, 1.5, 0.002, 0.01, "godunov"),
-                  (48, 16, 1.5 ** 0.5, 0.001, 0.005, "godunov"),
-                  (96, 32, 1.5 ** 0.25, 0.0005, 0.0025, "godunov"))
-# the same meshes with the second-order MUSCL transport (explicit CFL sub-steps): it resolves
-# the deposit about as the first-order flux does on twice the cells, and the plug still moves
-LEAKOFF_LADDER_MUSCL = tuple((n, nt, r, 0.002, 0.01, "muscl") for n, nt, r, *_ in LEAKOFF_LADDER)
+# the default resolution of a run with particles, then every cell and the step divided by
+# 2 and 4 (sweeps.rays.refine_options, as the plan ladder: n, n_tip doubled, tip_ratio -> its
+# square root, growth, dphib_max, dw_max halved; refining space alone leaves backward Euler's
+# own time diffusion behind); (refine factor, transport) per rung, the last is the reference
+LEAKOFF_BASE = dict(n=24, n_tip=8, tip_ratio=1.5)
+LEAKOFF_LADDER = ((1, "godunov"), (2, "godunov"), (4, "godunov"))
+# the same with the second-order MUSCL transport (explicit CFL sub-steps): it resolves the
+# deposit about as the first-order flux does on twice the cells, and the plug still moves
+LEAKOFF_LADDER_MUSCL = tuple((f, "muscl") for f, _ in LEAKOFF_LADDER)
 LEAKOFF_CROSSINGS = (0.9, 0.95)   # the pile's peak phibar: first crossings (beside plug_phib)
 KIND_THRESHOLDS = ((1.0 / 3.0, 2.0 / 3.0), (0.25, 0.75), (0.4, 0.6))
 
@@ -294,7 +293,7 @@ def _at(series, t, when):
     return float(np.asarray(series)[max(k, 0)])
 
 
-def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True):
+def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True, base=LEAKOFF_BASE):
     """The named leak-off plugs on a ladder (issue 12: at the default resolution and finer,
     errors against the last rung, in SI): the plug (first cell at phibar >= plug_phib) with its
     kind, time and length; the first arrest after entry; the pile's peak phibar at the case's
@@ -305,26 +304,24 @@ def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True):
     for name, (horizon, probe) in cases.items():
         ph = named.physical(name)
         got = []
-        for n, nt, ratio, growth, dphib, transport in ladder:
-            opt = Options(n=n, n_tip=nt, tip_ratio=ratio, growth=growth, dphib_max=dphib,
-                          t_end=horizon / ph.T_star, max_steps=800_000, transport=transport,
-                          transport_stepping="implicit" if transport == "godunov" else "explicit")
+        for f, transport in ladder:
+            opt = _leakoff_options(base, f, horizon / ph.T_star, transport=transport,
+                                   transport_stepping="implicit" if transport == "godunov"
+                                   else "explicit")
             r, wall = _timed(simulate, ph, opt)
-            res = f"{transport} n={n}+{nt} r={ratio:.3g} growth={growth:g} dphib={dphib:g}"
+            res = (f"{transport} n={opt.n}+{opt.n_tip} r={opt.tip_ratio:.3g} growth="
+                   f"{opt.growth:g} dphib={opt.dphib_max:g}")
             got.append((f"{res}: {_plug_kind(r)}", r, wall, _leakoff_quantities(r, ph, probe)))
         ref = got[-1][3]
-        tag = "" if ladder[-1][5] == "godunov" else f" [{ladder[-1][5]}]"
+        tag = "" if ladder[-1][1] == "godunov" else f" [{ladder[-1][1]}]"
         for res, r, wall, qs in got:
             for q, v in qs.items():
                 rv = ref.get(q, np.nan)
                 rows.append((f"leak-off {name}{tag} {q}", "bounded", res, v, rv,
                              _relative_error(v, rv), wall))
         for th in (0.95, 0.999) if sensitivity else ():
-            n, nt, ratio, growth, dphib, _ = ladder[0]
-            r, wall = _timed(simulate, ph, Options(n=n, n_tip=nt, tip_ratio=ratio, plug_phib=th,
-                                                   growth=growth, dphib_max=dphib,
-                                                   t_end=horizon / ph.T_star,
-                                                   stop_at_plug=True, max_steps=800_000))
+            r, wall = _timed(simulate, ph, _leakoff_options(base, ladder[0][0], horizon / ph.T_star,
+                                                            plug_phib=th, stop_at_plug=True))
             p, p0 = r.event("plug"), got[0][1].event("plug")
             v = p["t"] * ph.T_star if p else np.nan
             rv = p0["t"] * ph.T_star if p0 else np.nan
@@ -341,6 +338,12 @@ def leakoff_plan_rows():
     from .cli_maps import PLANS
     from .plug_ladder import plan_plug_rows
     return plan_plug_rows(load(PLANS / "leakoff.toml"), ladder=(1, 2))
+
+
+def _leakoff_options(base, f, t_end, **kw):
+    """The Options of a leak-off ladder rung: `base` (and kw) refined by f."""
+    from sweeps.rays import refine_options
+    return refine_options(Options(**base, t_end=t_end, max_steps=200_000, **kw), f)
 
 
 def _plug_kind(r):

@@ -8,13 +8,11 @@ phasemap.convergence's (quantity, mesh, resolution, value, reference, error, wal
 T* and l_plug in l0, against the finest rung: error = |value/reference - 1|.
 `phib_trace` follows a run's largest phibar step by step (a diagnostic of why a plug time moves).
 """
-import contextlib
 import json
 
 import numpy as np
 
-from solver import simulate as _simulate
-from solver.simulate import simulate
+from solver.simulate import load_kernels, simulate
 from sweeps.rays import ray_kind, ray_options, ray_params, ray_spec, run_ray
 
 DEFAULT_LADDER = (1, 2)      # the plan's resolution and twice it (issue 12); (1, 2, 4) adds 4x
@@ -129,37 +127,12 @@ def agreement(rows, tol=AGREE, pair=None):
     return out
 
 
-@contextlib.contextmanager
-def _traced(trace):
-    """Within the block, every accepted step of solver.simulate appends (t, l, max phibar,
-    x/l of that cell) to `trace` (wraps the particle update, which runs once per step and sees
-    dt, l and the mesh; the run itself is unchanged)."""
-    advance = _simulate._Particles.advance
-    clock = {"t": 0.0}
-
-    def traced(self, mesh, w, l, dt, *a):
-        out = advance(self, mesh, w, l, dt, *a)
-        clock["t"] += dt
-        if self.on and self.phib.size:
-            i = int(np.argmax(self.phib))
-            trace.append((clock["t"], l, float(self.phib[i]),
-                          0.5 * (mesh.xi_f[i] + mesh.xi_f[i + 1])))
-        return out
-
-    _simulate._Particles.advance = traced
-    try:
-        yield trace
-    finally:
-        _simulate._Particles.advance = advance
-
-
 def phib_trace(spec):
-    """A diagnostic: (solver Result, array of (t [T*], l [l0], max phibar, its x/l) per step)
-    of one ray spec, run as run_ray runs it."""
-    trace = []
-    with _traced(trace):
-        res = simulate(ray_params(spec), ray_options(spec))
-    return res, np.array(trace).reshape(-1, 4)
+    """A diagnostic: (solver Result, array of (t [T*], l [l0], max phibar, its x/l) per recorded
+    state: every accepted step) of one ray spec, run as run_ray runs it (Result.phib_peak and
+    phib_peak_xi)."""
+    res = simulate(ray_params(spec), ray_options(spec))
+    return res, np.column_stack([res.t, res.l, res.phib_peak, res.phib_peak_xi])
 
 
 def diagnose(spec):
@@ -272,7 +245,7 @@ def main(argv=None):
                                                (p.split(":") for p in args.rays.split(","))]
     except ValueError:
         ap.error(f"--rays: lam:C pairs separated by commas, got {args.rays!r}")
-    _simulate.load_kernels()
+    load_kernels()
     plan = load(args.plan)
     if not args.diagnose:
         print_rows(plan_plug_rows(plan, ladder, rays))

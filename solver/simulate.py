@@ -69,8 +69,10 @@ class Options:
     "upwind": at the upwind cell's opening (the paper's rule 4.2 read literally; see
     solver.transport.face_coefficients).
     transport: "godunov" (default, bounded by construction), "donor" (the paper's upwind rule
-    read literally, a diagnostic; see solver.transport.transport_step) or "paper" (the paper's
-    printed flux rule, solver.transport.paper_flux; only with scheme="paper").
+    read literally, a diagnostic; see solver.transport.transport_step), "muscl" (the Godunov
+    flux between minmod-reconstructed face states, second order on smooth data, a diagnostic of
+    the pile's resolution; solver.transport.muscl_states) or "paper" (the paper's printed flux
+    rule, solver.transport.paper_flux; only with scheme="paper").
     blocking_at="element" (paper flux only): each of the face's two elements with its own B.
     scheme: "converged" (default; our converged model) or "paper", a label carried by every
     output: the paper's scheme as §4 describes it, a diagnostic. `Options.paper(**overrides)`
@@ -81,8 +83,9 @@ class Options:
     the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps (with the fluid step
     limited by dphib_max, its time error on a dehydrating pile is that of the explicit
     kernel: table2-screenout's tip plug at 16.97 s implicit, 16.38 s explicit); "explicit": CFL
-    sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)). The donor and paper
-    fluxes always step explicitly (they are not monotone, so the implicit argument fails).
+    sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)). The donor, paper and
+    MUSCL fluxes always step explicitly (Options sets "explicit" for them: the implicit update
+    is the Godunov flux's, its monotonicity argument fails for the others).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).
@@ -132,6 +135,8 @@ class Options:
             raise InputError("scheme", "paper exactly when transport is paper (use "
                              "Options.paper() for the paper scheme)",
                              f"{self.scheme} with transport {self.transport}")
+        if self.transport != "godunov":   # only the Godunov flux has an implicit update
+            object.__setattr__(self, "transport_stepping", "explicit")
         if self.blocking_at == "element" and self.transport != "paper":
             raise InputError("blocking_at", "face or upwind unless transport is paper",
                              self.blocking_at)
@@ -222,6 +227,7 @@ class Result:
     events: list = field(default_factory=list)
     lp: np.ndarray = None
     phib_peak: np.ndarray = None    # series: the largest cell phibar at each recorded state
+    phib_peak_xi: np.ndarray = None  # series: x/l of that cell's centre
     phib: np.ndarray = None
     particles_in: float = 0.0
     particles_injected: float = 0.0
@@ -407,8 +413,7 @@ def check_substep_budget(opt):
     more explicit transport sub-steps than SUBSTEP_BUDGET. The one place the budget is applied
     (Options, and through them sweeps.plan.Plan and the CLI), to runs whose transport steps
     explicitly: the implicit (default) godunov transport has no CFL sub-steps."""
-    if opt.mesh != "bounded" or (opt.transport_stepping != "explicit" and
-                                 opt.transport == "godunov"):
+    if opt.mesh != "bounded" or opt.transport_stepping != "explicit":
         return
     est = transport_substeps(opt.n, opt.n_tip, opt.tip_ratio, opt.cfl)
     if est <= SUBSTEP_BUDGET:
@@ -533,7 +538,7 @@ class _Particles:
         self.substeps = 0
         self.work = 0
         self.fallbacks = 0
-        self.implicit = opt.transport_stepping == "implicit" and opt.transport == "godunov"
+        self.implicit = opt.transport_stepping == "implicit"   # Options: Godunov only
         self.phib_max = 0.0
         self.event_entry = None
         self.event_plug = None
@@ -629,7 +634,7 @@ def simulate(params, options=None):
     t = 0.0
     dt = 1e-6 if opt.start == "closed" else 1e-3 * opt.growth
     injected = 0.0
-    rec = dict(t=[], l=[], w0=[], p0=[], q0=[], K=[], prop=[], lp=[], peak=[])
+    rec = dict(t=[], l=[], w0=[], p0=[], q0=[], K=[], prop=[], lp=[], peak=[], peak_xi=[])
     events = []
     n_newton = 0
     status, message = MAX_STEPS, "step budget exhausted"
@@ -652,7 +657,9 @@ def simulate(params, options=None):
         rec["K"].append(stress_intensity(w[-1], mesh.xi_f, l))
         rec["prop"].append(propagating)
         rec["lp"].append(part.front(l, 0.5 * (mesh.xi_f[1:] + mesh.xi_f[:-1])))
-        rec["peak"].append(float(part.phib.max()) if part.on else 0.0)
+        i = int(np.argmax(part.phib)) if part.on else 0
+        rec["peak"].append(float(part.phib[i]) if part.on else 0.0)
+        rec["peak_xi"].append(0.5 * (mesh.xi_f[i] + mesh.xi_f[i + 1]))
 
     pending = sorted(float(x) for x in opt.profile_times)
     profiles = []
@@ -784,7 +791,7 @@ def simulate(params, options=None):
                   p=flow.pressures(mesh.C, w, l), volume=2.0 * np.sum(w * mesh.dxi * l) - volume0,
                   injected=injected, n_steps=steps, n_newton=n_newton,
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
-                  phib_peak=arr["peak"],
+                  phib_peak=arr["peak"], phib_peak_xi=arr["peak_xi"],
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, transport_work=part.work,

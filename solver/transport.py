@@ -174,7 +174,10 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     have opposite signs by symmetry, so the rule itself passes nothing there and the wellbore
     source, eq. 2.12, is all that feeds them); no compaction flux either. DONOR and PAPER are
     diagnostics of the paper's scheme (README, "Particles and plugging"), not bounded by
-    construction. kappa_r is read only by PAPER (pass kappa otherwise).
+    construction. MUSCL (3) is the Godunov flux between the face states of muscl_states, with
+    Heun sub-steps (a convex combination of two forward-Euler ones) and the compaction flux; a
+    diagnostic of the first-order flux's smearing. kappa_r is read only by PAPER (pass kappa
+    otherwise).
     Returns (N, phibar at the end, sub-steps, max phibar seen, particles injected).
     """
     n = N.size

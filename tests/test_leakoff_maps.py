@@ -657,8 +657,8 @@ def test_leakoff_ladder_rows_shape_and_errors():
     (a horizon before the plug) or the reference is 0 and the value not, the pile's peak at the probe time finite and in [0, 1]."""
     import math
     from phasemap.convergence import leakoff_rows
-    ladder = ((8, 2, 1.5, 0.004, 0.02, "godunov"), (8, 2, 1.5, 0.004, 0.02, "muscl"))
-    rows = leakoff_rows(cases={"table2-midplug": (3.0, 2.5)}, ladder=ladder, sensitivity=False)
+    rows = leakoff_rows(cases={"table2-midplug": (3.0, 2.5)}, ladder=((1, "godunov"), (1, "muscl")),
+                        sensitivity=False, base=dict(n=8, n_tip=2, growth=0.004, dphib_max=0.02))
     names = {r[0] for r in rows}
     assert len(rows) == 2 * len(names) and len(names) == 7
     for q, mesh, res, v, ref, err, wall in rows:

@@ -95,9 +95,8 @@ def test_plan_plug_rows_refuses_a_bad_ladder(plan):
 
 
 def test_diagnose_traces_the_same_run(plan):
-    """The step trace wraps the particle update without changing the run: the traced run's plug
-    is run_ray's, and the trace's clock (the sum of the accepted steps) first sees phibar >=
-    plug_phib at the plug's own time (to round-off of the sum)."""
+    """The step trace (the Result's per-step peak series) is of the run run_ray makes: its plug
+    is run_ray's, and the trace first sees phibar >= plug_phib at the plug's own time."""
     spec = ray_spec(plan, LAM, plan.Phi[0], C, what="plug")
     rec = run_ray(spec)
     d = diagnose(spec)
