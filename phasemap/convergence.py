@@ -17,6 +17,9 @@ the finest run with a Richardson estimate where the observed order is clear):
                l and w(0) at t = 70.1 s on its fixed elements 0.02 / 0.01 / 0.005 m and on the
                bounded mesh, vs the finest bounded run;
   plug_phib    the plug's kind and time against its jamming threshold (0.95, 0.99, 0.999);
+  frozen ramp  the jammed-cell time with the fluid frozen (phasemap.ramp_jam): the first
+               crossings of phibar = 0.5 ... 0.99 on 50 ... 800 cells, against their Richardson
+               limits (how fast a jammed cell can converge when only the transport errs);
   leak-off     the named leak-off plugs (table2-screenout, table2-midplug) on a ladder that
                halves every cell and the step (24 + 8 -> 96 + 32), Godunov and MUSCL; and
                every plugged ray of the leak-off plan at its resolution and twice it
@@ -41,6 +44,7 @@ from solver.params import Dimensionless, Physical
 from solver.reference import exponential_growth, griffith_KI, kgd_solution, sneddon_opening
 from solver.simulate import Options, load_kernels, simulate
 from sweeps.atomic import atomic_text
+from . import ramp_jam
 
 TABLE2 = dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, inlet="rate", Q0=5e-4)
 TABLE4 = dict(E=50e9, nu=0.2, KIc=2.4e6, mu=0.05, Pw=16e6, l0=0.1)
@@ -481,7 +485,7 @@ def run(quick=False, out="outputs"):
              lambda: fig6_rows(plot_path=fig6), table5_rows,
              lambda: table5_rows(RATIO_LADDER, l_end=2000.0, start="griffith",
                                  label="table5 200 m (halving)"),
-             plug_threshold_rows, leakoff_rows,
+             plug_threshold_rows, ramp_jam.rows, leakoff_rows,
              lambda: leakoff_rows(ladder=LEAKOFF_LADDER_MUSCL, sensitivity=False),
              leakoff_plan_rows, lambda_c_rows, paper_rows, paper_lambda_c_rows]
     if quick:
@@ -528,8 +532,9 @@ def plot(rows, path):
     import matplotlib.pyplot as plt
     groups = {}
     for q, mesh, res, v, ref, err, wall in rows:
-        if np.isfinite(err) and err > 0 and not q.startswith(("plug_phib", "paper")):
-            # (not a resolution ladder; the paper scheme's rows are a diagnostic)
+        if np.isfinite(err) and err > 0 and not q.startswith(("plug_phib", "paper", "frozen ramp")):
+            # (not a resolution ladder; the paper scheme's rows are a diagnostic; the frozen
+            # ramp is a model problem, not a run)
             groups.setdefault((q, mesh), []).append((wall, err))
     with plt.rc_context({"font.size": 8}):
         fig, ax = plt.subplots(figsize=(7, 5))

@@ -441,3 +441,23 @@ def test_muscl_is_second_order_on_a_smooth_profile_godunov_first():
         orders[flux] = np.log2(errs[0] / errs[1]), np.log2(errs[1] / errs[2])
     assert min(orders[MUSCL]) >= 1.7, orders
     assert max(orders[GODUNOV]) < 1.5, orders
+
+
+def test_frozen_ramp_jam_times_converge_conservatively():
+    """The jammed-cell plug time with the fluid frozen (phasemap.ramp_jam): on 200 / 400 / 800
+    cells (67 ... 267 across the blocking ramp; 100 cells are pre-asymptotic, order 0.42 at 0.9
+    on 100 / 200 / 400) the first crossings of phibar = 0.9 ... 0.99 converge at an observed order of at least
+    1/2, the L1 rate Kuznetsov's theorem guarantees any monotone scheme on a discontinuous
+    solution (the pile's edge is a shock); the particles injected are the particles held to
+    1e-12 relative (round-off over ~1e5 sub-steps). The README records the orders themselves
+    (falling from 1.1 at 0.9 to 0.74 at 0.99): they are what makes the jammed cell slow."""
+    from phasemap.ramp_jam import jam_times, observed_order
+    th = (0.9, 0.95, 0.98, 0.99)
+    got = [jam_times(n, th) for n in (200, 400, 800)]
+    times = np.array([g[0] for g in got])
+    assert np.all(np.isfinite(times))
+    assert max(g[1] for g in got) < 1e-12
+    for k, c in enumerate(th):
+        p, lim = observed_order(times[:, k])
+        assert p >= 0.5, (c, times[:, k], p)
+        assert abs(times[-1, k] / lim - 1.0) < 0.03, (c, times[:, k], lim)
