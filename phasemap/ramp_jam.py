@@ -17,7 +17,9 @@ What it shows (README, "Why a jammed cell converges slowly"): the crossings of p
 0.99 converge, but at order < 1 and more slowly the nearer the threshold is to packing, because
 Q^p(phibar) -> 0 as phibar -> 1 (Q^p(0.98) = 2.5e-3, Q^p(0.99) = 1.0e-3): the last per cent takes
 a third of the time, so the crossing of 0.99 lies in the slow tail of the pile's approach to
-packing and inherits the cell average's error divided by that slow rate.
+packing and inherits the cell average's error divided by that slow rate. Two criteria that
+are crossed with a non-zero slope (deposit_times: the deposit's particle content, its packed
+length) are printed beside it for comparison; they are not the solver's plug criterion.
 """
 import numpy as np
 
@@ -40,30 +42,65 @@ def ramp_fields(n):
     return V, kappa
 
 
-def jam_times(n, thresholds=THRESHOLDS, dt=0.005, t_max=400.0):
-    """First times the largest cell phibar reaches each threshold on n cells (NaN if not by
-    t_max), the particle mass balance's relative error at the end, and the sub-steps taken.
-    dt: the reporting step (the kernel sub-steps inside it at its CFL limit); the crossing time
-    is resolved to dt (4e-4 of the earliest crossing measured here)."""
+def _march(n, dt, t_max):
+    """Yield (t, phibar, largest phibar over the reporting step, contents N, injected so far)
+    every dt on n cells of the frozen ramp until t_max."""
     V, kappa = ramp_fields(n)
     N = np.zeros(n)
     swept = np.zeros(n + 1)
-    th = np.asarray(thresholds, float)
-    first = np.full(th.size, np.nan)
-    injected, substeps, t = 0.0, 0, 0.0
-    while t < t_max and np.isnan(first[-1]):
+    injected, t = 0.0, 0.0
+    while t < t_max:
         N, ph, m, phmax, inj = transport_step(N, V, V, kappa, swept, kappa[0], PHI_IN, dt, 0.5,
                                               PHIB_STAR, DQP_MAX, GODUNOV, kappa)
         t += dt
         injected += inj
-        substeps += m
+        yield t, ph, phmax, N, injected
+
+
+def jam_times(n, thresholds=THRESHOLDS, dt=0.005, t_max=400.0):
+    """First times the largest cell phibar reaches each threshold on n cells (NaN if not by
+    t_max), and the particle mass balance's relative error at the end.
+    dt: the reporting step (the kernel sub-steps inside it at its CFL limit); the crossing time
+    is resolved to dt (4e-4 of the earliest crossing measured here)."""
+    th = np.asarray(thresholds, float)
+    first = np.full(th.size, np.nan)
+    for t, ph, phmax, N, injected in _march(n, dt, t_max):
         first[np.isnan(first) & (phmax >= th)] = t
-    return first, abs(N.sum() - injected) / max(injected, 1e-300), substeps
+        if not np.isnan(first[-1]):
+            break
+    return first, abs(N.sum() - injected) / max(injected, 1e-300)
+
+
+DEPOSIT_PHIB = 0.9                  # a cell belongs to the deposit from this phibar on
+CONTENTS = (0.2, 0.5, 1.0)          # particle content of the deposit (model units; 5.1 by t(0.99))
+LENGTHS = (0.01, 0.02, 0.04)        # packed length (fraction of the wing; 0.53 by t(0.99))
+
+
+def deposit_times(n, contents=CONTENTS, lengths=LENGTHS, dt=0.005, t_max=400.0):
+    """Two plug criteria crossed with a non-zero slope, for comparison with the jammed cell:
+    the first times (a) the particle content of the deposit's cells (phibar >= DEPOSIT_PHIB)
+    and (b) its packed length, sum of h clip((phibar - 0.9) / 0.09, 0, 1) (a cell counts in
+    full from 0.99), reach each value."""
+    c, L = np.asarray(contents, float), np.asarray(lengths, float)
+    tc, tL = np.full(c.size, np.nan), np.full(L.size, np.nan)
+    for t, ph, phmax, N, injected in _march(n, dt, t_max):
+        tc[np.isnan(tc) & (N[ph >= DEPOSIT_PHIB].sum() >= c)] = t
+        packed = np.clip((ph - DEPOSIT_PHIB) / (0.99 - DEPOSIT_PHIB), 0.0, 1.0).sum() / n
+        tL[np.isnan(tL) & (packed >= L)] = t
+        if not (np.isnan(tc[-1]) or np.isnan(tL[-1])):
+            break
+    return tc, tL
 
 
 def ladder(ns=(50, 100, 200, 400, 800), thresholds=THRESHOLDS):
     """jam_times on each n; returns (ns, times [len(ns) x len(thresholds)], mass errors)."""
     got = [jam_times(n, thresholds) for n in ns]
+    return np.array(ns), np.array([g[0] for g in got]), np.array([g[1] for g in got])
+
+
+def deposit_ladder(ns=(50, 100, 200, 400, 800)):
+    """deposit_times on each n: (ns, content times, packed-length times)."""
+    got = [deposit_times(n) for n in ns]
     return np.array(ns), np.array([g[0] for g in got]), np.array([g[1] for g in got])
 
 
@@ -95,6 +132,14 @@ def rows(ns=(50, 100, 200, 400, 800)):
             err = abs(v / lim - 1.0) if np.isfinite(lim) else np.nan
             out.append((f"frozen ramp: first phibar >= {c:g} (order {p:.2f})", "ramp",
                         f"n={n}", float(v), lim, err, wall))
+    _, tc, tL = deposit_ladder(ns)
+    for name, vals, series in (("deposit content", CONTENTS, tc), ("packed length", LENGTHS, tL)):
+        for k, c in enumerate(vals):
+            p, lim = observed_order(series[:, k])
+            for n, v in zip(ns, series[:, k]):
+                err = abs(v / lim - 1.0) if np.isfinite(lim) else np.nan
+                out.append((f"frozen ramp: {name} >= {c:g} (order {p:.2f})", "ramp", f"n={n}",
+                            float(v), lim, err, np.nan))
     return out
 
 
@@ -107,3 +152,11 @@ if __name__ == "__main__":
         p, lim = observed_order(times[:, k])
         errs = ", ".join(f"{100 * abs(v / lim - 1):.2f} %" for v in times[:, k])
         print(f"t({c:g}): observed order {p:.2f}, Richardson limit {lim:.3f}; errors {errs}")
+    ns, tc, tL = deposit_ladder()
+    for name, vals, series in (("deposit content", CONTENTS, tc), ("packed length", LENGTHS, tL)):
+        for k, v in enumerate(vals):
+            p, lim = observed_order(series[:, k])
+            errs = ", ".join("n/a" if not np.isfinite(lim) else f"{100 * abs(x / lim - 1):.2f} %"
+                             for x in series[:, k])
+            print(f"{name} >= {v:g}: t = " + " / ".join(f"{x:.3f}" for x in series[:, k]) +
+                  f"; order {p:.2f}, limit {lim:.3f}; errors {errs}")

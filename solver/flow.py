@@ -223,11 +223,11 @@ def _step_size(dX, n, w, l, dt, wscale, mode):
 
 @njit(cache=True, nogil=True)
 def leak_prefixes(leak, dt):
-    """The history's exposure prefixes of a step (solver.leakoff.step_prefixes), once per Newton
-    solve; empty without leak-off."""
+    """The history's exposure-increment prefix of a step (solver.leakoff.step_prefixes), once
+    per Newton solve; empty without leak-off."""
     C0, t_old, X, T0, m, _T = leak
     if C0 == 0.0:
-        return np.zeros(0), np.zeros(0)
+        return np.zeros(0)
     return step_prefixes(X, T0, m, t_old, dt)
 
 
@@ -240,8 +240,7 @@ def step_losses(l, dt, mode, xi_f, leak, l_old, prefixes):
     n = xi_f.size - 1
     if C0 == 0.0:
         return np.zeros(n), np.zeros(n)
-    return carter_losses_d(xi_f, X, T0, m, prefixes[0], prefixes[1], l_old, t_old, l, dt, C0,
-                           mode == PROPAGATE_L)
+    return carter_losses_d(xi_f, X, T0, m, prefixes, l_old, t_old, l, dt, C0, mode == PROPAGATE_L)
 
 
 @njit(cache=True, nogil=True)

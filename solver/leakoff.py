@@ -98,21 +98,52 @@ def exposure_integrals(x_f, X, T0, m, T):
 
 
 @njit(cache=True, nogil=True)
-def step_prefixes(X, T0, m, t_old, dt):
-    """The exposure prefixes of a step at t_old and t_old + dt (exposure_prefix): what the loss
-    of any cell over the step needs from the history, computed once per Newton solve."""
-    return exposure_prefix(X, T0, m, t_old), exposure_prefix(X, T0, m, t_old + dt)
+def _increment_piece(a, b, xa, ta, xb, tb, t_old, t_new):
+    """int_a^b [(t_new - t0)^{1/2}_+ - (t_old - t0)^{1/2}_+] dx on one linear piece of t0."""
+    return (_sqrt_piece(a, b, xa, ta, xb, tb, t_new) - _sqrt_piece(a, b, xa, ta, xb, tb, t_old))
 
 
 @njit(cache=True, nogil=True)
-def losses_from_prefixes(x_f, X, T0, m, P_old, P_new, l_old, t_old, l, dt, C0):
-    """carter_losses with the step's prefixes given (P_new for this dt): O(cells log m)."""
+def step_prefixes(X, T0, m, t_old, dt):
+    """D[k] = int_0^{X[k]} [(t_new - t0)^{1/2}_+ - (t_old - t0)^{1/2}_+] dx, t_new = t_old + dt:
+    the prefix of the step's exposure increments, once per Newton solve (O(m)), so that any
+    cell's loss is a difference of two reads in O(log m) (increment_upto).
+    Why increments and not the difference of two exposure prefixes: each prefix is of order
+    x t^{1/2}, so their difference carries an absolute round-off of ~1e-17 x (times 2 C0 in
+    the loss, C0 up to ~1e2) whatever the cell's size. On a tip cell of 1e-7 l that is a relative
+    noise of 1e-8 in its volume balance, above Newton's tolerance: the solve stalled at the noise
+    (README, "A known limit", before this). Summing increments keeps the round-off relative to
+    the loss itself."""
+    D = np.zeros(m)
+    t_new = t_old + dt
+    for k in range(m - 1):
+        D[k + 1] = D[k] + _increment_piece(X[k], X[k + 1], X[k], T0[k], X[k + 1], T0[k + 1],
+                                           t_old, t_new)
+    return D
+
+
+@njit(cache=True, nogil=True)
+def increment_upto(x, X, T0, m, D, t_old, t_new):
+    """int_0^x [(t_new - t0)^{1/2}_+ - (t_old - t0)^{1/2}_+] dx with D = step_prefixes(...)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= X[m - 1]:
+        return D[m - 1]
+    k = np.searchsorted(X[:m], x, side="right") - 1      # X[k] <= x < X[k + 1]
+    return D[k] + _increment_piece(X[k], x, X[k], T0[k], X[k + 1], T0[k + 1], t_old, t_new)
+
+
+@njit(cache=True, nogil=True)
+def losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0):
+    """carter_losses with the step's increment prefix D = step_prefixes(X, T0, m, t_old, dt)
+    given: O(cells log m). A cell's loss is a difference of two neighbouring reads, so its
+    round-off is relative to the increments, not to the exposure since t = 0."""
     t_new = t_old + dt
     n = x_f.size - 1
     loss = np.empty(n)
 
     def upto(x):
-        d = (exposure_upto(x, X, T0, m, P_new, t_new) - exposure_upto(x, X, T0, m, P_old, t_old))
+        d = increment_upto(x, X, T0, m, D, t_old, t_new)
         if l > l_old and x > l_old:
             # the stretch the front crossed in this step: t0 linear from t_old at l_old to
             # t_new at l, exposed only after t_old
@@ -134,33 +165,76 @@ def carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0):
     l_old at t_old, later than the time it got there): X, T0 hold the front history up to
     l_old in their first m entries. The floor rule (module docstring) is applied by the fluid
     balance, solver.flow."""
-    P_old, P_new = step_prefixes(X, T0, m, t_old, dt)
-    return losses_from_prefixes(x_f, X, T0, m, P_old, P_new, l_old, t_old, l, dt, C0)
+    return losses_from_prefixes(x_f, X, T0, m, step_prefixes(X, T0, m, t_old, dt), l_old, t_old,
+                                l, dt, C0)
 
 
 @njit(cache=True, nogil=True)
-def carter_losses_d(xi_f, X, T0, m, P_old, P_new, l_old, t_old, l, dt, C0, wrt_l):
-    """carter_losses on the faces l xi_f and its derivative in the step's last unknown (l when
-    wrt_l, else dt), by a central difference (relative step 1e-7: the loss is smooth in both,
-    so the difference is good to ~1e-8, enough for Newton). P_old, P_new: the step's prefixes
-    (step_prefixes); with wrt_l the step's dt is fixed and P_new is reused, with dt the
-    unknown the prefix at each dt is recomputed."""
+def _history_rate(x, X, T0, m, t_old, t_new):
+    """d/dx of the history's exposure increment over the step at x: (t_new - t0(x))^{1/2}_+ -
+    (t_old - t0(x))^{1/2}_+ for x inside the history (t0 = inf beyond X[m-1])."""
+    if x <= 0.0 or x >= X[m - 1]:
+        return 0.0
+    k = np.searchsorted(X[:m], x, side="right") - 1
+    s = (T0[k + 1] - T0[k]) / (X[k + 1] - X[k]) if X[k + 1] > X[k] else 0.0
+    t0 = T0[k] + s * (x - X[k])
+    return np.sqrt(max(t_new - t0, 0.0)) - np.sqrt(max(t_old - t0, 0.0))
+
+
+@njit(cache=True, nogil=True)
+def _crossed_dl(xi, l_old, l, dt):
+    """d/dl, at fixed dt, of the crossed stretch's exposure up to the face x = l xi
+    (losses_from_prefixes: int_{l_old}^{min(x, l)} (t_new - t0)^{1/2} dx with t0 linear from
+    t_old at l_old to t_new at l). With U = (x - l_old)/(l - l_old), r = 1 - U it is
+    (2/3) (l - l_old) dt^{1/2} (1 - r^{3/2}), whose l-derivative (dU/dl = l_old (1 - xi) /
+    (l - l_old)^2) is below; at the front itself (xi = 1) it is (2/3) dt^{1/2}, also as the
+    right derivative at l = l_old, where a front at rest starts to move."""
+    x = l * xi
+    if xi >= 1.0:
+        return (2.0 / 3.0) * np.sqrt(dt) if l >= l_old else 0.0
+    if not (l > l_old and x > l_old):
+        return 0.0
+    r = max(1.0 - (x - l_old) / (l - l_old), 0.0)
+    return np.sqrt(dt) * ((2.0 / 3.0) * (1.0 - r ** 1.5) + np.sqrt(r) * l_old * (1.0 - xi) / (l - l_old))
+
+
+@njit(cache=True, nogil=True)
+def carter_losses_d(xi_f, X, T0, m, D, l_old, t_old, l, dt, C0, wrt_l):
+    """carter_losses on the faces l xi_f and its derivative in the step's last unknown.
+
+    D: the step's increment prefix (step_prefixes) at this dt.
+    wrt_l (the front position, dt fixed; D is reused): exact, from the faces' motion
+    x_f = l xi_f through the history's exposure rate (_history_rate) and the crossed stretch
+    (_crossed_dl); a difference quotient would divide the losses' round-off by a step of order
+    1e-13 l when the front has barely moved (with the former difference of exposure prefixes,
+    an absolute round-off ~1e-15: an error of order 1e-2), which stalled Newton on tip cells below
+    ~3e-6 l (README, "A known limit", before this). A cell whose loss is clamped at 0 has
+    derivative 0.
+    Otherwise (dt the unknown): a central difference at relative step 1e-7 with D at each dt
+    recomputed (the loss is smooth in dt and of order dt / t^{1/2} times the cell, so
+    the quotient is good to ~1e-8)."""
     if wrt_l:
-        loss = losses_from_prefixes(l * xi_f, X, T0, m, P_old, P_new, l_old, t_old, l, dt, C0)
-        h = 1e-7 * max(l - l_old, 1e-6 * l)
-        lo = max(l - h, l_old)
-        lp = losses_from_prefixes((l + h) * xi_f, X, T0, m, P_old, P_new, l_old, t_old, l + h,
-                                  dt, C0)
-        lm = losses_from_prefixes(lo * xi_f, X, T0, m, P_old, P_new, l_old, t_old, lo, dt, C0)
-        return loss, (lp - lm) / (l + h - lo)
+        x_f = l * xi_f
+        loss = losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0)
+        t_new = t_old + dt
+        n = xi_f.size - 1
+        dloss = np.zeros(n)
+        d0 = xi_f[0] * _history_rate(x_f[0], X, T0, m, t_old, t_new) + _crossed_dl(
+            xi_f[0], l_old, l, dt)
+        for i in range(n):
+            d1 = xi_f[i + 1] * _history_rate(x_f[i + 1], X, T0, m, t_old, t_new) + _crossed_dl(
+                xi_f[i + 1], l_old, l, dt)
+            if loss[i] > 0.0:
+                dloss[i] = 2.0 * C0 * (d1 - d0)
+            d0 = d1
+        return loss, dloss
     x_f = l * xi_f
     h = 1e-7 * dt
-    loss = losses_from_prefixes(x_f, X, T0, m, P_old, exposure_prefix(X, T0, m, t_old + dt),
-                                l_old, t_old, l, dt, C0)
-    lp = losses_from_prefixes(x_f, X, T0, m, P_old, exposure_prefix(X, T0, m, t_old + dt + h),
-                              l_old, t_old, l, dt + h, C0)
-    lm = losses_from_prefixes(x_f, X, T0, m, P_old, exposure_prefix(X, T0, m, t_old + dt - h),
-                              l_old, t_old, l, dt - h, C0)
+    loss = losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0)
+    lp = losses_from_prefixes(x_f, X, T0, m, step_prefixes(X, T0, m, t_old, dt + h), l_old,
+                              t_old, l, dt + h, C0)
+    lm = losses_from_prefixes(x_f, X, T0, m, step_prefixes(X, T0, m, t_old, dt - h), l_old,
+                              t_old, l, dt - h, C0)
     return loss, (lp - lm) / (2.0 * h)
 
 
