@@ -53,6 +53,85 @@ def test_step_loss_is_the_exact_carter_integral_at_the_front():
     assert loss[1] == pytest.approx(4.0 / 3.0 * C0 * (l - l_old) * math.sqrt(dt), rel=1e-13)
 
 
+def _graded_history(rng):
+    """A random front history beyond l0 = 1 and tip-graded faces on l: the smallest cell 1e-7 l."""
+    xs = 1.0 + np.cumsum(rng.uniform(0.01, 0.05, 40))
+    ts = 0.02 + np.cumsum(rng.uniform(1e-4, 1e-3, 40))
+    X = np.concatenate([[0.0, 1.0], xs])
+    T0 = np.concatenate([[0.0, 0.0], ts])
+    widths = np.concatenate([np.full(24, 1.0 / 24.0), 1.0 / 24.0 * 1.5 ** -np.arange(1, 33)])
+    xi_f = np.concatenate([[0.0], np.cumsum(widths)]) / widths.sum()
+    xi_f[-1] = 1.0                        # the front face, exactly (as tip_graded_faces)
+    return X, T0, xi_f
+
+
+def test_loss_derivative_in_l_is_exact():
+    """carter_losses_d's l-derivative (analytic) against a central difference of carter_losses
+    at a step of 1e-6 of the front's advance (truncation ~1e-12 relative; round-off: the losses'
+    ~1e-14 over 1.3e-8), on every cell of a graded mesh whose front crosses faces in the step;
+    tolerance 1e-6 relative to the largest derivative. At l = l_old, where a front at rest
+    starts to move (a one-sided derivative), the forward difference must converge to it at
+    first order: its error falls at least 5-fold from a step of 1e-8 l to 1e-9 l (measured 10x;
+    the history's rate varies like 1/sqrt of the distance to the front, so a smaller step meets
+    the round-off first) and is below 1e-4 there (measured 6e-5). (A front that has moved
+    by 1e-8 l cannot be checked this way: no difference step is both below its advance and
+    above the losses' round-off, which is why the solver no longer differences.)"""
+    from solver.leakoff import carter_losses_d, step_prefixes
+    X, T0, xi_f = _graded_history(np.random.default_rng(3))
+    m, C0, t_old, dt = X.size, 160.0, float(T0[-1]), 2e-4
+    l_old = float(X[-1])
+    D = step_prefixes(X, T0, m, t_old, dt)
+    for l in (l_old * (1 + 3e-3),):
+        _, dl = carter_losses_d(xi_f, X, T0, m, D, l_old, t_old, l, dt, C0, True)
+        h = 1e-6 * (l - l_old)
+        lp = carter_losses(l * xi_f + h * xi_f, X, T0, m, l_old, t_old, l + h, dt, C0)
+        lm = carter_losses(l * xi_f - h * xi_f, X, T0, m, l_old, t_old, l - h, dt, C0)
+        fd = (lp - lm) / (2 * h)
+        assert np.allclose(dl, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd))), (l, dl - fd)
+    _, dl = carter_losses_d(xi_f, X, T0, m, D, l_old, t_old, l_old, dt, C0, True)
+    base = carter_losses(l_old * xi_f, X, T0, m, l_old, t_old, l_old, dt, C0)
+    err = []
+    for h in (1e-8 * l_old, 1e-9 * l_old):
+        fd = (carter_losses((l_old + h) * xi_f, X, T0, m, l_old, t_old, l_old + h, dt, C0)
+              - base) / h
+        err.append(np.max(np.abs(dl - fd)) / np.max(np.abs(dl)))
+    assert err[1] < err[0] / 5 and err[1] < 1e-4, err
+
+
+def test_tiny_tip_cells_lose_without_round_off_noise():
+    """The loss of each graded cell (down to 1e-7 l) over a step of 1e-9, against adaptive
+    quadrature of Carter's increment in its cancellation-free form dt / ((t_new - t0)^1/2 +
+    (t_old - t0)^1/2) over the cell: 1e-9 relative (quad's tolerance 1e-12). A difference of
+    two exposure integrals from x = 0 (of order x t^1/2) is wrong here by up to ~1e-3 on the
+    smallest cells; it stalled Newton (README "A known limit")."""
+    X, T0, xi_f = _graded_history(np.random.default_rng(5))
+    m, C0, t_old, dt = X.size, 160.0, float(T0[-1]) + 1e-3, 1e-9
+    l = float(X[-1])                      # a front at rest
+    loss = carter_losses(l * xi_f, X, T0, m, l, t_old, l, dt, C0)
+
+    def rate(x):
+        t0 = _t0(x, X, T0)
+        return dt / (math.sqrt(t_old + dt - t0) + math.sqrt(t_old - t0))
+
+    for i in range(xi_f.size - 1):
+        a, b = l * xi_f[i], l * xi_f[i + 1]
+        ref = 2 * C0 * quad(rate, a, b, points=[p for p in X if a < p < b] or None,
+                            epsabs=0.0, epsrel=1e-12, limit=200)[0]
+        assert loss[i] == pytest.approx(ref, rel=1e-9), i
+
+
+def test_extreme_tip_grading_with_leakoff_starts_the_front():
+    """table2-midplug on 24 + 26 tip cells at r = 1.5 (smallest 1e-6 l) through the front's
+    start at 0.0038 T*, where the step used to collapse (status FAILED): it now succeeds with
+    the volume balance to 1e-10."""
+    from phasemap import cases
+    prm = cases.physical("table2-midplug").dimensionless()
+    r = simulate(prm, Options(n=24, n_tip=26, tip_ratio=1.5, t_end=0.0042))
+    assert r.status >= 0, r.message
+    assert any(e["kind"] == "propagation" for e in r.events)
+    assert r.mass_error < 1e-10
+
+
 @pytest.mark.parametrize("mesh", ["bounded", "fixed"])
 @pytest.mark.parametrize("inlet", ["pressure", "rate"])
 def test_volume_balance_with_leakoff(mesh, inlet):
