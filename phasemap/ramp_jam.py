@@ -24,6 +24,7 @@ length) are printed beside it for comparison; they are not the solver's plug cri
 import numpy as np
 
 from solver.rheology import blocking
+from solver.simulate import DEPOSIT_PHIB     # the packed length's lower end (Options.plug_length)
 from solver.transport import DQP_MAX, GODUNOV, PHIB_STAR, transport_step
 
 THRESHOLDS = (0.5, 0.9, 0.95, 0.98, 0.99)
@@ -71,7 +72,6 @@ def jam_times(n, thresholds=THRESHOLDS, dt=0.005, t_max=400.0):
     return first, abs(N.sum() - injected) / max(injected, 1e-300)
 
 
-DEPOSIT_PHIB = 0.9                  # a cell belongs to the deposit from this phibar on
 CONTENTS = (0.2, 0.5, 1.0)          # particle content of the deposit (model units; 5.1 by t(0.99))
 LENGTHS = (0.01, 0.02, 0.04)        # packed length (fraction of the wing; 0.53 by t(0.99))
 

@@ -26,6 +26,7 @@ SUCCESS = 0          # reached the requested end (t_end or l_end)
 STATIC = 1           # O-regime: K0 >= 4 sqrt 2, Griffith solution returned without stepping
 MAX_STEPS = 2        # step budget exhausted before the end was reached
 FAILED = -1          # the implicit step could not be converged (dt collapsed)
+DEPOSIT_PHIB = 0.9   # a cell starts to count in the deposit's packed length (Options.plug_length)
 
 MESHES = ("bounded", "fixed")
 STARTS = ("closed", "griffith")
@@ -91,6 +92,13 @@ class Options:
     asymptotically, hence a value just below 1; see `Result.plug`).
     plug_entry_max, plug_tip_min: a plug at x_plug/l below plug_entry_max is an entry plug,
     above plug_tip_min a tip plug, in between a mid plug (`Result.plug`).
+    plug_length: 0 (the default) keeps the jammed cell as the plug; > 0 replaces it by a
+    criterion on the deposit's size, for comparison (README, "How fast a jammed cell can
+    converge at all"): the plug forms when the packed length sum_i dx_i clip((phibar_i -
+    DEPOSIT_PHIB) / (plug_phib - DEPOSIT_PHIB), 0, 1), a cell counting in full from plug_phib,
+    reaches plug_length l (a fraction of the wing); x_plug is the deposit's centroid. It grows
+    from zero with a non-zero rate, so it is crossed with a non-zero slope, where the largest
+    phibar creeps up to plug_phib along the slow tail Q^p(phibar) -> 0.
     stop_at_arrest: end the run at the first arrest that follows a plug or that leak-off
     causes (a caller that needs the outcome, not the relaxation after it).
     """
@@ -119,6 +127,7 @@ class Options:
     plug_phib: float = 0.99
     plug_entry_max: float = 1.0 / 3.0
     plug_tip_min: float = 2.0 / 3.0
+    plug_length: float = 0.0
     stop_at_arrest: bool = False
     scheme: str = "converged"
 
@@ -174,6 +183,12 @@ class Options:
             raise InputError("blocking_at", " or ".join(BLOCKING_AT), self.blocking_at)
         if not 0.0 < self.plug_phib <= 1.0:
             raise InputError("plug_phib", "in (0, 1]", self.plug_phib)
+        if not 0.0 <= self.plug_length < 1.0:
+            raise InputError("plug_length", "in [0, 1) (a fraction of the wing; 0: a jammed cell)",
+                             self.plug_length)
+        if self.plug_length > 0.0 and not self.plug_phib > DEPOSIT_PHIB:
+            raise InputError("plug_phib", f"in ({DEPOSIT_PHIB:g}, 1] with plug_length > 0",
+                             self.plug_phib)
         if not 0.0 <= self.plug_entry_max <= 1.0:
             raise InputError("plug_entry_max", "in [0, 1]", self.plug_entry_max)
         if not self.plug_entry_max <= self.plug_tip_min <= 1.0:
@@ -228,6 +243,7 @@ class Result:
     lp: np.ndarray = None
     phib_peak: np.ndarray = None    # series: the largest cell phibar at each recorded state
     phib_peak_xi: np.ndarray = None  # series: x/l of that cell's centre
+    packed_length: np.ndarray = None  # series: the deposit's packed length / l (Options.plug_length)
     phib: np.ndarray = None
     particles_in: float = 0.0
     particles_injected: float = 0.0
@@ -544,19 +560,36 @@ class _Particles:
         self.event_plug = None
 
     def plug_event(self, t, l, mesh, arrested):
-        """The plug (Result.plug): a jammed cell, or (arrested) an arrest once particles are
+        """The plug (Result.plug): a jammed cell, or the deposit's packed length reaching
+        plug_length l when that is set (Options), or (arrested) an arrest once particles are
         inside, which the caller passes only where no leak-off could have caused it."""
         if self.event_entry is None or self.event_plug is not None:
             return None
         i = int(np.argmax(self.phib))
-        if self.phib[i] < self.opt.plug_phib and not arrested:
-            return None
-        x = l * 0.5 * (mesh.xi_f[i] + mesh.xi_f[i + 1])
+        xi_c = 0.5 * (mesh.xi_f[:-1] + mesh.xi_f[1:])
+        x = l * xi_c[i]
+        if self.opt.plug_length > 0.0:
+            share = self.packed_share(mesh)
+            if share.sum() < self.opt.plug_length and not arrested:
+                return None
+            if share.sum() > 0.0:
+                x = l * float(np.dot(share, xi_c[: share.size]) / share.sum())
+            by = "deposit"
+        else:
+            if self.phib[i] < self.opt.plug_phib and not arrested:
+                return None
+            by = "jam"
         where = ("entry" if x < self.opt.plug_entry_max * l else
                  "tip" if x > self.opt.plug_tip_min * l else "mid")
         self.event_plug = dict(kind="plug", t=t, l=l, x=x, where=where,
-                               phib=float(self.phib[i]), by="arrest" if arrested else "jam")
+                               phib=float(self.phib[i]), by="arrest" if arrested else by)
         return self.event_plug
+
+    def packed_share(self, mesh):
+        """Each cell's part of the deposit's packed length, as a fraction of the wing:
+        dxi clip((phibar - DEPOSIT_PHIB) / (plug_phib - DEPOSIT_PHIB), 0, 1)."""
+        span = max(self.opt.plug_phib - DEPOSIT_PHIB, 1e-12)
+        return np.clip((self.phib - DEPOSIT_PHIB) / span, 0.0, 1.0) * mesh.dxi[: self.phib.size]
 
     def grow(self, n):
         """The fixed mesh added a cell at the tip: it starts empty."""
@@ -634,7 +667,8 @@ def simulate(params, options=None):
     t = 0.0
     dt = 1e-6 if opt.start == "closed" else 1e-3 * opt.growth
     injected = 0.0
-    rec = dict(t=[], l=[], w0=[], p0=[], q0=[], K=[], prop=[], lp=[], peak=[], peak_xi=[])
+    rec = dict(t=[], l=[], w0=[], p0=[], q0=[], K=[], prop=[], lp=[], peak=[], peak_xi=[],
+               packed=[])
     events = []
     n_newton = 0
     status, message = MAX_STEPS, "step budget exhausted"
@@ -660,6 +694,7 @@ def simulate(params, options=None):
         i = int(np.argmax(part.phib)) if part.on else 0
         rec["peak"].append(float(part.phib[i]) if part.on else 0.0)
         rec["peak_xi"].append(0.5 * (mesh.xi_f[i] + mesh.xi_f[i + 1]))
+        rec["packed"].append(float(part.packed_share(mesh).sum()) if part.on else 0.0)
 
     pending = sorted(float(x) for x in opt.profile_times)
     profiles = []
@@ -792,6 +827,7 @@ def simulate(params, options=None):
                   injected=injected, n_steps=steps, n_newton=n_newton,
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
                   phib_peak=arr["peak"], phib_peak_xi=arr["peak_xi"],
+                  packed_length=arr["packed"],
                   phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, transport_work=part.work,

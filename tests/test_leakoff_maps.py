@@ -690,3 +690,27 @@ def test_near_jam_counts_the_approach_and_its_releases():
     assert dataclasses.replace(fake, phib_peak=0.5 * peak).near_jam() == (None, 0)
     cut = dict(plug, t=2.0)                     # nothing after the plug counts
     assert dataclasses.replace(fake, events=[cut]).near_jam() == (1.0, 1)
+
+
+def test_deposit_plug_is_the_first_state_with_the_packed_length():
+    """Options.plug_length (the deposit-size criterion kept for comparison): the plug of a run
+    with it is the first recorded state at which the packed length series of the same run
+    without it reaches plug_length (the same steps up to there), by "deposit", located at the
+    deposit's centroid, and earlier than the jammed cell here; bad values name the parameter."""
+    from phasemap import cases
+    from solver.params import InputError
+    from solver.simulate import Options, simulate
+    ph = cases.physical("table2-midplug")
+    base = dict(n=12, n_tip=4, t_end=12.0 / ph.T_star)
+    free = simulate(ph, Options(**base))
+    got = simulate(ph, Options(**base, plug_length=0.01, stop_at_plug=True))
+    k = int(np.nonzero(free.packed_length >= 0.01)[0][0])
+    p = got.event("plug")
+    assert p["by"] == "deposit" and p["t"] == free.t[k]
+    assert np.all((free.packed_length >= 0.0) & (free.packed_length <= 1.0))
+    assert free.event("plug") is not None and p["t"] < free.event("plug")["t"]
+    assert 0.0 < p["x"] < p["l"]
+    for kw, name in ((dict(plug_length=1.0), "plug_length"), (dict(plug_length=-0.1), "plug_length"),
+                     (dict(plug_length=0.01, plug_phib=0.85), "plug_phib")):
+        with pytest.raises(InputError, match=name):
+            Options(**kw)
