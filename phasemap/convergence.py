@@ -461,7 +461,7 @@ def paper_lambda_c_rows(dxs=(0.2, 0.1, 0.05), Phis=(0.2, 0.6)):
             t0 = time.perf_counter()
             while b.outcome is None:
                 for lam in b.wants(1):
-                    b.update(lam, run_ray(ray_spec(plan, lam, Phi, what="plug"))["plug"])
+                    b.took(lam, run_ray(ray_spec(plan, lam, Phi, what="plug"))["plug"])
             got.append((dx, b, time.perf_counter() - t0))
         fin = got[-1][1].lambda_c
         for dx, b, wall in got:

@@ -4,7 +4,12 @@
 wants evaluated next and takes plug kinds back, so the same logic runs against a synthetic
 plug-kind function in the tests and against the cluster in `search`. It grows the starting
 bracket geometrically when it does not enclose the switch, then k-sections it (k interior
-points at once, log-spaced, k = the workers free for it) until hi/lo - 1 <= tol. Above the
+points at once, log-spaced, k = `points`, the plan's bisect_points) until hi/lo - 1 <= tol.
+It works in rounds: it asks for a round of lam values, waits for all of them, and takes them
+in increasing lam, so the lam values it runs and its answer are a function of the plan alone,
+not of the number of workers or of the order in which runs finish (where the plug kinds are not
+one block of each, as on the paper scheme, a timing-dependent search gave a different lam_c on
+every run). Above the
 switch the paper sees tip plugs; a run that does not plug within its ray ("none") also counts
 as not-entry, and the kinds seen above lam_c are reported so that a reader can tell the two.
 
@@ -30,8 +35,12 @@ KINDS = ("entry", "mid", "tip", "none", "leakoff_arrest")   # what a ray can end
 
 
 class Bracket:
-    def __init__(self, Phi, lo, hi, tol, lam_min, lam_max, grow=4.0, C=0.0, below=(ENTRY,)):
+    def __init__(self, Phi, lo, hi, tol, lam_min, lam_max, grow=4.0, C=0.0, below=(ENTRY,),
+                 points=2):
         self.Phi, self.C = Phi, float(C)
+        self.points = int(points)        # lam values per round (growth steps or interior points)
+        self.waiting = set()             # the current round's lam values not yet back
+        self.round = {}                  # and those back: lam -> kind
         self.below = frozenset(below)    # the kinds on the small-lam side of the switch
         self.lo, self.hi, self.tol = float(lo), float(hi), float(tol)
         self.lam_min, self.lam_max, self.grow = float(lam_min), float(lam_max), float(grow)
@@ -41,41 +50,43 @@ class Bracket:
         self.reason = ""
 
     # -- what to run next ------------------------------------------------------------------
-    def wants(self, k, pending=()):
-        """Up to k lam values to evaluate now: the two ends of the bracket first; then, while
-        the bracket does not yet enclose the switch, the next k growth steps (idle workers
-        speculate further out); then k interior points (k-section). Nothing while the search
-        waits for its pending runs, or is done."""
-        if self.outcome is not None:
+    def wants(self, k=None):
+        """The next round of lam values (k of them, default `points`): the two ends of the
+        bracket first; then, while the bracket does not yet enclose the switch, the next k
+        growth steps; then k interior points (k-section). Nothing while a round is out, or
+        when the search is done."""
+        if self.outcome is not None or self.waiting:
             return []
-        k = max(1, k)
-        need = [x for x in (self.lo, self.hi) if x not in self.kinds and x not in pending]
+        k = max(1, self.points if k is None else int(k))
+        need = [x for x in (self.lo, self.hi) if x not in self.kinds]
         if need:
-            return need[:k]
-        if self.lo not in self.kinds or self.hi not in self.kinds:
-            return []                    # an end of the bracket is still running
-        if self.kinds[self.lo] not in self.below:     # grow downward from lo
-            steps = [max(self.lam_min, self.lo / self.grow ** i) for i in range(1, k + 1)]
-        elif self.kinds[self.hi] in self.below:       # grow upward from hi
-            steps = [min(self.lam_max, self.hi * self.grow ** i) for i in range(1, k + 1)]
+            out = need
+        elif self.kinds[self.lo] not in self.below:     # grow downward from lo
+            out = [max(self.lam_min, self.lo / self.grow ** i) for i in range(1, k + 1)]
+        elif self.kinds[self.hi] in self.below:         # grow upward from hi
+            out = [min(self.lam_max, self.hi * self.grow ** i) for i in range(1, k + 1)]
         else:
-            if any(self.lo < x < self.hi for x in pending):
-                return []                # a k-section of this bracket is still running
             r = math.log(self.hi / self.lo)
-            return [self.lo * math.exp(r * i / (k + 1)) for i in range(1, k + 1)]
-        out = []
-        for x in steps:
-            if x not in out and x not in self.kinds and x not in pending:
-                out.append(x)
+            out = [self.lo * math.exp(r * i / (k + 1)) for i in range(1, k + 1)]
+        out = [x for i, x in enumerate(out) if x not in out[:i] and x not in self.kinds]
+        self.waiting = set(out)
         return out
 
     # -- what came back --------------------------------------------------------------------
     def took(self, lam, kind):
-        """A run of this bracket came back (finished or failed): count it, and search on with it
-        unless the outcome is already decided (a speculative run that ends after the answer)."""
+        """A run of this bracket came back (finished or failed): count it; once its whole round
+        is back, search on with the round in increasing lam (unless the outcome is decided)."""
         self.results[lam] = kind
-        if self.outcome is None:
-            self.update(lam, kind)
+        if lam not in self.waiting:
+            return
+        self.waiting.discard(lam)
+        self.round[lam] = kind
+        if self.waiting:
+            return
+        got, self.round = self.round, {}
+        for x in sorted(got):
+            if self.outcome is None:
+                self.update(x, got[x])
 
     def update(self, lam, kind):
         """Take a plug kind and re-derive the bracket from everything known so far."""
@@ -161,26 +172,31 @@ def search(brackets, evaluate_many, slots):
 
     evaluate_many(list of (bracket index, lam)) takes the new asks and returns one finished
     ((index, lam), kind), waiting for it if need be; slots: how many evaluations may run at
-    once (the workers). Each round hands the free slots out among the brackets still
-    searching, then waits for one result."""
-    pending = {}
+    once (the workers). Every bracket whose round is back asks for its next round; the free
+    slots are handed out among the brackets' unsubmitted asks in turn. The slots decide only
+    how long a search takes: which lam values a bracket runs, and its answer, do not depend
+    on them or on the order in which runs finish (Bracket)."""
+    queued = [[] for _ in brackets]      # asks of each bracket's round not yet submitted
+    pending = set()
     t0 = time.perf_counter()
     while any(b.outcome is None for b in brackets):
-        active = [i for i, b in enumerate(brackets) if b.outcome is None]
-        free = slots - len(pending)
+        for i, b in enumerate(brackets):
+            if b.outcome is not None:
+                queued[i] = []
+            elif not queued[i]:
+                queued[i] = b.wants()
         asks = []
-        if free > 0:
-            share = max(1, free // max(1, len(active)))
-            for i in active:
-                mine = [lam for (j, lam) in pending if j == i]
-                for lam in brackets[i].wants(share, mine)[:free - len(asks)]:
-                    asks.append((i, lam))
-        for a in asks:
-            pending[a] = True
+        free = slots - len(pending)
+        while len(asks) < free and any(queued):
+            for q in ((i, queued[i]) for i in range(len(brackets))):
+                i, mine = q
+                if mine and len(asks) < free:
+                    asks.append((i, mine.pop(0)))
+        pending.update(asks)
         if not pending:
             break
         (i, lam), kind = evaluate_many(asks)
-        pending.pop((i, lam), None)
+        pending.discard((i, lam))
         brackets[i].took(lam, kind)
     for b in brackets:
         if b.outcome is None:

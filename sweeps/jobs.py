@@ -54,7 +54,7 @@ def bisect_with(client, store, plan, Phis, tol=None, slots=2, error_bar=True, Cs
 
     def one(pl):
         brs = [Bracket(P, pl.bisect_lo, pl.bisect_hi, tol, pl.bisect_lam_min, pl.bisect_lam_max,
-                       C=C, below=pl.bisect_below) for P, C in targets]
+                       C=C, below=pl.bisect_below, points=pl.bisect_points) for P, C in targets]
         ev = DaskEvaluator(client, store,
                            lambda i, lam: ray_spec(pl, lam, *targets[i], what="plug"))
         search(brs, ev, slots)

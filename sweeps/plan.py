@@ -65,6 +65,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     positions   number of sample points along each ray in the cube
     bisect_Phi  Phi values whose lam_c is bisected, at every C of the plan (empty: none)
     bisect_lo, bisect_hi, bisect_tol, bisect_lam_min, bisect_lam_max   the bisection controls
+    bisect_points  lam values per bisection round (growth steps, or interior points of a
+                k-section), default 2; with it the rays a bisection runs and its lam_c are the
+                plan's alone, whatever the number of workers (sweeps.bisect)
     bisect_below  the ray kinds on the small-lam side of the bisected switch (sweeps.bisect),
                 among entry, mid, tip, none, leakoff_arrest: ["entry"] (default) is the
                 paper's lam_c (entry plug -> not entry); ["entry", "mid"] where the plugs on the
@@ -133,6 +136,7 @@ class Plan:
     bisect_lam_min: float = 0.05
     bisect_lam_max: float = 2000.0
     bisect_below: tuple = ("entry",)
+    bisect_points: int = 2
 
     def __post_init__(self):
         _check(self)
@@ -216,7 +220,7 @@ def _check(p):
     _floats("tip_ratio", p.tip_ratio, 1.0, 3.0, hi_open=False)
     object.__setattr__(p, "tip_ratio", float(p.tip_ratio))
     for name, lo, hi in (("lam_num", 1, 10_000), ("n", 4, 2000), ("positions", 2, 100_000),
-                         ("n_tip", 0, None)):
+                         ("bisect_points", 1, 16), ("n_tip", 0, None)):
         hi = n_tip_max(p.n, p.tip_ratio) if hi is None else hi   # n is checked by now
         v = getattr(p, name)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:

@@ -308,9 +308,11 @@ def test_bisect_per_Phi_and_C(slots):
             assert b.kinds[rep["lo"]] == "entry" and b.kinds[rep["hi"]] != "entry"
             assert set(rep["above"]) <= set(above) and rep["above"], rep["above"]
             assert rep["monotone"]
-    # each bracket saw only its own map
+    # each bracket saw only its own map (results: every run of it that came back; kinds, what
+    # it decided on, may leave out the rest of its last round)
     for i, b in enumerate(brs):
-        assert set(b.kinds) == {lam for j, lam in ev.asked if j == i} - {
+        assert set(b.kinds) <= set(b.results)
+        assert set(b.results) == {lam for j, lam in ev.asked if j == i} - {
             lam for j, lam in ev.queue if j == i}
 
 

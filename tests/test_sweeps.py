@@ -103,8 +103,8 @@ def switch_at(lam_true, above="tip"):
     return lambda lam: "entry" if lam < lam_true else above
 
 
-def bracket(Phi=0.2, lo=1.0, hi=10.0, tol=0.02, lam_min=0.05, lam_max=2000.0):
-    return Bracket(Phi, lo, hi, tol, lam_min, lam_max)
+def bracket(Phi=0.2, lo=1.0, hi=10.0, tol=0.02, lam_min=0.05, lam_max=2000.0, points=2):
+    return Bracket(Phi, lo, hi, tol, lam_min, lam_max, points=points)
 
 
 @pytest.mark.parametrize("slots", [1, 2, 3])
@@ -236,20 +236,23 @@ def test_bisect_brackets_advance_concurrently():
         search([bracket()], one, 1)
         sequential += one.clock
     assert ev.clock < 0.6 * sequential, (ev.clock, sequential)
-    # results of one bracket never leak into another
+    # results of one bracket never leak into another (results: every run of the bracket that
+    # came back; kinds, what it decided on, may leave out the rest of its last round)
     for i, b in enumerate(brs):
-        assert set(b.kinds) == {lam for j, lam in ev.asked if j == i}
+        assert set(b.kinds) <= set(b.results)
+        assert set(b.results) == {lam for j, lam in ev.asked if j == i} - {
+            lam for _, (j, lam) in ev.queue if j == i}
 
 
 @pytest.mark.parametrize("lam_true", [3.3, 47.0])
 def test_bisect_ksection_takes_fewer_rounds(lam_true):
-    """k-section with 3 slots needs fewer rounds (simulated wall time, one unit per run) than
-    bisection with 1 slot. (Each call of evaluate_many returns exactly one result, so the
-    number of calls is the number of runs, which k-section *increases*; the rounds are what
-    it saves.) Also fewer calls that submit work (batches)."""
+    """k-section (3 points per round) on 3 slots needs fewer rounds (simulated wall time, one
+    unit per run) than bisection (1 point) on 1 slot. (Each call of evaluate_many returns
+    exactly one result, so the number of calls is the number of runs, which k-section
+    *increases*; the rounds are what it saves.) Also fewer calls that submit work (batches)."""
     out = {}
     for slots in (1, 3):
-        b = bracket()
+        b = bracket(points=slots)
         ev = FakeCluster([switch_at(lam_true)])
         search([b], ev, slots)
         assert b.outcome == "found"
@@ -733,3 +736,42 @@ def test_plan_budget_covers_the_bisection_rays():
     with pytest.raises(InputError) as e:
         load(PLANS / "default.toml", base)
     assert e.value.param == "n_tip" and "sub-steps" in str(e.value) and "lam = 0.05" in str(e.value)
+
+
+class LastFirstCluster(FakeCluster):
+    """FakeCluster whose runs finish in the reverse order of submission (the latest first)."""
+
+    def __call__(self, asks):
+        self.queue[len(self.queue):] = [(self.clock + 1.0, a) for a in asks]
+        self.asked += asks
+        self.calls += 1
+        finish, (i, lam) = self.queue.pop()
+        return (i, lam), self.kinds[i](lam)
+
+
+@pytest.mark.parametrize("points", [1, 2, 3])
+def test_bisect_answer_does_not_depend_on_workers_or_finishing_order(points):
+    """On a plug-kind map that is not one entry block and one not-entry block (entry, then a
+    mid plug, entry again, then tip: the paper scheme's kind), a bracket's runs and its answer
+    are the same on 1, 2 or 4 slots and whether runs finish first-in-first-out or last-first:
+    the rounds depend on the plan (points) only. Before, the k-section took k from the free
+    workers, and the paper cube's lam_c(0.6) moved between 113 and 148 from run to run."""
+    kinds = step_map_sweeps(("entry", 2.0), ("mid", 2.6), ("entry", 30.0), ("tip", None))
+    got = set()
+    for slots in (1, 2, 4):
+        for cluster in (FakeCluster, LastFirstCluster):
+            b = bracket(points=points)
+            search([b], cluster([kinds]), slots)
+            got.add((b.outcome, b.lambda_c, tuple(sorted(b.kinds.items()))))
+    assert len(got) == 1, got
+    outcome, lam_c, _ = got.pop()
+    assert outcome == "found" and lam_c is not None
+
+
+def step_map_sweeps(*edges):
+    """A plug-kind map: edges = (kind, up to lam), ..., (last kind, None)."""
+    def kind(lam):
+        for k, top in edges:
+            if top is None or lam < top:
+                return k
+    return kind
