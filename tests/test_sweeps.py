@@ -756,7 +756,9 @@ def test_bisect_answer_does_not_depend_on_workers_or_finishing_order(points):
     are the same on 1, 2 or 4 slots and whether runs finish first-in-first-out or last-first:
     the rounds depend on the plan (points) only. Before, the k-section took k from the free
     workers, and the paper cube's lam_c(0.6) moved between 113 and 148 from run to run."""
-    kinds = step_map_sweeps(("entry", 2.0), ("mid", 2.6), ("entry", 30.0), ("tip", None))
+    def kinds(lam):
+        return "entry" if lam < 2.0 else "mid" if lam < 2.6 else "entry" if lam < 30.0 else "tip"
+
     got = set()
     for slots in (1, 2, 4):
         for cluster in (FakeCluster, LastFirstCluster):
@@ -767,11 +769,3 @@ def test_bisect_answer_does_not_depend_on_workers_or_finishing_order(points):
     outcome, lam_c, _ = got.pop()
     assert outcome == "found" and lam_c is not None
 
-
-def step_map_sweeps(*edges):
-    """A plug-kind map: edges = (kind, up to lam), ..., (last kind, None)."""
-    def kind(lam):
-        for k, top in edges:
-            if top is None or lam < top:
-                return k
-    return kind
