@@ -112,8 +112,9 @@ def step_prefixes(X, T0, m, t_old, dt):
     x t^{1/2}, so their difference carries an absolute round-off of ~1e-17 x (times 2 C0 in
     the loss, C0 up to ~1e2) whatever the cell's size. On a tip cell of 1e-7 l that is a relative
     noise of 1e-8 in its volume balance, above Newton's tolerance: the solve stalled at the noise
-    (README, "A known limit", before this). Summing increments keeps the round-off relative to
-    the loss itself."""
+    (README, "A known limit", before this). Here each piece's increment is the difference of
+    two integrals over that piece alone, so a cell's loss carries a round-off of ~1e-16 t / dt
+    relative to the loss itself (1e-7 at dt = 1e-9 t), whatever the crack's length."""
     D = np.zeros(m)
     t_new = t_old + dt
     for k in range(m - 1):

@@ -587,7 +587,9 @@ class _Particles:
 
     def packed_share(self, mesh):
         """Each cell's part of the deposit's packed length, as a fraction of the wing:
-        dxi clip((phibar - DEPOSIT_PHIB) / (plug_phib - DEPOSIT_PHIB), 0, 1)."""
+        dxi clip((phibar - DEPOSIT_PHIB) / (plug_phib - DEPOSIT_PHIB), 0, 1) (with a
+        plug_phib <= DEPOSIT_PHIB, allowed without plug_length, a cell above DEPOSIT_PHIB
+        counts in full)."""
         span = max(self.opt.plug_phib - DEPOSIT_PHIB, 1e-12)
         return np.clip((self.phib - DEPOSIT_PHIB) / span, 0.0, 1.0) * mesh.dxi[: self.phib.size]
 
