@@ -49,6 +49,7 @@ VALID = {
              "with --transport-stepping explicit at most 27 at n = 24, 24 at n = 96, the "
              "sub-step budget solver.simulate.SUBSTEP_BUDGET)",
     "dx": "> 0 [m], with l0/dx an integer",
+    "subcells": "an integer in [1, 256] (bounded mesh only)",
 }
 REQUIRED = ("E", "nu", "KIc", "mu", "Pw", "l0")
 FLOATS = ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi", "Q0", "CL", "Qmax", "t_end", "l_end",
@@ -144,6 +145,11 @@ def build_parser():
                    help="implicit (default): one monotone backward-Euler particle update per "
                    "step; explicit: CFL sub-steps (their number, set by the smallest tip cell, "
                    "is budgeted: --n-tip is refused above it)")
+    g.add_argument("--subcells", metavar="K",
+                   help="particle sub-cells per cell of the bounded mesh (default 1): the "
+                   "transport and the jammed cell on K equal parts of every cell, the fluid on "
+                   "the cells (solver.subgrid); resolves the deposit's onset in the blocking "
+                   "ramp (README, 'Particle sub-cells')")
     g.add_argument("--stop-at-plug", dest="stop_at_plug", action="store_true",
                    help="end the run at the plug (only the plug kind is needed)")
     g.add_argument("--stop-at-arrest", dest="stop_at_arrest", action="store_true",
@@ -244,7 +250,8 @@ def resolve_inputs(args):
         values = _cases.get(case)
     explicit = {k: getattr(args, k) for k in ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi",
                                               "Q0", "CL", "Qmax", "t_end", "l_end", "n",
-                                              "n_tip", "dx", "inlet", "mesh", "start", "scheme")
+                                              "n_tip", "dx", "inlet", "mesh", "start", "scheme",
+                                              "subcells")
                 if getattr(args, k) is not None}
     if "t_end" in explicit or "l_end" in explicit:       # a given end replaces the case's
         values.pop("t_end", None)
@@ -256,7 +263,7 @@ def resolve_inputs(args):
     for k, raw in explicit.items():
         if k in FLOATS:
             values[k] = _parse_float(flag_name(k), raw)
-        elif k in ("n", "n_tip"):
+        elif k in ("n", "n_tip", "subcells"):
             values[k] = _parse_int(flag_name(k), raw)
         else:
             values[k] = raw
@@ -398,6 +405,14 @@ def make_options(values, phys):
         kw["stop_at_plug"] = True
     if values.get("stop_at_arrest"):
         kw["stop_at_arrest"] = True
+    k = values.get("subcells")
+    if k is not None:
+        if not 1 <= k <= 256:
+            raise UsageError(f"invalid subcells={k!r}: subcells must be {VALID['subcells']}")
+        if mesh != "bounded" and k > 1:
+            raise UsageError(f"invalid subcells={k!r}: sub-cells refine the bounded mesh; "
+                             "with --mesh fixed (or --dx, --scheme paper) subcells must be 1")
+        kw["subcells"] = k
     try:
         return scheme_options(scheme, **kw)
     except InputError as e:
@@ -570,7 +585,7 @@ def build_report(phys, opt, res, values, case, error=None):
                     "start": opt.start, "scheme": opt.scheme, "transport": opt.transport,
                     "transport_stepping": opt.transport_stepping,
                     "blocking_at": opt.blocking_at, "inlet_blocking": opt.inlet_blocking,
-                    "plug_phib": opt.plug_phib},
+                    "plug_phib": opt.plug_phib, "subcells": int(opt.subcells)},
         "series": series,
     }
 

@@ -16,8 +16,9 @@ from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
+from .subgrid import cell_sums, flow_phib, sub_coefficients, sub_faces, sub_openings
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
-                        transport_step)
+                        face_gradient, transport_step)
 from .transport_implicit import transport_implicit
 from .tip import viscous_fraction
 from . import tip_leakoff
@@ -99,6 +100,8 @@ class Options:
     reaches plug_length l (a fraction of the wing); x_plug is the deposit's centroid. It grows
     from zero with a non-zero rate, so it is crossed with a non-zero slope, where the largest
     phibar creeps up to plug_phib along the slow tail Q^p(phibar) -> 0.
+    subcells: particle sub-cells per fluid cell (bounded mesh; solver.subgrid): the transport
+    and the jammed cell on k equal parts of every cell, the fluid on the cells (default 1).
     stop_at_arrest: end the run at the first arrest that follows a plug or that leak-off
     causes (a caller that needs the outcome, not the relaxation after it).
     """
@@ -130,6 +133,7 @@ class Options:
     plug_length: float = 0.0
     stop_at_arrest: bool = False
     scheme: str = "converged"
+    subcells: int = 1
 
     @classmethod
     def paper(cls, **overrides):
@@ -181,6 +185,11 @@ class Options:
                              self.transport_stepping)
         if self.blocking_at not in BLOCKING_AT:
             raise InputError("blocking_at", " or ".join(BLOCKING_AT), self.blocking_at)
+        if not (isinstance(self.subcells, (int, np.integer)) and 1 <= self.subcells <= 256):
+            raise InputError("subcells", "an integer in [1, 256]", self.subcells)
+        if self.subcells > 1 and (self.mesh != "bounded" or self.blocking_at != "face"):
+            raise InputError("subcells", "1 unless mesh is bounded and blocking_at is face "
+                             "(sub-cells refine the converged model's transport)", self.subcells)
         if not 0.0 < self.plug_phib <= 1.0:
             raise InputError("plug_phib", "in (0, 1]", self.plug_phib)
         if not 0.0 <= self.plug_length < 1.0:
@@ -558,6 +567,16 @@ class _Particles:
         self.phib_max = 0.0
         self.event_entry = None
         self.event_plug = None
+        self.k = opt.subcells                   # particle sub-cells per fluid cell (subgrid)
+        self.Nf = np.zeros(self.k * n) if self.k > 1 else self.N
+        self.phf = np.zeros(self.k * n) if self.k > 1 else self.phib
+        self.phib_flow = self.phib      # what the fluid's mobility sees (subgrid.flow_phib)
+
+    def finest(self, mesh):
+        """(phibar, xi of the centres) of the transport's own cells: the fluid cells, or their
+        sub-cells (Options.subcells)."""
+        xi = mesh.xi_f if self.k == 1 else sub_faces(mesh.xi_f, self.k)
+        return self.phf, 0.5 * (xi[:-1] + xi[1:])
 
     def plug_event(self, t, l, mesh, arrested):
         """The plug (Result.plug): a jammed cell, or the deposit's packed length reaching
@@ -565,8 +584,8 @@ class _Particles:
         inside, which the caller passes only where no leak-off could have caused it."""
         if self.event_entry is None or self.event_plug is not None:
             return None
-        i = int(np.argmax(self.phib))
-        xi_c = 0.5 * (mesh.xi_f[:-1] + mesh.xi_f[1:])
+        phib, xi_c = self.finest(mesh)
+        i = int(np.argmax(phib))
         x = l * xi_c[i]
         if self.opt.plug_length > 0.0:
             share = self.packed_share(mesh)
@@ -576,13 +595,13 @@ class _Particles:
                 x = l * float(np.dot(share, xi_c[: share.size]) / share.sum())
             by = "deposit"
         else:
-            if self.phib[i] < self.opt.plug_phib and not arrested:
+            if phib[i] < self.opt.plug_phib and not arrested:
                 return None
             by = "jam"
         where = ("entry" if x < self.opt.plug_entry_max * l else
                  "tip" if x > self.opt.plug_tip_min * l else "mid")
         self.event_plug = dict(kind="plug", t=t, l=l, x=x, where=where,
-                               phib=float(self.phib[i]), by="arrest" if arrested else by)
+                               phib=float(phib[i]), by="arrest" if arrested else by)
         return self.event_plug
 
     def packed_share(self, mesh):
@@ -591,12 +610,16 @@ class _Particles:
         plug_phib <= DEPOSIT_PHIB, allowed without plug_length, a cell above DEPOSIT_PHIB
         counts in full)."""
         span = max(self.opt.plug_phib - DEPOSIT_PHIB, 1e-12)
-        return np.clip((self.phib - DEPOSIT_PHIB) / span, 0.0, 1.0) * mesh.dxi[: self.phib.size]
+        phib, xi_c = self.finest(mesh)
+        dxi = mesh.dxi[: phib.size] if self.k == 1 else np.repeat(mesh.dxi / self.k, self.k)
+        return np.clip((phib - DEPOSIT_PHIB) / span, 0.0, 1.0) * dxi
 
     def grow(self, n):
         """The fixed mesh added a cell at the tip: it starts empty."""
         self.N = np.append(self.N, 0.0)
         self.phib = np.append(self.phib, 0.0)
+        self.Nf, self.phf = self.N, self.phib       # Options: no sub-cells on the fixed mesh
+        self.phib_flow = self.phib
 
     def inlet_coefficient(self, q_in, w0):
         """kappa_in with kappa_in Q^p(Phi) = Phi q^s(0) (eq. 2.12), times B(w(0)/a) when the
@@ -611,33 +634,75 @@ class _Particles:
         if kappa_in == 0.0 and self.injected == 0.0:
             return 0.0                           # no particle work while every particle waits
         p = flow.pressures(mesh.C, w, l)
-        kappa, swept = face_coefficients(w, p, l, mesh.xi_f, x_old, self.A,
-                                         self.opt.blocking_at == "upwind")
-        kappa_r = kappa
-        if self.opt.blocking_at == "element":       # the paper flux, each element's own B
-            kappa, kappa_r = element_coefficients(w, p, l, mesh.xi_f, self.A)
-        V_new = w * l * mesh.dxi
+        if self.k > 1:
+            kappa, swept, V_old, V_new = sub_cell_step(w, p, l, mesh.xi_f, x_old, V_old, q_in,
+                                                       self.phib_flow, self.phf, self.A, self.k)
+            kappa_r = kappa
+        else:
+            kappa, swept = face_coefficients(w, p, l, mesh.xi_f, x_old, self.A,
+                                             self.opt.blocking_at == "upwind")
+            kappa_r = kappa
+            if self.opt.blocking_at == "element":       # the paper flux, each element's own B
+                kappa, kappa_r = element_coefficients(w, p, l, mesh.xi_f, self.A)
+            V_new = w * l * mesh.dxi
         if self.implicit:
-            self.N, self.phib, m, phmax, injected, work, fallback = transport_implicit(
-                self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
+            self.Nf, self.phf, m, phmax, injected, work, fallback = transport_implicit(
+                self.Nf, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
                 IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX,
                 IMPLICIT_EXPLICIT_UPTO)
             self.fallbacks += fallback
         else:
-            self.N, self.phib, m, phmax, injected = transport_step(
-                self.N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,
+            self.Nf, self.phf, m, phmax, injected = transport_step(
+                self.Nf, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,
                 PHIB_STAR, DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r)
-            work = m * self.N.size
+            work = m * self.Nf.size
+        if self.k > 1:              # the fluid cells hold their sub-cells' sums
+            self.N = cell_sums(self.Nf, self.k)
+            Vc = cell_sums(V_new, self.k)
+            self.phib = np.where(Vc > 0.0, self.N / np.where(Vc > 0.0, Vc, 1.0), 0.0)
+            self.phib_flow = flow_phib(self.phf, w, self.A, self.k)
+        else:
+            self.N, self.phib = self.Nf, self.phf
+            self.phib_flow = self.phib
         self.injected += injected
         self.substeps += m
         self.work += work
         self.phib_max = max(self.phib_max, phmax)
         return injected
 
-    def front(self, l, xi_c):
-        """l_p: the farthest cell centre holding particles (phibar > 1e-3 Phi)."""
-        inside = np.nonzero(self.phib > 1e-3 * self.Phi)[0]
+    def front(self, l, mesh):
+        """l_p: the farthest (sub-)cell centre holding particles (phibar > 1e-3 Phi)."""
+        phib, xi_c = self.finest(mesh)
+        inside = np.nonzero(phib > 1e-3 * self.Phi)[0]
         return l * xi_c[inside[-1]] if inside.size else 0.0
+
+    def peak(self, mesh):
+        """(largest phibar, x/l of its (sub-)cell centre)."""
+        phib, xi_c = self.finest(mesh)
+        if not self.on or phib.size == 0:
+            return 0.0, float(xi_c[0])
+        i = int(np.argmax(phib))
+        return float(phib[i]), float(xi_c[i])
+
+
+def sub_cell_step(w, p, l, xi_f, x_old, V_old, q_in, phib, phf, A, k):
+    """The sub-cells' (kappa, swept, V_old, V_new) over a converged fluid step (solver.subgrid):
+    the fluid faces' slurry fluxes (q_in at the inlet, 0 at the front) interpolated, the
+    openings reconstructed from the cell means, old and new."""
+    n = w.size
+    q = np.zeros(n + 1)
+    q[0] = q_in
+    for f in range(1, n):
+        wf, g = face_gradient(w, p, l, xi_f, f)
+        q[f] = g * flow.face_mobility(phib[f - 1], phib[f], wf, A)[0]
+    xs_new = sub_faces(l * xi_f, k)
+    xs_old = sub_faces(x_old, k)
+    ws_new, wf_new = sub_openings(w, xi_f, k)
+    ws_old = sub_openings(V_old / np.diff(x_old), x_old, k)[0]
+    kappa = sub_coefficients(sub_faces(q, k), wf_new, phf, A)
+    swept = (xs_new - xs_old) * wf_new
+    swept[0] = swept[-1] = 0.0
+    return kappa, swept, ws_old * np.diff(xs_old), ws_new * np.diff(xs_new)
 
 
 def simulate(params, options=None):
@@ -692,10 +757,10 @@ def simulate(params, options=None):
         rec["q0"].append(2.0 * q_in)
         rec["K"].append(stress_intensity(w[-1], mesh.xi_f, l))
         rec["prop"].append(propagating)
-        rec["lp"].append(part.front(l, 0.5 * (mesh.xi_f[1:] + mesh.xi_f[:-1])))
-        i = int(np.argmax(part.phib)) if part.on else 0
-        rec["peak"].append(float(part.phib[i]) if part.on else 0.0)
-        rec["peak_xi"].append(0.5 * (mesh.xi_f[i] + mesh.xi_f[i + 1]))
+        rec["lp"].append(part.front(l, mesh))
+        peak, peak_xi = part.peak(mesh)
+        rec["peak"].append(peak)
+        rec["peak_xi"].append(peak_xi)
         rec["packed"].append(float(part.packed_share(mesh).sum()) if part.on else 0.0)
 
     pending = sorted(float(x) for x in opt.profile_times)
@@ -737,13 +802,14 @@ def simulate(params, options=None):
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code, loss), x_old, V_old = mesh.stepper(
-                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib, part.A, leak,
+                    w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib_flow, part.A, leak,
                     part.N, _predictor(w, w_prev, l, dt, dt_prev, V_front) if guess else None)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
                 q_in = _inflow(new_mesh, w_new, l_new, dt_new, x_old, V_old, inlet, inlet_value,
-                               np.append(part.phib, 0.0) if new_mesh is not mesh else part.phib,
+                               np.append(part.phib_flow, 0.0) if new_mesh is not mesh else
+                               part.phib_flow,
                                part.A, loss[0])
                 # the pump limit switches the inlet (either way) and the step is solved again
                 # under the inlet it switched to; after two switches only back to the pressure,
@@ -774,9 +840,10 @@ def simulate(params, options=None):
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
-        phib_before = part.phib[: w.size].copy() if part.on else None
+        phib_before = part.phf[: part.k * w.size].copy() if part.on else None
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0)
-        dphib = float(np.max(np.abs(part.phib[: w.size] - phib_before))) if part.on else 0.0
+        dphib = (float(np.max(np.abs(part.phf[: part.k * w.size] - phib_before)))
+                 if part.on else 0.0)
         history.advance(l, t, l_new, t + dt_new)
         w_prev, dt_prev = (w, dt_new) if w_new.size == w.size else (None, 0.0)
         w, l, t = w_new, l_new, t + dt_new

@@ -1,0 +1,162 @@
+"""Particle sub-cells: the transport (eq. 2.4) on k sub-cells of every fluid cell.
+
+Why: a plug forms where the slurry dehydrates in the blocking ramp (B closes from w/a = 8 to 6),
+which the fluid mesh crosses in one to a few cells; with the fluid frozen the jammed cell needs
+about 70 cells across the ramp for 2 % (phasemap.ramp_jam). The opening and the slurry flux are
+smooth there, the concentration is not, so the fluid stays on its cells (elasticity and
+lubrication, §4) and only the particles are resolved finer: each fluid cell is split into k equal
+sub-cells (in xi, so they move with the mesh), and the transport kernels run on those unchanged.
+
+What the sub-cells are given, from the converged fluid step:
+- openings: a conservative, limited linear reconstruction of the cell means (minmod slope between
+  the neighbours' means; at the tip the slope is held so that the front edge stays >= 0), so the
+  sub-cell slurry volumes sum to the cell's exactly and stay positive;
+- the slurry flux q^s at every sub-face, linear within each cell between the fluid faces' fluxes
+  (the inlet's q_in at face 0, zero at the front), and from it the particle flux coefficient
+  kappa = B(w_f/a) q^s / (phi_m Qhat^s(phibar_f, w_f/a)), Qhat^s the harmonic mean of the two
+  sub-cells' (solver.flow.face_mobility), so that the particle flux kappa Q^p(phibar) is the
+  slurry flux times the share of it that the particles carry, sub-cell by sub-cell; where a
+  deposit sits inside a fluid cell the pressure gradient is steep across it and mild elsewhere,
+  as the slurry flux (smooth) requires;
+- the ALE volumes each sub-face sweeps, (x_new - x_old) w_f.
+The fluid solve sees each cell's content and concentration, the sums over its sub-cells
+(conservative: particle volumes add). A sub-cell that reaches plug_phib is the jammed cell.
+
+Conservation and bounds are the transport kernels' (solver.transport_implicit's docstring): the
+sub-cell update is the same monotone, conservative backward-Euler (or explicit Godunov) scheme on
+a finer mesh with its own positive volumes, so 0 <= phibar <= 1 and the particle mass holds to
+round-off; the cell sums inherit both.
+"""
+import numpy as np
+from numba import njit
+
+from .flow import face_mobility
+from .rheology import PHI_M, Qs_hat_d, blocking
+from .transport import _minmod
+
+
+@njit(cache=True, nogil=True)
+def sub_faces(x_f, k):
+    """Values at the k n + 1 sub-faces of a face array x_f (n + 1: positions, or a flux), linear
+    within each cell: positions cut each cell into k equal parts; the slurry flux q^s is
+    interpolated so, between the fluid faces' values, which it keeps."""
+    n = x_f.size - 1
+    out = np.empty(k * n + 1)
+    for i in range(n):
+        for j in range(k):
+            out[k * i + j] = x_f[i] + (x_f[i + 1] - x_f[i]) * j / k
+    out[k * n] = x_f[n]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def slopes(w, xi_f):
+    """Limited slopes dw/dxi of the cell means w on faces xi_f (any length unit: the
+    reconstruction depends on ratios only): minmod of the two neighbour differences; cell 0
+    takes the one to cell 1, the tip cell the one from cell n - 2, held at <= 0 and >= -2 w/h
+    so that its front edge stays >= 0."""
+    n = w.size
+    xc = 0.5 * (xi_f[:-1] + xi_f[1:])
+    s = np.zeros(n)
+    for i in range(n):
+        if i == 0:
+            s[i] = (w[1] - w[0]) / (xc[1] - xc[0])
+            h = xi_f[1] - xi_f[0]
+            if s[i] > 2.0 * w[0] / h:        # the inlet edge stays >= 0
+                s[i] = 2.0 * w[0] / h
+        elif i == n - 1:
+            s[i] = (w[i] - w[i - 1]) / (xc[i] - xc[i - 1])
+            h = xi_f[i + 1] - xi_f[i]
+            if s[i] < -2.0 * w[i] / h:
+                s[i] = -2.0 * w[i] / h
+            if s[i] > 0.0:
+                s[i] = 0.0
+        else:
+            s[i] = _minmod((w[i] - w[i - 1]) / (xc[i] - xc[i - 1]),
+                           (w[i + 1] - w[i]) / (xc[i + 1] - xc[i]))
+    return s
+
+
+@njit(cache=True, nogil=True)
+def sub_openings(w, xi_f, k):
+    """(sub-cell mean openings (k n), openings at the k n + 1 sub-faces) of the limited linear
+    reconstruction; a fluid face takes the mean of its two sides' edge values, the front 0."""
+    n = w.size
+    s = slopes(w, xi_f)
+    ws = np.empty(k * n)
+    wf = np.zeros(k * n + 1)
+    for i in range(n):
+        h = xi_f[i + 1] - xi_f[i]
+        xc = 0.5 * (xi_f[i] + xi_f[i + 1])
+        for j in range(k):
+            a = xi_f[i] + h * j / k
+            b = xi_f[i] + h * (j + 1) / k
+            ws[k * i + j] = w[i] + s[i] * (0.5 * (a + b) - xc)
+            if j > 0:
+                wf[k * i + j] = w[i] + s[i] * (a - xc)
+        left = w[i] - 0.5 * h * s[i]
+        if i == 0:
+            wf[0] = left
+        else:
+            wf[k * i] = 0.5 * (wf[k * i] + left)
+        if i < n - 1:
+            wf[k * (i + 1)] = w[i] + 0.5 * h * s[i]   # the right side; the next cell averages
+    return ws, wf
+
+
+@njit(cache=True, nogil=True)
+def sub_coefficients(qs, wf, phib, A):
+    """kappa at every interior sub-face: B(w_f/a) q^s / (phi_m Qhat^s_f), with Qhat^s_f the
+    harmonic mean of the two sub-cells' at the face opening (the particle flux is kappa Q^p)."""
+    m = phib.size
+    kappa = np.zeros(m + 1)
+    for f in range(1, m):
+        M = face_mobility(phib[f - 1], phib[f], wf[f], A)[0]
+        if M > 0.0:
+            kappa[f] = blocking(wf[f] / A)[0] * qs[f] / (PHI_M * M)
+    return kappa
+
+
+@njit(cache=True, nogil=True)
+def cell_sums(a, k):
+    """Sum of each cell's k sub-cell values."""
+    n = a.size // k
+    out = np.zeros(n)
+    for i in range(n):
+        for j in range(k):
+            out[i] += a[k * i + j]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def flow_phib(phf, w, A, k):
+    """The concentration each fluid cell shows the fluid solve: phibar_eff with
+    Qhat^s(phibar_eff, x) = the harmonic mean of its sub-cells' Qhat^s(phibar_j, x) at the
+    cell's x = w/a, i.e. the sub-cells' resistances in series (a deposit inside a cell chokes
+    it as it would on a mesh of the sub-cells' size), not the mean concentration's.
+    Qhat^s decreases with phibar at every x (eq. 2.8), so phibar_eff is found by bisection
+    between the sub-cells' smallest and largest phibar."""
+    n = w.size
+    out = np.empty(n)
+    for i in range(n):
+        lo = hi = phf[k * i]
+        for j in range(1, k):
+            v = phf[k * i + j]
+            lo = min(lo, v)
+            hi = max(hi, v)
+        if hi - lo <= 1e-14:
+            out[i] = lo
+            continue
+        x = w[i] / A
+        r = 0.0
+        for j in range(k):
+            r += 1.0 / Qs_hat_d(phf[k * i + j], x)[0]
+        target = k / r
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if Qs_hat_d(mid, x)[0] > target:
+                lo = mid
+            else:
+                hi = mid
+        out[i] = 0.5 * (lo + hi)
+    return out

@@ -1,0 +1,143 @@
+"""Particle sub-cells (solver.subgrid, Options.subcells): the reconstruction conserves and stays
+positive, the fluid sees the sub-cells' resistances in series, and whole runs keep the particle
+mass to round-off and 0 <= phibar <= 1."""
+import numpy as np
+import pytest
+
+from solver.rheology import Qs_hat
+from solver.simulate import Options, simulate, tip_graded_faces
+from solver.params import Dimensionless, InputError
+from solver.subgrid import cell_sums, flow_phib, sub_faces, sub_openings
+
+
+def _profiles(rng, n):
+    """Positive cell means: Griffith-like with noise, a kink and a step (the limiter's cases)."""
+    xi = tip_graded_faces(n, 6, 1.5)
+    xc = 0.5 * (xi[:-1] + xi[1:])
+    base = np.sqrt(np.maximum(1.0 - xc ** 2, 1e-12))
+    yield xi, base
+    yield xi, base * (1.0 + 0.3 * rng.random(xc.size))
+    yield xi, np.where(xc < 0.4, 2.0, 0.1) * base
+    yield xi, np.abs(np.sin(9.0 * xc)) + 1e-6
+
+
+@pytest.mark.parametrize("k", [2, 5, 16])
+def test_sub_openings_conserve_each_cell_and_stay_positive(k):
+    """Sum of the sub-cells' w dxi = the cell's w dxi to 1e-14 relative (exact up to round-off:
+    a linear function's sub-cell means average to its cell mean); every sub-cell mean and every
+    sub-face opening > 0; openings inside a cell lie between its neighbours' means (minmod)."""
+    rng = np.random.default_rng(3)
+    for xi, w in _profiles(rng, 20):
+        ws, wf = sub_openings(w, xi, k)
+        xs = sub_faces(xi, k)
+        V = cell_sums(ws * np.diff(xs), k)
+        assert np.allclose(V, w * np.diff(xi), rtol=1e-14, atol=0.0)
+        assert ws.min() > 0.0 and wf[:-1].min() > 0.0 and wf[-1] == 0.0
+        for i in range(1, w.size - 1):
+            lo, hi = min(w[i - 1:i + 2]), max(w[i - 1:i + 2])
+            inner = ws[k * i:k * (i + 1)]
+            assert inner.min() >= lo * (1 - 1e-14) and inner.max() <= hi * (1 + 1e-14)
+
+
+def test_sub_faces_and_flux_interpolate_linearly():
+    """Sub-faces cut each cell into k equal parts; the slurry flux is linear between the
+    fluid faces and takes their values there (exactly)."""
+    xi = np.array([0.0, 0.5, 0.8, 1.0])
+    k = 4
+    xs = sub_faces(xi, k)
+    assert np.allclose(np.diff(xs), np.repeat(np.diff(xi) / k, k), rtol=1e-14)
+    q = np.array([1.0, 0.6, 0.2, 0.0])
+    qs = sub_faces(q, k)
+    assert np.array_equal(qs[::k], q)
+    assert qs[k + 2] == pytest.approx(0.4, abs=1e-15)
+
+
+def test_flow_phib_is_the_series_resistance():
+    """Qhat^s(phibar_eff, x) = k / sum_j 1/Qhat^s(phibar_j, x) to 1e-10 relative (60 bisection
+    steps resolve phibar to 1e-18; the residual is Qhat^s's round-off), and a uniform cell
+    shows its own phibar exactly."""
+    rng = np.random.default_rng(7)
+    k, n = 8, 12
+    phf = rng.random(k * n)
+    phf[:k] = 0.37                                          # cell 0 uniform
+    phf[k:2 * k] = np.r_[np.full(k - 1, 0.2), 1.0]          # cell 1: one packed sub-cell
+    w = 6.0 + 4.0 * rng.random(n)
+    A = 1.0
+    eff = flow_phib(phf, w, A, k)
+    assert eff[0] == 0.37
+    for i in range(n):
+        hm = k / np.sum([1.0 / Qs_hat(p, w[i] / A) for p in phf[k * i:k * (i + 1)]])
+        assert Qs_hat(eff[i], w[i] / A) == pytest.approx(hm, rel=1e-10)
+        assert phf[k * i:k * (i + 1)].mean() <= eff[i] + 1e-15   # series: never less choked
+    # one packed sub-cell of eight chokes its cell far more than its mean concentration says
+    assert eff[1] > 0.9
+
+
+@pytest.fixture(scope="module")
+def leakoff_runs():
+    prm = Dimensionless(K0=5.55, A0=12.32, Phi=0.2, C0=0.03)
+    base = dict(n=16, n_tip=4, start="griffith", l_end=40.0)      # entry at ~22 l0
+    return {k: simulate(prm, Options(subcells=k, **base)) for k in (1, 8)}
+
+
+def test_subcell_run_keeps_particle_mass_and_bounds(leakoff_runs):
+    """With sub-cells: particles in the fracture = particles injected to 1e-12 (the transport
+    is conservative face by face on the sub-cells; the cells hold their sums), the fluid
+    balance to 1e-10 as without them, and 0 <= phibar <= 1."""
+    r = leakoff_runs[8]
+    assert r.success, r.message
+    assert r.particles_injected > 0.0
+    assert r.particle_mass_error < 1e-12
+    assert r.mass_error < 1e-10
+    assert r.phib.min() >= 0.0 and r.phib_max <= 1.0
+
+
+def test_subcells_change_only_the_particles(leakoff_runs):
+    """Before the particles enter, a run with sub-cells is the run without them, bit for bit
+    (the sub-cells touch nothing else); the entry is the same event."""
+    a, b = leakoff_runs[1], leakoff_runs[8]
+    ea, eb = a.event("entry"), b.event("entry")
+    assert ea is not None and ea["t"] == eb["t"] and ea["l"] == eb["l"]
+    m = int(np.searchsorted(a.t, ea["t"]))
+    assert np.array_equal(a.t[:m], b.t[:m]) and np.array_equal(a.l[:m], b.l[:m])
+
+
+def test_subcells_refused_where_they_do_not_apply():
+    with pytest.raises(InputError, match="subcells"):
+        Options(subcells=0)
+    with pytest.raises(InputError, match="subcells"):
+        Options(subcells=4, mesh="fixed", dx=0.1)
+
+
+def _midplug(n, n_tip, f, k):
+    """table2-midplug to its plug on n + n_tip (tip ratio 1.5^(1/f), step / f), k sub-cells."""
+    from phasemap import cases
+    from phasemap.cli import make_options, make_physical
+    vals = dict(cases.CASES["table2-midplug"]["params"], n=n, n_tip=n_tip, stop_at_plug=True)
+    phys = make_physical(vals)
+    o = make_options(vals, phys)
+    o = Options(**{**o.__dict__, "subcells": k, "tip_ratio": 1.5 ** (1.0 / f),
+                   "growth": o.growth / f, "dphib_max": o.dphib_max / f, "dw_max": o.dw_max / f})
+    return phys, simulate(phys, o)
+
+
+def _first(r, c):
+    i = np.nonzero(r.phib_peak >= c)[0]
+    return r.t[i[0]]
+
+
+@pytest.mark.slow
+def test_deposit_onset_converges_in_the_fluid_mesh_under_fixed_subcells():
+    """The mid plug's deposit onset, the first time the largest sub-cell phibar reaches 0.9, on
+    fluid meshes 24 + 8 and 48 + 16 (cells, tip exponent and step halved) at the same sub-cell
+    size l/768 (k = 32 and 16): within 2 % (issue 12's agreement; measured 0.5 %), where without
+    sub-cells the same two meshes put it 5.5 % apart (7.50 / 7.09 s, README). Both plug mid,
+    and the particle mass holds to round-off. (~25 s.)"""
+    _, a = _midplug(24, 8, 1, 32)
+    _, b = _midplug(48, 16, 2, 16)
+    for r in (a, b):
+        assert r.success, r.message
+        assert r.event("plug")["where"] == "mid"
+        assert r.particle_mass_error < 1e-12
+    ta, tb = _first(a, 0.9), _first(b, 0.9)
+    assert abs(ta / tb - 1.0) < 0.02
