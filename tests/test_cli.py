@@ -165,6 +165,10 @@ BAD = [
     ("start", BASE + ["--start", "open"]),
     ("transport-stepping", BASE + ["--transport", "muscl", "--transport-stepping", "implicit"]),
     ("scheme", BASE + ["--scheme", "paper", "--transport", "muscl"]),
+    ("subcells", BASE + ["--subcells", "0"]),
+    ("subcells", BASE + ["--subcells", "2.5"]),
+    ("subcells", BASE + ["--subcells", "300"]),
+    ("subcells", BASE + ["--dx", "0.01", "--subcells", "4"]),      # fixed mesh: no sub-cells
 ]
 
 
@@ -477,3 +481,12 @@ def test_muscl_transport_reaches_the_options_and_the_json(capsys):
     d = json.loads(out)
     assert d["options"]["transport"] == "muscl"
     assert d["options"]["transport_stepping"] == "explicit"
+
+
+def test_subcells_reach_the_options_and_the_json(capsys):
+    """--subcells K runs the transport on K sub-cells per cell, as the JSON says."""
+    code, out, err = main_io(capsys, "run", "--case", "table2-midplug", "--subcells", "4",
+                             "--t-end", "2", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["options"]["subcells"] == 4 and d["status"] == "success"
