@@ -231,6 +231,8 @@ def main(argv=None):
     ap.add_argument("plan", nargs="?", default=str(PLANS / "leakoff.toml"))
     ap.add_argument("--ladder", default="1,2", help="refine factors, e.g. 1,2,4")
     ap.add_argument("--rays", default=None, help="lam:C pairs, e.g. 53.3484:0.1,4.00056:0.2")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a plan override, e.g. subcells=16 (sweeps.plan)")
     ap.add_argument("--diagnose", action="store_true",
                     help="instead of the rows: `diagnose` per ray and rung (one JSON line each)")
     args = ap.parse_args(argv)
@@ -246,7 +248,7 @@ def main(argv=None):
     except ValueError:
         ap.error(f"--rays: lam:C pairs separated by commas, got {args.rays!r}")
     load_kernels()
-    plan = load(args.plan)
+    plan = load(args.plan, overrides=args.set)
     if not args.diagnose:
         print_rows(plan_plug_rows(plan, ladder, rays))
         return

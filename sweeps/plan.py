@@ -22,6 +22,10 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     tip_ratio   the tip grading's ratio of neighbouring cells (default 1.5; in (1, 3]): the
                 tip pile's peak phibar depends on it, not on n (README, "The tip pile is not
                 converged in the tip grading"); 1.5 ** 0.25 halves every graded cell twice
+    subcells    particle sub-cells per cell of the bounded mesh (default 1: none; an integer in
+                [1, 256]; scheme "converged" only): the transport and the jammed cell on k parts
+                of every cell, the fluid on the cells (solver.subgrid; README "Particle
+                sub-cells")
     tip_cell    the largest size (in l0) of the smallest tip cell at the end of a ray: more
                 graded cells are added until it holds, so that the blocked zone behind the tip
                 (where w < 6a, of a fixed physical size) stays resolved as l grows; inf: off
@@ -111,6 +115,7 @@ class Plan:
     n: int = 24
     n_tip: int = 8
     tip_ratio: float = 1.5
+    subcells: int = 1
     tip_cell: float = 0.1
     inlet: str = "blocked"
     scheme: str = "converged"
@@ -220,7 +225,7 @@ def _check(p):
     _floats("tip_ratio", p.tip_ratio, 1.0, 3.0, hi_open=False)
     object.__setattr__(p, "tip_ratio", float(p.tip_ratio))
     for name, lo, hi in (("lam_num", 1, 10_000), ("n", 4, 2000), ("positions", 2, 100_000),
-                         ("bisect_points", 1, 16), ("n_tip", 0, None)):
+                         ("bisect_points", 1, 16), ("subcells", 1, 256), ("n_tip", 0, None)):
         hi = n_tip_max(p.n, p.tip_ratio) if hi is None else hi   # n is checked by now
         v = getattr(p, name)
         if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
@@ -238,7 +243,8 @@ def _check(p):
     object.__setattr__(p, "dx", float(p.dx))
     # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0)
     Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
-            mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max)
+            mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max,
+            subcells=p.subcells)
     _check_leakoff(p)
     if p.scheme == "converged":          # the paper scheme's fixed elements have no grading
         _check_finest_ray(p)             # after the leak-off keys: its Options carry them

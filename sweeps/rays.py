@@ -66,6 +66,8 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
         spec.update(scheme="paper", dx=plan.dx)
     else:
         spec.update(n=plan.n, n_tip=ray_n_tip(plan, l_end), tip_ratio=plan.tip_ratio)
+        if plan.subcells != 1:           # written only when used: other specs keep their hash
+            spec["subcells"] = plan.subcells
     return spec
 
 
@@ -74,7 +76,8 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
 # every ray was graded by 1.5)
 SPEC_DEFAULTS = dict(C=0.0, fluid_inlet="pressure", Qr=0.0, Qn=math.inf, start="closed",
                      t_max=math.inf, stop_at_arrest=False, plug_entry_max=0.5, plug_tip_min=0.5,
-                     scheme="converged", transport_stepping="explicit", tip_ratio=1.5)
+                     scheme="converged", transport_stepping="explicit", tip_ratio=1.5,
+                     subcells=1)
 
 
 def positions(spec):
@@ -160,7 +163,7 @@ def ray_options(spec):
     changes) runs on `refine_options(..., refine)`."""
     s = {**SPEC_DEFAULTS, **spec}
     mesh = (dict(dx=s["dx"]) if s["scheme"] == "paper" else
-            dict(n=s["n"], n_tip=s["n_tip"], tip_ratio=s["tip_ratio"]))
+            dict(n=s["n"], n_tip=s["n_tip"], tip_ratio=s["tip_ratio"], subcells=s["subcells"]))
     opt = scheme_options(s["scheme"], l_end=s["l_end"], t_end=s["t_max"], start=s["start"],
                          inlet_blocking=s["inlet"] == "blocked", plug_phib=s["plug_phib"],
                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],

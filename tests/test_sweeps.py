@@ -347,6 +347,24 @@ def test_plan_tip_ratio_reaches_the_rays_options():
     assert ray_options(old).tip_ratio == 1.5
 
 
+def test_plan_subcells_reach_the_rays_options_and_only_then_the_spec():
+    """subcells = k runs every ray on k particle sub-cells; the default 1 writes nothing into
+    the spec, so every spec (and its run-store hash) of a plan without it is as before."""
+    from sweeps.rays import ray_options, ray_spec
+    plain = ray_spec(load(PLANS / "default.toml"), 2.5, 0.2, what="plug")
+    assert "subcells" not in plain and ray_options(plain).subcells == 1
+    spec = ray_spec(load(PLANS / "default.toml", ["subcells=16"]), 2.5, 0.2, what="plug")
+    assert spec["subcells"] == 16 and ray_options(spec).subcells == 16
+    assert {k: v for k, v in spec.items() if k != "subcells"} == plain
+    for bad in ("subcells=0", "subcells=2.5", "subcells=300"):
+        with pytest.raises(InputError) as e:
+            load(PLANS / "default.toml", [bad])
+        assert e.value.param == "subcells"
+    with pytest.raises(InputError) as e:
+        load(PLANS / "paper.toml", ["subcells=4"])
+    assert e.value.param == "subcells"
+
+
 def test_plan_accepts_the_finest_grading_within_the_budget():
     from solver.simulate import SUBSTEP_BUDGET, transport_substeps
     p = load(PLANS / "default.toml", ["n_tip=27", "tip_cell=1e9"])     # tip_cell adds none
