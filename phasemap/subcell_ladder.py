@@ -5,7 +5,7 @@ table2-midplug and table2-screenout to their plug on fluid meshes 24 + 8, 48 + 1
 (each rung halving cells, tip ratio exponent and step, as phasemap.convergence's ladder) with k
 sub-cells per cell, and prints, per rung, the plug (kind, x/l, time, length) and the first times
 the largest sub-cell phibar reaches 0.5 / 0.9 / 0.95 (the deposit's onset). With --tip (about
-3 minutes on one core) it runs table 5's entry ray without leak-off instead (the paper's model,
+5 minutes on one core) it runs table 5's entry ray without leak-off instead (the paper's model,
 the tip pile) on sub-cells k = 1 … 128.
 
 Two readings of the table: along k at a fixed fluid mesh (does the transport converge?) and
@@ -60,7 +60,8 @@ def run_rung(rung):
 
 # table 5's entry ray without leak-off (the paper's model), to l = 200 m: (n, n_tip, f, k)
 TIP_RUNGS = ((24, 8, 1, 1), (24, 8, 1, 4), (24, 8, 1, 16), (24, 8, 1, 32), (24, 8, 1, 64),
-             (24, 8, 1, 128), (48, 16, 2, 16), (48, 16, 2, 32), (48, 16, 2, 64))
+             (24, 8, 1, 128), (24, 8, 1, 256), (48, 16, 2, 16), (48, 16, 2, 32), (48, 16, 2, 64),
+             (48, 16, 2, 128))
 
 
 def run_tip_rung(rung):

@@ -16,7 +16,8 @@ from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
-from .subgrid import cell_sums, flow_phib, sub_coefficients, sub_faces, sub_openings
+from .subgrid import (cell_sums, flow_phib, sub_coefficients, sub_faces, sub_fluxes,
+                      sub_openings)
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
                         face_gradient, transport_step)
 from .transport_implicit import transport_implicit
@@ -627,7 +628,7 @@ class _Particles:
         B = blocking(w0 / self.A)[0] if self.opt.inlet_blocking else 1.0
         return B * self.Phi * q_in / Qp(self.Phi)
 
-    def advance(self, mesh, w, l, dt, x_old, V_old, q_in, w0):
+    def advance(self, mesh, w, l, dt, x_old, V_old, q_in, w0, loss):
         if not self.on:
             return 0.0
         kappa_in = self.inlet_coefficient(q_in, w0)
@@ -635,8 +636,9 @@ class _Particles:
             return 0.0                           # no particle work while every particle waits
         p = flow.pressures(mesh.C, w, l)
         if self.k > 1:
-            kappa, swept, V_old, V_new = sub_cell_step(w, p, l, mesh.xi_f, x_old, V_old, q_in,
-                                                       self.phib_flow, self.phf, self.A, self.k)
+            kappa, swept, V_old, V_new = sub_cell_step(w, p, l, dt, mesh.xi_f, x_old, V_old,
+                                                       q_in, loss, self.phib_flow, self.phf,
+                                                       self.A, self.k)
             kappa_r = kappa
         else:
             kappa, swept = face_coefficients(w, p, l, mesh.xi_f, x_old, self.A,
@@ -685,10 +687,11 @@ class _Particles:
         return float(phib[i]), float(xi_c[i])
 
 
-def sub_cell_step(w, p, l, xi_f, x_old, V_old, q_in, phib, phf, A, k):
+def sub_cell_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, phf, A, k):
     """The sub-cells' (kappa, swept, V_old, V_new) over a converged fluid step (solver.subgrid):
-    the fluid faces' slurry fluxes (q_in at the inlet, 0 at the front) interpolated, the
-    openings reconstructed from the cell means, old and new."""
+    the openings reconstructed from the cell means, old and new; the slurry flux at the
+    sub-faces from the sub-cells' volume balances between the fluid faces' fluxes (q_in at the
+    inlet, 0 at the front; subgrid.sub_fluxes); loss: each cell's leak-off over the step."""
     n = w.size
     q = np.zeros(n + 1)
     q[0] = q_in
@@ -699,10 +702,16 @@ def sub_cell_step(w, p, l, xi_f, x_old, V_old, q_in, phib, phf, A, k):
     xs_old = sub_faces(x_old, k)
     ws_new, wf_new = sub_openings(w, xi_f, k)
     ws_old = sub_openings(V_old / np.diff(x_old), x_old, k)[0]
-    kappa = sub_coefficients(sub_faces(q, k), wf_new, phf, A)
-    swept = (xs_new - xs_old) * wf_new
+    # the volume the faces sweep: at a fluid face with the fluid step's own opening (the mean
+    # of the two cells'), so that the sub-cells' balances add up to the cells'
+    wf_swept = wf_new.copy()
+    wf_swept[k:-1:k] = 0.5 * (w[:-1] + w[1:])
+    swept = (xs_new - xs_old) * wf_swept
     swept[0] = swept[-1] = 0.0
-    return kappa, swept, ws_old * np.diff(xs_old), ws_new * np.diff(xs_new)
+    Vs_old, Vs_new = ws_old * np.diff(xs_old), ws_new * np.diff(xs_new)
+    qs = sub_fluxes(q, dt, Vs_old, Vs_new, swept, loss, k)
+    kappa = sub_coefficients(qs, wf_new, phf, A)
+    return kappa, swept, Vs_old, Vs_new
 
 
 def simulate(params, options=None):
@@ -841,7 +850,8 @@ def simulate(params, options=None):
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
         phib_before = part.phf[: part.k * w.size].copy() if part.on else None
-        f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0)
+        f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0,
+                            loss)
         dphib = (float(np.max(np.abs(part.phf[: part.k * w.size] - phib_before)))
                  if part.on else 0.0)
         history.advance(l, t, l_new, t + dt_new)

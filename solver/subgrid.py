@@ -11,8 +11,10 @@ What the sub-cells are given, from the converged fluid step:
 - openings: a conservative, limited linear reconstruction of the cell means (minmod slope between
   the neighbours' means; at the tip the slope is held so that the front edge stays >= 0), so the
   sub-cell slurry volumes sum to the cell's exactly and stay positive;
-- the slurry flux q^s at every sub-face, linear within each cell between the fluid faces' fluxes
-  (the inlet's q_in at face 0, zero at the front), and from it the particle flux coefficient
+- the slurry flux q^s at every sub-face from the sub-cells' own volume balances, marched from
+  each fluid face's flux (the inlet's q_in at face 0, zero at the front; sub_fluxes: a flux
+  interpolated linearly instead puts a spurious relative flow into the tip cells, where q and w
+  both vanish, which raised table 5's tip pile past 0.99), and from it the particle flux coefficient
   kappa = B(w_f/a) q^s / (phi_m Qhat^s(phibar_f, w_f/a)), Qhat^s the harmonic mean of the two
   sub-cells' (solver.flow.face_mobility), so that the particle flux kappa Q^p(phibar) is the
   slurry flux times the share of it that the particles carry, sub-cell by sub-cell; where a
@@ -159,4 +161,35 @@ def flow_phib(phf, w, A, k):
             else:
                 hi = mid
         out[i] = 0.5 * (lo + hi)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def sub_fluxes(q, dt, V_old, V_new, swept, loss, k):
+    """The slurry flux at every sub-face from the sub-cells' own volume balances.
+
+    The fluid step satisfies, per cell i, V_new_i = V_old_i - loss_i + dt (q_i - q_i+1)
+    + swept_i+1 - swept_i (solver.flow.residual_jacobian). Marching that balance across the
+    sub-cells of cell i from its inlet-side face (q_i) gives the flux each sub-face must carry
+    for the reconstructed sub-cell volumes to be what the step made of them, so that the flux
+    relative to the moving sub-faces is the one the reconstruction implies (a flux interpolated
+    on its own would not be: near the front q and w both fall to zero and their interpolants
+    do not stay consistent, which puts a spurious relative flow into the tip cells). The loss
+    of a cell is shared by its sub-cells equally. The march ends on q_i+1 up to the fluid
+    step's residual, which is spread linearly over the cell so that the fluid faces keep
+    their fluxes exactly."""
+    n = q.size - 1
+    out = np.empty(k * n + 1)
+    for i in range(n):
+        Q = dt * q[i]
+        out[k * i] = q[i]
+        run = np.empty(k)
+        for j in range(k):
+            s = k * i + j
+            Q += V_old[s] - V_new[s] - loss[i] / k + swept[s + 1] - swept[s]
+            run[j] = Q
+        miss = run[k - 1] - dt * q[i + 1]
+        for j in range(k - 1):
+            out[k * i + j + 1] = (run[j] - miss * (j + 1) / k) / dt
+    out[k * n] = q[n]
     return out
