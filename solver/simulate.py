@@ -16,8 +16,8 @@ from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
-from .subgrid import (cell_sums, flow_phib, sub_coefficients, sub_faces, sub_fluxes,
-                      sub_openings)
+from .subgrid import (cell_sums, flow_phib, share_losses, sub_coefficients, sub_faces,
+                      sub_fluxes, sub_openings)
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
                         face_gradient, transport_step)
 from .transport_implicit import transport_implicit
@@ -628,7 +628,7 @@ class _Particles:
         B = blocking(w0 / self.A)[0] if self.opt.inlet_blocking else 1.0
         return B * self.Phi * q_in / Qp(self.Phi)
 
-    def advance(self, mesh, w, l, dt, x_old, V_old, q_in, w0, loss):
+    def advance(self, mesh, w, l, dt, x_old, V_old, q_in, w0, loss, leak, l_old):
         if not self.on:
             return 0.0
         kappa_in = self.inlet_coefficient(q_in, w0)
@@ -636,6 +636,13 @@ class _Particles:
             return 0.0                           # no particle work while every particle waits
         p = flow.pressures(mesh.C, w, l)
         if self.k > 1:
+            xs = sub_faces(mesh.xi_f, self.k)
+            if leak[0] > 0.0:           # the cells' losses shared by the sub-cells' exposure
+                carter = flow.step_losses(l, dt, flow.PROPAGATE_L, xs, leak, l_old,
+                                          flow.leak_prefixes(leak, dt))[0]
+                loss = share_losses(carter, loss, self.k)
+            else:
+                loss = np.zeros(xs.size - 1)
             kappa, swept, V_old, V_new = sub_cell_step(w, p, l, dt, mesh.xi_f, x_old, V_old,
                                                        q_in, loss, self.phib_flow, self.phf,
                                                        self.A, self.k)
@@ -691,7 +698,7 @@ def sub_cell_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, phf, A, k):
     """The sub-cells' (kappa, swept, V_old, V_new) over a converged fluid step (solver.subgrid):
     the openings reconstructed from the cell means, old and new; the slurry flux at the
     sub-faces from the sub-cells' volume balances between the fluid faces' fluxes (q_in at the
-    inlet, 0 at the front; subgrid.sub_fluxes); loss: each cell's leak-off over the step."""
+    inlet, 0 at the front; subgrid.sub_fluxes); loss: each sub-cell's leak-off over the step."""
     n = w.size
     q = np.zeros(n + 1)
     q[0] = q_in
@@ -851,7 +858,7 @@ def simulate(params, options=None):
         mesh = new_mesh
         phib_before = part.phf[: part.k * w.size].copy() if part.on else None
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0,
-                            loss)
+                            loss, leak, l)
         dphib = (float(np.max(np.abs(part.phf[: part.k * w.size] - phib_before)))
                  if part.on else 0.0)
         history.advance(l, t, l_new, t + dt_new)

@@ -165,6 +165,23 @@ def flow_phib(phf, w, A, k):
 
 
 @njit(cache=True, nogil=True)
+def share_losses(carter, loss, k):
+    """Each sub-cell's part of its cell's leak-off over the step: the cell's loss (what it did
+    lose, the floor rule applied: solver.flow.newton_solve) shared in proportion to the
+    sub-cells' own Carter losses `carter` (exposure times at the sub-faces, solver.leakoff), or
+    equally where those vanish. The shares add up to the cell's loss exactly (up to round-off)."""
+    n = loss.size
+    out = np.empty(k * n)
+    for i in range(n):
+        c = 0.0
+        for j in range(k):
+            c += carter[k * i + j]
+        for j in range(k):
+            out[k * i + j] = loss[i] * carter[k * i + j] / c if c > 0.0 else loss[i] / k
+    return out
+
+
+@njit(cache=True, nogil=True)
 def sub_fluxes(q, dt, V_old, V_new, swept, loss, k):
     """The slurry flux at every sub-face from the sub-cells' own volume balances.
 
@@ -174,8 +191,8 @@ def sub_fluxes(q, dt, V_old, V_new, swept, loss, k):
     for the reconstructed sub-cell volumes to be what the step made of them, so that the flux
     relative to the moving sub-faces is the one the reconstruction implies (a flux interpolated
     on its own would not be: near the front q and w both fall to zero and their interpolants
-    do not stay consistent, which puts a spurious relative flow into the tip cells). The loss
-    of a cell is shared by its sub-cells equally. The march ends on q_i+1 up to the fluid
+    do not stay consistent, which puts a spurious relative flow into the tip cells). loss: each
+    sub-cell's leak-off over the step (share_losses). The march ends on q_i+1 up to the fluid
     step's residual, which is spread linearly over the cell so that the fluid faces keep
     their fluxes exactly."""
     n = q.size - 1
@@ -186,7 +203,7 @@ def sub_fluxes(q, dt, V_old, V_new, swept, loss, k):
         run = np.empty(k)
         for j in range(k):
             s = k * i + j
-            Q += V_old[s] - V_new[s] - loss[i] / k + swept[s + 1] - swept[s]
+            Q += V_old[s] - V_new[s] - loss[s] + swept[s + 1] - swept[s]
             run[j] = Q
         miss = run[k - 1] - dt * q[i + 1]
         for j in range(k - 1):

@@ -144,11 +144,11 @@ def test_deposit_onset_converges_in_the_fluid_mesh_under_fixed_subcells():
 
 
 def test_sub_fluxes_close_every_sub_cell_balance():
-    """The sub-face fluxes satisfy each sub-cell's volume balance V_new = V_old - loss/k
+    """The sub-face fluxes satisfy each sub-cell's volume balance V_new = V_old - loss_j
     + dt (q_j - q_j+1) + swept_j+1 - swept_j to round-off (1e-13 of the largest term), and take
     the fluid faces' fluxes where the cell balances hold; where a cell balance misses by r the
     miss is spread linearly, so the fluid faces still carry their own fluxes exactly."""
-    from solver.subgrid import sub_fluxes
+    from solver.subgrid import share_losses, sub_fluxes
     rng = np.random.default_rng(11)
     n, k, dt = 7, 5, 0.3
     Vo = rng.random(k * n) + 0.5
@@ -160,11 +160,13 @@ def test_sub_fluxes_close_every_sub_cell_balance():
     for i in range(n):              # fluid faces that close the cell balances exactly
         s = slice(k * i, k * (i + 1))
         q[i + 1] = q[i] + (Vo[s].sum() - Vn[s].sum() - loss[i] + sw[k * (i + 1)] - sw[k * i]) / dt
-    qs = sub_fluxes(q, dt, Vo, Vn, sw, loss, k)
+    share = share_losses(rng.random(k * n), loss, k)
+    assert np.allclose(cell_sums(share, k), loss, rtol=1e-14, atol=0.0)
+    qs = sub_fluxes(q, dt, Vo, Vn, sw, share, k)
     assert np.array_equal(qs[::k], q)
-    bal = Vo - loss.repeat(k) / k + dt * (qs[:-1] - qs[1:]) + sw[1:] - sw[:-1] - Vn
+    bal = Vo - share + dt * (qs[:-1] - qs[1:]) + sw[1:] - sw[:-1] - Vn
     assert np.max(np.abs(bal)) < 1e-13 * np.max(np.abs(Vo))
     q2 = q.copy()
     q2[3] += 0.01                   # a cell balance that misses: faces kept, sub-faces adjusted
-    qs2 = sub_fluxes(q2, dt, Vo, Vn, sw, loss, k)
+    qs2 = sub_fluxes(q2, dt, Vo, Vn, sw, share, k)
     assert np.array_equal(qs2[::k], q2)
