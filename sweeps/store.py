@@ -19,13 +19,10 @@ from .atomic import atomic_text
 
 @lru_cache(maxsize=1)
 def solver_version():
-    """A hash of the sources that decide a record: the solver package and sweeps/rays.py (which
-    reduces a run to its record)."""
-    h = hashlib.sha256()
-    root = Path(solver.__file__).parent
-    for p in sorted(root.glob("*.py")) + [Path(__file__).with_name("rays.py")]:
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
+    """A hash of the sources that decide a record: the solver package (solver.source_hash) and
+    sweeps/rays.py (which reduces a run to its record)."""
+    h = hashlib.sha256(solver.source_hash().encode())
+    h.update(Path(__file__).with_name("rays.py").read_bytes())
     return h.hexdigest()[:16]
 
 

@@ -62,3 +62,20 @@ def test_every_third_party_import_is_declared():
                if not {_canonical(d) for d in dists.get(m, [m])} & declared}
     assert not missing, f"imported but not declared in pyproject.toml: {missing}"
 
+
+
+def test_numba_cache_is_keyed_on_the_solver_sources():
+    """numba does not see a change in a kernel's callee in another module; the solver therefore
+    puts its cache in a directory named by the hash of all its sources (solver/__init__), so
+    any edit compiles afresh. (Unless NUMBA_CACHE_DIR is set, which then wins.)"""
+    import os
+
+    import numba
+
+    import solver
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        assert numba.config.CACHE_DIR == os.environ["NUMBA_CACHE_DIR"]
+    elif numba.config.CACHE_DIR:
+        assert numba.config.CACHE_DIR.endswith(solver.source_hash())
+    h = solver.source_hash()
+    assert len(h) == 16 and h == solver.source_hash()
