@@ -168,6 +168,11 @@ class Options:
                              f"smallest tip cell must stay >= {SMALLEST_CELL:g} of l)", self.n_tip)
         if not 0.0 < self.cfl <= 1.0:           # before the sub-step budget, which uses it
             raise InputError("cfl", "in (0, 1]", self.cfl)
+        if not (isinstance(self.subcells, (int, np.integer)) and 1 <= self.subcells <= 256):
+            raise InputError("subcells", "an integer in [1, 256]", self.subcells)
+        if self.subcells > 1 and (self.mesh != "bounded" or self.blocking_at != "face"):
+            raise InputError("subcells", "1 unless mesh is bounded and blocking_at is face "
+                             "(sub-cells refine the converged model's transport)", self.subcells)
         check_substep_budget(self)
         positive("dx", self.dx)
         if self.mesh == "fixed" and abs(round(1.0 / self.dx) * self.dx - 1.0) > 1e-9:
@@ -186,11 +191,6 @@ class Options:
                              self.transport_stepping)
         if self.blocking_at not in BLOCKING_AT:
             raise InputError("blocking_at", " or ".join(BLOCKING_AT), self.blocking_at)
-        if not (isinstance(self.subcells, (int, np.integer)) and 1 <= self.subcells <= 256):
-            raise InputError("subcells", "an integer in [1, 256]", self.subcells)
-        if self.subcells > 1 and (self.mesh != "bounded" or self.blocking_at != "face"):
-            raise InputError("subcells", "1 unless mesh is bounded and blocking_at is face "
-                             "(sub-cells refine the converged model's transport)", self.subcells)
         if not 0.0 < self.plug_phib <= 1.0:
             raise InputError("plug_phib", "in (0, 1]", self.plug_phib)
         if not 0.0 <= self.plug_length < 1.0:
@@ -441,9 +441,15 @@ def check_substep_budget(opt):
     explicitly: the implicit (default) godunov transport has no CFL sub-steps."""
     if opt.mesh != "bounded" or opt.transport_stepping != "explicit":
         return
-    est = transport_substeps(opt.n, opt.n_tip, opt.tip_ratio, opt.cfl)
+    # sub-cells divide the smallest cell, and so multiply its CFL sub-steps, by subcells
+    est = transport_substeps(opt.n, opt.n_tip, opt.tip_ratio, opt.cfl) * opt.subcells
     if est <= SUBSTEP_BUDGET:
         return
+    if opt.subcells > 1 and est / opt.subcells <= SUBSTEP_BUDGET:
+        raise InputError("subcells", f"at most {int(SUBSTEP_BUDGET // (est / opt.subcells))} "
+                         f"with explicit transport stepping at n = {opt.n} + {opt.n_tip} (about "
+                         f"{est:.2g} sub-steps, over the budget of {SUBSTEP_BUDGET:.0e}; the "
+                         "implicit stepping has none)", opt.subcells)
     if transport_substeps(opt.n, 0, opt.tip_ratio, opt.cfl) > SUBSTEP_BUDGET:
         raise InputError("n", f"fewer cells: even ungraded, the explicit transport would need "
                          f"about {est:.2g} sub-steps, over the budget of {SUBSTEP_BUDGET:.0e}",

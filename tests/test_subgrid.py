@@ -170,3 +170,13 @@ def test_sub_fluxes_close_every_sub_cell_balance():
     q2[3] += 0.01                   # a cell balance that misses: faces kept, sub-faces adjusted
     qs2 = sub_fluxes(q2, dt, Vo, Vn, sw, share, k)
     assert np.array_equal(qs2[::k], q2)
+
+
+def test_subcells_count_in_the_explicit_substep_budget():
+    """Sub-cells divide the smallest cell by K, so the explicit transport's CFL sub-steps grow
+    by K: a grading at the budget's edge (24 + 27, explicit) is refused with sub-cells, naming
+    subcells; the implicit stepping (no sub-steps) takes it."""
+    Options(n=24, n_tip=27, transport_stepping="explicit", l_end=10.0)
+    with pytest.raises(InputError, match="subcells"):
+        Options(n=24, n_tip=27, transport_stepping="explicit", subcells=4, l_end=10.0)
+    assert Options(n=24, n_tip=27, subcells=4, l_end=10.0).subcells == 4
