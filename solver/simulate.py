@@ -16,10 +16,9 @@ from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
-from .subgrid import (cell_sums, flow_phib, share_losses, sub_coefficients, sub_faces,
-                      sub_fluxes, sub_openings)
+from .subgrid import cell_sums, flow_phib, share_losses, sub_faces, sub_step
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
-                        face_gradient, transport_step)
+                        transport_step)
 from .transport_implicit import transport_implicit
 from .tip import viscous_fraction
 from . import tip_leakoff
@@ -649,9 +648,9 @@ class _Particles:
                 loss = share_losses(carter, loss, self.k)
             else:
                 loss = np.zeros(xs.size - 1)
-            kappa, swept, V_old, V_new = sub_cell_step(w, p, l, dt, mesh.xi_f, x_old, V_old,
-                                                       q_in, loss, self.phib_flow, self.phf,
-                                                       self.A, self.k)
+            kappa, swept, V_old, V_new = sub_step(w, p, l, dt, mesh.xi_f, x_old, V_old, q_in,
+                                                  loss, self.phib_flow, self.phf, self.A,
+                                                  self.k)
             kappa_r = kappa
         else:
             kappa, swept = face_coefficients(w, p, l, mesh.xi_f, x_old, self.A,
@@ -698,33 +697,6 @@ class _Particles:
             return 0.0, float(xi_c[0])
         i = int(np.argmax(phib))
         return float(phib[i]), float(xi_c[i])
-
-
-def sub_cell_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, phf, A, k):
-    """The sub-cells' (kappa, swept, V_old, V_new) over a converged fluid step (solver.subgrid):
-    the openings reconstructed from the cell means, old and new; the slurry flux at the
-    sub-faces from the sub-cells' volume balances between the fluid faces' fluxes (q_in at the
-    inlet, 0 at the front; subgrid.sub_fluxes); loss: each sub-cell's leak-off over the step."""
-    n = w.size
-    q = np.zeros(n + 1)
-    q[0] = q_in
-    for f in range(1, n):
-        wf, g = face_gradient(w, p, l, xi_f, f)
-        q[f] = g * flow.face_mobility(phib[f - 1], phib[f], wf, A)[0]
-    xs_new = sub_faces(l * xi_f, k)
-    xs_old = sub_faces(x_old, k)
-    ws_new, wf_new = sub_openings(w, xi_f, k)
-    ws_old = sub_openings(V_old / np.diff(x_old), x_old, k)[0]
-    # the volume the faces sweep: at a fluid face with the fluid step's own opening (the mean
-    # of the two cells'), so that the sub-cells' balances add up to the cells'
-    wf_swept = wf_new.copy()
-    wf_swept[k:-1:k] = 0.5 * (w[:-1] + w[1:])
-    swept = (xs_new - xs_old) * wf_swept
-    swept[0] = swept[-1] = 0.0
-    Vs_old, Vs_new = ws_old * np.diff(xs_old), ws_new * np.diff(xs_new)
-    qs = sub_fluxes(q, dt, Vs_old, Vs_new, swept, loss, k)
-    kappa = sub_coefficients(qs, wf_new, phf, A)
-    return kappa, swept, Vs_old, Vs_new
 
 
 def simulate(params, options=None):

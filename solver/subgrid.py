@@ -34,7 +34,7 @@ from numba import njit
 
 from .flow import face_mobility
 from .rheology import PHI_M, Qs_hat_d, blocking
-from .transport import _minmod
+from .transport import _minmod, face_gradient
 
 
 @njit(cache=True, nogil=True)
@@ -154,14 +154,51 @@ def flow_phib(phf, w, A, k):
         for j in range(k):
             r += 1.0 / Qs_hat_d(phf[k * i + j], x)[0]
         target = k / r
+        # Newton from the bracket's lower end, kept inside the bracket (which each iterate
+        # narrows: Qhat^s decreases in phibar); bisection where a Newton step would leave it
+        ph = lo
         for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if Qs_hat_d(mid, x)[0] > target:
-                lo = mid
+            v, dv, _dx = Qs_hat_d(ph, x)
+            if v > target:
+                lo = ph
             else:
-                hi = mid
-        out[i] = 0.5 * (lo + hi)
+                hi = ph
+            if abs(v - target) <= 1e-14 * target or hi - lo <= 1e-15:
+                break
+            nxt = ph - (v - target) / dv if dv < 0.0 else 0.5 * (lo + hi)
+            ph = nxt if lo < nxt < hi else 0.5 * (lo + hi)
+        out[i] = ph
     return out
+
+
+@njit(cache=True, nogil=True)
+def sub_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, phf, A, k):
+    """The sub-cells' (kappa, swept, V_old, V_new) over a converged fluid step: the openings
+    reconstructed from the cell means, old and new; the slurry flux at the sub-faces from the
+    sub-cells' volume balances between the fluid faces' fluxes (q_in at the inlet, 0 at the
+    front; sub_fluxes); phib: what the fluid's mobility saw (flow_phib); loss: each sub-cell's
+    leak-off over the step (share_losses)."""
+    n = w.size
+    q = np.zeros(n + 1)
+    q[0] = q_in
+    for f in range(1, n):
+        wf, g = face_gradient(w, p, l, xi_f, f)
+        q[f] = g * face_mobility(phib[f - 1], phib[f], wf, A)[0]
+    xs_new = sub_faces(l * xi_f, k)
+    xs_old = sub_faces(x_old, k)
+    ws_new, wf_new = sub_openings(w, xi_f, k)
+    ws_old = sub_openings(V_old / np.diff(x_old), x_old, k)[0]
+    # the volume the faces sweep: at a fluid face with the fluid step's own opening (the mean
+    # of the two cells'), so that the sub-cells' balances add up to the cells'
+    swept = np.zeros(k * n + 1)
+    for f in range(1, k * n):
+        wsw = 0.5 * (w[f // k - 1] + w[f // k]) if f % k == 0 else wf_new[f]
+        swept[f] = (xs_new[f] - xs_old[f]) * wsw
+    Vs_old = ws_old * np.diff(xs_old)
+    Vs_new = ws_new * np.diff(xs_new)
+    qs = sub_fluxes(q, dt, Vs_old, Vs_new, swept, loss, k)
+    kappa = sub_coefficients(qs, wf_new, phf, A)
+    return kappa, swept, Vs_old, Vs_new
 
 
 @njit(cache=True, nogil=True)
