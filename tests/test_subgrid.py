@@ -180,3 +180,20 @@ def test_subcells_count_in_the_explicit_substep_budget():
     with pytest.raises(InputError, match="subcells"):
         Options(n=24, n_tip=27, transport_stepping="explicit", subcells=4, l_end=10.0)
     assert Options(n=24, n_tip=27, subcells=4, l_end=10.0).subcells == 4
+
+
+@pytest.mark.slow
+def test_tip_pile_depends_on_the_subcell_size_not_on_the_fluid_mesh():
+    """The paper's model (no leak-off), table 5's entry ray to 200 m: with the fluid converged,
+    the tip pile's peak depends on the transport's resolution alone, so 24 + 8 cells with
+    K = 32 and 48 + 16 (r = 1.5^1/2) with K = 16 (the same sub-cell size, l/768) give the same
+    peak within 2e-3, a quarter of what one halving of the sub-cells moves it (0.0076;
+    measured: 0.9742 on both). A sub-grid whose slurry flux is not consistent with the fluid's
+    volume balance fails this (an interpolated flux gave 0.9899 against 0.9802). (~20 s.)"""
+    from phasemap.subcell_ladder import run_tip_rung
+    a = run_tip_rung((24, 8, 1, 32))
+    b = run_tip_rung((48, 16, 2, 16))
+    for r in (a, b):
+        assert r["status"] == 0 and r["plug"] is None
+    assert abs(a["peak"] - b["peak"]) < 2e-3
+    assert 0.9 < a["peak"] < 0.99
