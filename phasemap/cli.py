@@ -405,14 +405,8 @@ def make_options(values, phys):
         kw["stop_at_plug"] = True
     if values.get("stop_at_arrest"):
         kw["stop_at_arrest"] = True
-    k = values.get("subcells")
-    if k is not None:
-        if not 1 <= k <= 256:
-            raise UsageError(f"invalid subcells={k!r}: subcells must be {VALID['subcells']}")
-        if mesh != "bounded" and k > 1:
-            raise UsageError(f"invalid subcells={k!r}: sub-cells refine the bounded mesh; "
-                             "with --mesh fixed (or --dx, --scheme paper) subcells must be 1")
-        kw["subcells"] = k
+    if values.get("subcells") is not None:      # its range and mesh: Options checks them
+        kw["subcells"] = values["subcells"]
     try:
         return scheme_options(scheme, **kw)
     except InputError as e:

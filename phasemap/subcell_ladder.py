@@ -2,11 +2,11 @@
 
 `python3 -m phasemap.subcell_ladder [--out FILE.md]` (about 5 minutes on 2 cores) runs
 table2-midplug and table2-screenout to their plug on fluid meshes 24 + 8, 48 + 16 and 96 + 32
-(each rung halving cells, tip ratio exponent and step, as phasemap.convergence's ladder) with k
+(each rung halving cells, tip ratio exponent and step: sweeps.rays.refine_options) with k
 sub-cells per cell, and prints, per rung, the plug (kind, x/l, time, length) and the first times
 the largest sub-cell phibar reaches 0.5 / 0.9 / 0.95 (the deposit's onset). With --tip (about
 5 minutes on one core) it runs table 5's entry ray without leak-off instead (the paper's model,
-the tip pile) on sub-cells k = 1 … 128.
+the tip pile, Griffith start, to l = 200 m) on sub-cells k = 1 … 256.
 
 Two readings of the table: along k at a fixed fluid mesh (does the transport converge?) and
 along the fluid mesh at a fixed sub-cell size l / (n k) (does the fluid converge under it?).
@@ -19,82 +19,86 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 ONSETS = (0.5, 0.9, 0.95)
-# (case, n, n_tip, refine f: tip ratio 1.5^(1/f), step / f, k)
+BASE = dict(n=24, n_tip=8)        # refine f = 1; f = 2, 4 are 48 + 16 and 96 + 32
+# (case, refine f, k)
 RUNGS = (
-    ("table2-midplug", 24, 8, 1, 1), ("table2-midplug", 24, 8, 1, 4),
-    ("table2-midplug", 24, 8, 1, 16), ("table2-midplug", 24, 8, 1, 32),
-    ("table2-midplug", 24, 8, 1, 64), ("table2-midplug", 48, 16, 2, 16),
-    ("table2-midplug", 48, 16, 2, 32), ("table2-midplug", 96, 32, 4, 8),
-    ("table2-midplug", 96, 32, 4, 16),
-    ("table2-screenout", 24, 8, 1, 1), ("table2-screenout", 24, 8, 1, 16),
-    ("table2-screenout", 24, 8, 1, 32), ("table2-screenout", 24, 8, 1, 64),
-    ("table2-screenout", 48, 16, 2, 16), ("table2-screenout", 48, 16, 2, 32),
+    ("table2-midplug", 1, 1), ("table2-midplug", 1, 4), ("table2-midplug", 1, 16),
+    ("table2-midplug", 1, 32), ("table2-midplug", 1, 64), ("table2-midplug", 2, 16),
+    ("table2-midplug", 2, 32), ("table2-midplug", 4, 8), ("table2-midplug", 4, 16),
+    ("table2-screenout", 1, 1), ("table2-screenout", 1, 16), ("table2-screenout", 1, 32),
+    ("table2-screenout", 1, 64), ("table2-screenout", 2, 16), ("table2-screenout", 2, 32),
 )
+# table 5's entry ray without leak-off (the paper's model): (refine f, k)
+TIP_RUNGS = ((1, 1), (1, 4), (1, 16), (1, 32), (1, 64), (1, 128), (1, 256), (2, 16), (2, 32),
+             (2, 64), (2, 128))
+TIP_RAY = dict(start="griffith", l_end=200.0)
+
+
+def _run(name, f, k, **over):
+    """A named case to its plug on BASE refined f times (sweeps.rays.refine_options: cells,
+    tip exponent and step) with k sub-cells: (Result, Physical, Options, wall s)."""
+    from phasemap import cases
+    from phasemap.cli import make_options, make_physical
+    from solver.simulate import simulate
+    from sweeps.rays import refine_options
+    vals = dict(cases.CASES[name]["params"], **BASE, stop_at_plug=True)
+    if over:                         # a given end or mesh replaces the case's
+        for key in ("t_end", "l_end", "dx", "mesh"):
+            vals.pop(key, None)
+        vals.update(over)
+    phys = make_physical(vals)
+    opt = dataclasses.replace(refine_options(make_options(vals, phys), f), subcells=k)
+    t0 = time.perf_counter()
+    res = simulate(phys, opt)
+    return res, phys, opt, time.perf_counter() - t0
+
+
+def _first_time(res, c, T):
+    i = np.nonzero(res.phib_peak >= c)[0]
+    return float(res.t[i[0]] * T) if i.size else None
+
+
+def _common(rung, res, phys, opt, wall):
+    plug = res.event("plug")
+    return dict(rung=rung, mesh=f"{opt.n} + {opt.n_tip} (r = {opt.tip_ratio:.4g})",
+                n=opt.n, status=res.status, steps=res.n_steps, wall=wall,
+                particle_mass_error=float(res.particle_mass_error),
+                kind=plug["where"] if plug else "none",
+                x=plug["x"] / plug["l"] if plug else None,
+                t=plug["t"] * phys.T_star if plug else None,
+                l=plug["l"] * phys.l0 if plug else None)
 
 
 def run_rung(rung):
-    """One rung: its plug and onset times, in SI."""
-    from phasemap import cases
-    from phasemap.cli import make_options, make_physical
-    from solver.simulate import simulate
-    name, n, n_tip, f, k = rung
-    vals = dict(cases.CASES[name]["params"], n=n, n_tip=n_tip, stop_at_plug=True)
-    phys = make_physical(vals)
-    opt = make_options(vals, phys)
-    opt = dataclasses.replace(opt, subcells=k, tip_ratio=1.5 ** (1.0 / f), growth=opt.growth / f,
-                              dphib_max=opt.dphib_max / f, dw_max=opt.dw_max / f)
-    t0 = time.perf_counter()
-    res = simulate(phys, opt)
-    wall = time.perf_counter() - t0
-    T, l0 = phys.T_star, phys.l0
-    plug = res.event("plug")
-    onset = []
-    for c in ONSETS:
-        i = np.nonzero(res.phib_peak >= c)[0]
-        onset.append(float(res.t[i[0]] * T) if i.size else None)
-    return dict(rung=rung, status=res.status, steps=res.n_steps, wall=wall, onset=onset,
-                kind=plug["where"] if plug else "none",
-                x=plug["x"] / plug["l"] if plug else None,
-                t=plug["t"] * T if plug else None, l=plug["l"] * l0 if plug else None)
-
-
-# table 5's entry ray without leak-off (the paper's model), to l = 200 m: (n, n_tip, f, k)
-TIP_RUNGS = ((24, 8, 1, 1), (24, 8, 1, 4), (24, 8, 1, 16), (24, 8, 1, 32), (24, 8, 1, 64),
-             (24, 8, 1, 128), (24, 8, 1, 256), (48, 16, 2, 16), (48, 16, 2, 32), (48, 16, 2, 64),
-             (48, 16, 2, 128))
+    """One (case, f, k) rung: its plug and onset times, in SI."""
+    name, f, k = rung
+    res, phys, opt, wall = _run(name, f, k)
+    return dict(_common(rung, res, phys, opt, wall),
+                onset=[_first_time(res, c, phys.T_star) for c in ONSETS])
 
 
 def run_tip_rung(rung):
-    """table5-entry (Griffith start, l_end 200 m) on n + n_tip at tip ratio 1.5^(1/f) (the step
-    kept) with k sub-cells: peak phibar, where it ends, and the plug if the pile jams."""
-    from phasemap import cases
-    from phasemap.cli import make_options, make_physical
-    from solver.simulate import simulate
-    n, n_tip, f, k = rung
-    vals = {key: v for key, v in cases.CASES["table5-entry"]["params"].items()
-            if key not in ("t_end", "dx", "mesh")}
-    vals.update(n=n, n_tip=n_tip, start="griffith", l_end=200.0, stop_at_plug=True)
-    phys = make_physical(vals)
-    opt = dataclasses.replace(make_options(vals, phys), subcells=k, tip_ratio=1.5 ** (1.0 / f))
-    t0 = time.perf_counter()
-    res = simulate(phys, opt)
-    plug = res.event("plug")
-    return dict(rung=rung, status=res.status, steps=res.n_steps, wall=time.perf_counter() - t0,
-                peak=float(res.phib_max), xi=float(res.phib_peak_xi[-1]),
-                t_entry=res.event("entry")["t"] * phys.T_star,
-                plug=(plug["where"], plug["t"] * phys.T_star, plug["l"] * phys.l0,
-                      plug["x"] / plug["l"]) if plug else None)
+    """One (f, k) rung of table5-entry to l = 200 m: peak phibar, where it ends, the plug if
+    the pile jams."""
+    f, k = rung
+    res, phys, opt, wall = _run("table5-entry", f, k, **TIP_RAY)
+    return dict(_common(rung, res, phys, opt, wall), peak=float(res.phib_max),
+                xi=float(res.phib_peak_xi[-1]), t_entry=res.event("entry")["t"] * phys.T_star)
+
+
+def _fmt(v):
+    return "-" if v is None else f"{v:.3f}"
 
 
 def tip_table(rows):
-    out = ["| fluid mesh | k | peak phibar | x/l of the last peak | plug (t s, l m, x/l) | "
-           "t_entry s | steps | wall s |", "|---|---:|---:|---:|---|---:|---:|---:|"]
+    out = ["| fluid mesh | step | k | peak phibar | x/l of the last peak | plug (t s, l m, x/l) | "
+           "t_entry s | steps | wall s |", "|---|---|---:|---:|---:|---|---:|---:|---:|"]
     for r in rows:
-        n, n_tip, f, k = r["rung"]
-        p = r["plug"]
-        ps = "none (l = 200 m)" if p is None else f"{p[0]} ({p[1]:.1f}, {p[2]:.1f}, {p[3]:.4f})"
-        out.append(f"| {n} + {n_tip} (r = 1.5^(1/{f})) | {k} | {r['peak']:.4f} | {r['xi']:.4f} | "
-                   f"{ps} | {r['t_entry']:.3f} | {r['steps']} | {r['wall']:.1f} |")
+        f, k = r["rung"]
+        ps = ("none (l = 200 m)" if r["t"] is None else
+              f"{r['kind']} ({r['t']:.1f}, {r['l']:.1f}, {r['x']:.4f})")
+        out.append(f"| {r['mesh']} | / {f} | {k} | {r['peak']:.4f} | {r['xi']:.4f} | {ps} | "
+                   f"{r['t_entry']:.3f} | {r['steps']} | {r['wall']:.1f} |")
     return "\n".join(out)
 
 
@@ -103,13 +107,25 @@ def table(rows):
             + " | ".join(f"peak >= {c} s" for c in ONSETS) + " | steps | wall s |")
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
-        name, n, n_tip, f, k = r["rung"]
-        fmt = (lambda v: "-" if v is None else f"{v:.3f}")
-        out.append(f"| {name} | {n} + {n_tip} (r = 1.5^(1/{f})) | / {f} | {k} | "
-                   f"1/{n * k} | {r['kind']} ({fmt(r['x'])}) | {fmt(r['t'])} | {fmt(r['l'])} | "
-                   + " | ".join(fmt(v) for v in r["onset"])
+        name, f, k = r["rung"]
+        out.append(f"| {name} | {r['mesh']} | / {f} | {k} | 1/{r['n'] * k} | {r['kind']} "
+                   f"({_fmt(r['x'])}) | {_fmt(r['t'])} | {_fmt(r['l'])} | "
+                   + " | ".join(_fmt(v) for v in r["onset"])
                    + f" | {r['steps']} | {r['wall']:.1f} |")
     return "\n".join(out)
+
+
+def _ladder(rungs, run, tabulate, workers, out, command):
+    """Run the rungs (the costliest first, f x k, so that the workers finish together), print
+    the table and write it to `out` when given."""
+    order = sorted(rungs, key=lambda r: -r[-2] * r[-1])
+    with ProcessPoolExecutor(max_workers=max(1, workers)) as ex:
+        got = dict(zip(order, ex.map(run, order)))
+    text = tabulate([got[r] for r in rungs])
+    print(text)
+    if out:
+        with open(out, "w") as fh:
+            fh.write(f"# {command}\n\n{text}\n")
 
 
 def main(argv=None):
@@ -122,24 +138,11 @@ def main(argv=None):
     from solver.simulate import load_kernels
     load_kernels()
     if args.tip:
-        order = sorted(TIP_RUNGS, key=lambda r: -r[0] * r[3])
-        with ProcessPoolExecutor(max_workers=max(1, args.workers)) as ex:
-            got = dict(zip(order, ex.map(run_tip_rung, order)))
-        text = tip_table([got[r] for r in TIP_RUNGS])
-        print(text)
-        if args.out:
-            with open(args.out, "w") as fh:
-                fh.write("# python3 -m phasemap.subcell_ladder --tip\n\n" + text + "\n")
-        return
-    # the longest rungs first, so that two workers finish together
-    order = sorted(RUNGS, key=lambda r: -r[1] * r[4] * r[3])
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as ex:
-        got = dict(zip(order, ex.map(run_rung, order)))
-    text = table([got[r] for r in RUNGS])
-    print(text)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write("# python3 -m phasemap.subcell_ladder\n\n" + text + "\n")
+        _ladder(TIP_RUNGS, run_tip_rung, tip_table, args.workers, args.out,
+                "python3 -m phasemap.subcell_ladder --tip")
+    else:
+        _ladder(RUNGS, run_rung, table, args.workers, args.out,
+                "python3 -m phasemap.subcell_ladder")
 
 
 if __name__ == "__main__":

@@ -577,12 +577,16 @@ class _Particles:
         self.Nf = np.zeros(self.k * n) if self.k > 1 else self.N
         self.phf = np.zeros(self.k * n) if self.k > 1 else self.phib
         self.phib_flow = self.phib      # what the fluid's mobility sees (subgrid.flow_phib)
+        self._geometry = (None, None, None)
 
     def finest(self, mesh):
-        """(phibar, xi of the centres) of the transport's own cells: the fluid cells, or their
-        sub-cells (Options.subcells)."""
-        xi = mesh.xi_f if self.k == 1 else sub_faces(mesh.xi_f, self.k)
-        return self.phf, 0.5 * (xi[:-1] + xi[1:])
+        """(phibar, xi of the centres, widths in xi) of the transport's own cells: the fluid
+        cells, or their sub-cells (Options.subcells); the geometry kept per mesh (the bounded
+        mesh's faces never move in xi; the fixed mesh is a new one after each growth)."""
+        if self._geometry[0] is not mesh:
+            xi = mesh.xi_f if self.k == 1 else sub_faces(mesh.xi_f, self.k)
+            self._geometry = (mesh, 0.5 * (xi[:-1] + xi[1:]), np.diff(xi))
+        return self.phf, self._geometry[1], self._geometry[2]
 
     def plug_event(self, t, l, mesh, arrested):
         """The plug (Result.plug): a jammed cell, or the deposit's packed length reaching
@@ -590,7 +594,7 @@ class _Particles:
         inside, which the caller passes only where no leak-off could have caused it."""
         if self.event_entry is None or self.event_plug is not None:
             return None
-        phib, xi_c = self.finest(mesh)
+        phib, xi_c, _ = self.finest(mesh)
         i = int(np.argmax(phib))
         x = l * xi_c[i]
         if self.opt.plug_length > 0.0:
@@ -616,9 +620,8 @@ class _Particles:
         plug_phib <= DEPOSIT_PHIB, allowed without plug_length, a cell above DEPOSIT_PHIB
         counts in full)."""
         span = max(self.opt.plug_phib - DEPOSIT_PHIB, 1e-12)
-        phib, xi_c = self.finest(mesh)
-        dxi = mesh.dxi[: phib.size] if self.k == 1 else np.repeat(mesh.dxi / self.k, self.k)
-        return np.clip((phib - DEPOSIT_PHIB) / span, 0.0, 1.0) * dxi
+        phib, _, dxi = self.finest(mesh)
+        return np.clip((phib - DEPOSIT_PHIB) / span, 0.0, 1.0) * dxi[: phib.size]
 
     def grow(self, n):
         """The fixed mesh added a cell at the tip: it starts empty."""
@@ -641,13 +644,12 @@ class _Particles:
             return 0.0                           # no particle work while every particle waits
         p = flow.pressures(mesh.C, w, l)
         if self.k > 1:
-            xs = sub_faces(mesh.xi_f, self.k)
             if leak[0] > 0.0:           # the cells' losses shared by the sub-cells' exposure
-                carter = flow.step_losses(l, dt, flow.PROPAGATE_L, xs, leak, l_old,
-                                          flow.leak_prefixes(leak, dt))[0]
+                carter = flow.step_losses(l, dt, flow.PROPAGATE_L, sub_faces(mesh.xi_f, self.k),
+                                          leak, l_old, flow.leak_prefixes(leak, dt))[0]
                 loss = share_losses(carter, loss, self.k)
             else:
-                loss = np.zeros(xs.size - 1)
+                loss = np.zeros(self.k * w.size)
             kappa, swept, V_old, V_new = sub_step(w, p, l, dt, mesh.xi_f, x_old, V_old, q_in,
                                                   loss, self.phib_flow, self.phf, self.A,
                                                   self.k)
@@ -686,13 +688,13 @@ class _Particles:
 
     def front(self, l, mesh):
         """l_p: the farthest (sub-)cell centre holding particles (phibar > 1e-3 Phi)."""
-        phib, xi_c = self.finest(mesh)
+        phib, xi_c, _ = self.finest(mesh)
         inside = np.nonzero(phib > 1e-3 * self.Phi)[0]
         return l * xi_c[inside[-1]] if inside.size else 0.0
 
     def peak(self, mesh):
         """(largest phibar, x/l of its (sub-)cell centre)."""
-        phib, xi_c = self.finest(mesh)
+        phib, xi_c, _ = self.finest(mesh)
         if not self.on or phib.size == 0:
             return 0.0, float(xi_c[0])
         i = int(np.argmax(phib))

@@ -39,9 +39,7 @@ from .transport import _minmod, face_gradient
 
 @njit(cache=True, nogil=True)
 def sub_faces(x_f, k):
-    """Values at the k n + 1 sub-faces of a face array x_f (n + 1: positions, or a flux), linear
-    within each cell: positions cut each cell into k equal parts; the slurry flux q^s is
-    interpolated so, between the fluid faces' values, which it keeps."""
+    """The k n + 1 sub-faces of faces x_f (n + 1): each cell cut into k equal parts."""
     n = x_f.size - 1
     out = np.empty(k * n + 1)
     for i in range(n):
@@ -136,8 +134,8 @@ def flow_phib(phf, w, A, k):
     Qhat^s(phibar_eff, x) = the harmonic mean of its sub-cells' Qhat^s(phibar_j, x) at the
     cell's x = w/a, i.e. the sub-cells' resistances in series (a deposit inside a cell chokes
     it as it would on a mesh of the sub-cells' size), not the mean concentration's.
-    Qhat^s decreases with phibar at every x (eq. 2.8), so phibar_eff is found by bisection
-    between the sub-cells' smallest and largest phibar."""
+    Qhat^s decreases with phibar at every x (eq. 2.8), so phibar_eff lies between the
+    sub-cells' smallest and largest phibar; Newton, kept inside that bracket, finds it."""
     n = w.size
     out = np.empty(n)
     for i in range(n):

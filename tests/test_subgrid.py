@@ -109,23 +109,6 @@ def test_subcells_refused_where_they_do_not_apply():
         Options(subcells=4, mesh="fixed", dx=0.1)
 
 
-def _midplug(n, n_tip, f, k):
-    """table2-midplug to its plug on n + n_tip (tip ratio 1.5^(1/f), step / f), k sub-cells."""
-    from phasemap import cases
-    from phasemap.cli import make_options, make_physical
-    vals = dict(cases.CASES["table2-midplug"]["params"], n=n, n_tip=n_tip, stop_at_plug=True)
-    phys = make_physical(vals)
-    o = make_options(vals, phys)
-    o = Options(**{**o.__dict__, "subcells": k, "tip_ratio": 1.5 ** (1.0 / f),
-                   "growth": o.growth / f, "dphib_max": o.dphib_max / f, "dw_max": o.dw_max / f})
-    return phys, simulate(phys, o)
-
-
-def _first(r, c):
-    i = np.nonzero(r.phib_peak >= c)[0]
-    return r.t[i[0]]
-
-
 @pytest.mark.slow
 def test_deposit_onset_converges_in_the_fluid_mesh_under_fixed_subcells():
     """The mid plug's deposit onset, the first time the largest sub-cell phibar reaches 0.9, on
@@ -133,14 +116,15 @@ def test_deposit_onset_converges_in_the_fluid_mesh_under_fixed_subcells():
     size l/768 (k = 32 and 16): within 2 % (issue 12's agreement; measured 0.5 %), where without
     sub-cells the same two meshes put it 5.5 % apart (7.50 / 7.09 s, README). Both plug mid,
     and the particle mass holds to round-off. (~25 s.)"""
-    _, a = _midplug(24, 8, 1, 32)
-    _, b = _midplug(48, 16, 2, 16)
+    from phasemap.subcell_ladder import ONSETS, run_rung
+    a = run_rung(("table2-midplug", 1, 32))
+    b = run_rung(("table2-midplug", 2, 16))
     for r in (a, b):
-        assert r.success, r.message
-        assert r.event("plug")["where"] == "mid"
-        assert r.particle_mass_error < 1e-12
-    ta, tb = _first(a, 0.9), _first(b, 0.9)
-    assert abs(ta / tb - 1.0) < 0.02
+        assert r["status"] == 0
+        assert r["kind"] == "mid"
+        assert r["particle_mass_error"] < 1e-12
+    c = ONSETS.index(0.9)
+    assert abs(a["onset"][c] / b["onset"][c] - 1.0) < 0.02
 
 
 def test_sub_fluxes_close_every_sub_cell_balance():
@@ -186,14 +170,14 @@ def test_subcells_count_in_the_explicit_substep_budget():
 def test_tip_pile_depends_on_the_subcell_size_not_on_the_fluid_mesh():
     """The paper's model (no leak-off), table 5's entry ray to 200 m: with the fluid converged,
     the tip pile's peak depends on the transport's resolution alone, so 24 + 8 cells with
-    K = 32 and 48 + 16 (r = 1.5^1/2) with K = 16 (the same sub-cell size, l/768) give the same
+    K = 32 and 48 + 16 (r = 1.5^1/2, step / 2) with K = 16 (the same sub-cell size, l/768) give the same
     peak within 2e-3, a quarter of what one halving of the sub-cells moves it (0.0076;
     measured: 0.9742 on both). A sub-grid whose slurry flux is not consistent with the fluid's
     volume balance fails this (an interpolated flux gave 0.9899 against 0.9802). (~20 s.)"""
     from phasemap.subcell_ladder import run_tip_rung
-    a = run_tip_rung((24, 8, 1, 32))
-    b = run_tip_rung((48, 16, 2, 16))
+    a = run_tip_rung((1, 32))
+    b = run_tip_rung((2, 16))
     for r in (a, b):
-        assert r["status"] == 0 and r["plug"] is None
+        assert r["status"] == 0 and r["kind"] == "none"
     assert abs(a["peak"] - b["peak"]) < 2e-3
     assert 0.9 < a["peak"] < 0.99
