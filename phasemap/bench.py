@@ -49,7 +49,7 @@ def _timed(prm, opt, repeat):
 
 
 def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md",
-              plug_case=("dense-entry", "table2-midplug")):
+              plug_case=("dense-entry", "table2-midplug", "leakoff-tip")):
     """Print the table (and write it to `path`, atomically); return its rows. plug_case: the
     plugged rays of the fixed-against-bounded t_plug comparison (keys of PLUG_CASES)."""
     lines = []
@@ -229,17 +229,46 @@ PLUG_CASES = {
     # the convergence ladder): at a fixed step the mesh's and the step's errors cancel here
     "table2-midplug": dict(case="table2-midplug", t_end_s=12.0, paper_dx=0.1,
                            bounded=((24, 8, 1.5, 1), (24, 8, 1.5, 2), (24, 8, 1.5, 4))),
+    # a ray of the leak-off plan (sweeps/plans/<plan>.toml, its own mesh, steps and ends) whose
+    # plug time converges on the bounded mesh with particle sub-cells (README, "Particle
+    # sub-cells"): a tip plug of a barely grown crack; the fixed elements carry no sub-cells
+    # (Options.subcells is a bounded-mesh option), so they resolve the transport on the
+    # elements themselves, as the paper does. refine: the bounded rungs' refine factors.
+    "leakoff-tip": dict(plan="leakoff", lam=300.0, Phi=0.2, C=0.03, subcells=16,
+                        refine=(1, 2, 4), paper_dx=0.1, halvings=4),
 }
+
+# the Options fields that make a mesh: a plan ray's other options carry over to both meshes
+MESH_FIELDS = ("mesh", "n", "n_tip", "tip_ratio", "dx", "subcells", "stop_at_plug")
 
 
 def _plug_case(spec):
     """(Dimensionless, Options keywords) of a PLUG_CASES entry."""
     from solver.params import Dimensionless
+    if "plan" in spec:
+        return _plan_ray(spec)
     if "case" not in spec:
         return Dimensionless(**spec["prm"]), spec["options"]
     from . import cases as named
     ph = named.physical(spec["case"])
     return ph.dimensionless(), dict(t_end=spec["t_end_s"] / ph.T_star)
+
+
+def _plan_ray(spec):
+    """(Dimensionless, Options keywords but the mesh's, the ray's own bounded mesh) of a
+    PLUG_CASES entry that names a plan ray."""
+    import dataclasses
+    from sweeps.plan import load
+    from sweeps.rays import ray_options, ray_params, ray_spec
+    from .cli_maps import PLANS
+    from .plug_ladder import plan_lam
+    plan = load(PLANS / f"{spec['plan']}.toml")
+    s = ray_spec(plan, plan_lam(plan, spec["lam"]), spec["Phi"], spec["C"], what="plug")
+    opt = ray_options(s)
+    kw = {f.name: getattr(opt, f.name) for f in dataclasses.fields(opt)
+          if f.name not in MESH_FIELDS}
+    return ray_params(s), dict(kw, _bounded=tuple((opt.n, opt.n_tip, opt.tip_ratio, f)
+                                                  for f in spec["refine"]))
 
 
 def _bench_plug(case, out, bounded=LADDER, halvings=4):
@@ -252,42 +281,59 @@ def _bench_plug(case, out, bounded=LADDER, halvings=4):
     spec = PLUG_CASES[case]
     prm, options = _plug_case(spec)
     from sweeps.rays import refine_options
+    bounded = options.pop("_bounded", spec.get("bounded", bounded))
     run = dict(stop_at_plug=True, **options)
+    K = spec.get("subcells", 1)
     configs = []
-    for n, nt, r, f in (b if len(b) == 4 else (*b, 1) for b in spec.get("bounded", bounded)):
-        o = refine_options(Options(n=n, n_tip=nt, tip_ratio=r, **run), f)
-        configs.append(("bounded", f"n={o.n}+{o.n_tip}" +
+    for n, nt, r, f in (b if len(b) == 4 else (*b, 1) for b in bounded):
+        o = refine_options(Options(n=n, n_tip=nt, tip_ratio=r, subcells=K, **run), f)
+        configs.append(("bounded", f"n={o.n}+{o.n_tip}" + ("" if K == 1 else f" K={K}") +
                         ("" if f == 1 else f" r={o.tip_ratio:.4g} step/{f}"), o))
     configs += [("fixed", f"dx={spec['paper_dx'] / 2 ** k:g} l0",
                  Options(mesh="fixed", dx=spec["paper_dx"] / 2 ** k, **run))
-                for k in range(halvings)]
-    # one untimed run first: the leak-off tip tables and the kernels a case loads on first use
+                for k in range(spec.get("halvings", halvings))]
+    # untimed runs first: the leak-off tip tables and the kernels a case loads on first use
     simulate(prm, configs[0][2])
+    simulate(prm, next(o for mesh, _, o in configs if mesh == "fixed"))
     runs = []
     for mesh, res, opt in configs:
         r, wall = _timed(prm, opt, 1)
         p = r.event("plug")
         kind = p["where"] if p else ("FAILED" if r.status == FAILED else r.plug)
-        runs.append((mesh, res, r, p["t"] if p else np.nan, kind, wall))
-    ref = [t for mesh, _, _, t, _, _ in runs if mesh == "bounded" and np.isfinite(t)][-1]
+        runs.append((mesh, res, r, p["t"] if p else np.nan, p["l"] if p else np.nan, kind, wall))
+    ref, l_ref = [(t, l) for mesh, _, _, t, l, _, _ in runs
+                  if mesh == "bounded" and np.isfinite(t)][-1]
     out("")
-    out(f"# plugged ray '{case}' ({spec.get('prm', spec.get('case'))}): t_plug on the paper's "
-        "fixed elements and the bounded mesh, errors against the finest bounded run; wall: one run")
-    out(f"| {'mesh':7s} | {'resolution':24s} | {'steps':>5s} | {'plug':6s} | {'t_plug T*':>9s} | "
-        f"{'err':>7s} | {'wall s':>6s} |")
-    out("|---|---|---:|---|---:|---:|---:|")
+    out(f"# plugged ray '{case}' ({spec.get('prm', spec.get('case', spec.get('plan')))}"
+        + (f" lam={spec['lam']:g} C={spec['C']:g} Phi={spec['Phi']:g}" if "plan" in spec else "")
+        + "): t_plug on the paper's fixed elements and the bounded mesh, errors against the "
+        "finest bounded run; wall: one run")
+    out(f"| {'mesh':7s} | {'resolution':28s} | {'steps':>5s} | {'plug':6s} | {'t_plug T*':>9s} | "
+        f"{'err':>7s} | {'l_plug l0':>9s} | {'err':>7s} | {'wall s':>6s} |")
+    out("|---|---|---:|---|---:|---:|---:|---:|---:|")
     rows = []
-    for mesh, res, r, t, kind, wall in runs:
+    for mesh, res, r, t, l, kind, wall in runs:
         err = abs(t / ref - 1.0) if np.isfinite(t) else np.nan
+        err_l = abs(l / l_ref - 1.0) if np.isfinite(l) else np.nan
         rows.append(dict(mesh=mesh, resolution=f"plug {case} {res}", steps=r.n_steps, plug=kind,
-                         t_plug=t, err_t_plug=err, wall_s=wall))
-        out(f"| {mesh:7s} | {res:24s} | {r.n_steps:5d} | {kind:6s} | {t:9.5f} | "
-            f"{100 * err:6.2f}% | {wall:6.3f} |")
+                         t_plug=t, err_t_plug=err, l_plug=l, err_l_plug=err_l, wall_s=wall))
+        out(f"| {mesh:7s} | {res:28s} | {r.n_steps:5d} | {kind:6s} | {t:9.5f} | "
+            f"{100 * err:6.2f}% | {l:9.4f} | {100 * err_l:6.2f}% | {wall:6.3f} |")
     finest = [row for row in rows if row["mesh"] == "bounded" and row["t_plug"] == ref][-1]
+    best = {}
     for mesh in ("bounded", "fixed"):
         ok = [row for row in rows if row is not finest and row["mesh"] == mesh
               and row["err_t_plug"] <= 0.01]
-        best = min(ok, key=lambda row: row["wall_s"]) if ok else None
-        out(f"# {mesh}: t_plug within 1 % " + (f"at {best['resolution']} in {best['wall_s']:.3f} s"
-                                                if best else "not reached on this ladder"))
+        best[mesh] = min(ok, key=lambda row: row["wall_s"]) if ok else None
+        b = best[mesh]
+        out(f"# {mesh}: t_plug within 1 % " + (f"at {b['resolution']} in {b['wall_s']:.3f} s"
+                                                if b else "not reached on this ladder"))
+    if best["bounded"]:
+        # the cost ratio the issue asks for, or its lower bound when the fixed elements never
+        # get there: their dearest rung, still outside 1 %, against the bounded mesh's cheapest
+        fixed = [row for row in rows if row["mesh"] == "fixed"]
+        cost = best["fixed"]["wall_s"] if best["fixed"] else max(r["wall_s"] for r in fixed)
+        out(f"# fixed / bounded cost at 1 % in t_plug: "
+            + ("" if best["fixed"] else "> ")
+            + f"{cost / best['bounded']['wall_s']:.0f}x")
     return rows

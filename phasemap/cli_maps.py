@@ -382,6 +382,10 @@ def cmd_predict(args):
         if r["t_plug_Tstar"] is not None:
             print(f"  cube ray lam = {r['lam']:.4g}: plug at t = {r['t_plug_Tstar']:.4g} T*, "
                   f"l = {r['l_plug_over_Lk']:.4g} L_k")
+    res = out.get("cube_resolution")
+    if res and "n" in res:
+        print(f"  the cube's resolution: n = {res['n']} + {res.get('n_tip', 0)} tip cells, "
+              f"{res['subcells']} particle sub-cell{'s' if res['subcells'] > 1 else ''} per cell")
     return EXIT_OK
 
 

@@ -337,7 +337,8 @@ def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True, b
 
 def leakoff_plan_rows():
     """Every plugged ray of the leak-off plan (sweeps/plans/leakoff.toml) at its resolution
-    and at twice it (phasemap.plug_ladder.plan_plug_rows; about 1.5 min)."""
+    and at twice it (phasemap.plug_ladder.plan_plug_rows; about 17 min on one core at the
+    plan's 32 particle sub-cells per cell)."""
     from sweeps.plan import load
     from .cli_maps import PLANS
     from .plug_ladder import plan_plug_rows

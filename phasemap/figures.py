@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sweeps.cube import decode
+from sweeps.bisect import KINDS
+from sweeps.cube import below_kinds, decode
 
 from .regimes import H_THRESHOLD, O_THRESHOLD, S_LAMBDA
 
@@ -141,6 +142,17 @@ def plug_legend():
 def _nearest_Phi(ds, Phi):
     P = ds["Phi"].values
     return float(P[np.argmin(np.abs(P - Phi))])
+
+
+def switch_label(ds):
+    """The switch the cube's lam_c marks, small lam -> large lam ("entry -> not entry" for the
+    paper's; the plan's bisect_below names the small-lam side)."""
+    below, every = set(below_kinds(ds)), set(KINDS)
+
+    def name(kinds):
+        return ("entry" if kinds == {"entry"} else "not entry" if kinds == every - {"entry"}
+                else "/".join(k for k in KINDS if k in kinds).replace("_", " "))
+    return rf"{name(below)} $\to$ {name(every - below)}"
 
 
 def _lambda_c(ds, Phi):
@@ -335,7 +347,7 @@ def plugmap(ds, out, Phi, name=None):
                             ms=4, capsize=3)
                 from matplotlib.lines import Line2D
                 handles.append(Line2D([], [], ls="none", marker="D", color="k",
-                                      label=r"$\lambda_c$ (entry $\to$ not entry)"))
+                                      label=rf"$\lambda_c$ ({switch_label(ds)})"))
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=True)
         fig.tight_layout()
         paths = _save(fig, out, name)

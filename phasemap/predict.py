@@ -11,6 +11,7 @@ C between them; otherwise the kind is "uncertain"). Outside the cube's lam, Phi 
 answer is an OutOfRange error that carries the `phasemap bisect` / `phasemap run` command
 which would answer it.
 """
+import json
 import math
 
 import numpy as np
@@ -109,6 +110,22 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
         if a in ds.attrs:
             v = ds.attrs[a]
             out[k] = v if isinstance(v, str) else (None if math.isinf(float(v)) else float(v))
+    out["cube_resolution"] = cube_resolution(ds)
+    return out
+
+
+def cube_resolution(ds):
+    """The mesh the cube's rays ran on (its plan's n, n_tip, tip_cell and particle sub-cells
+    per cell), so that an answer says what resolution it stands for; None for a cube that does
+    not record its plan."""
+    try:
+        plan = json.loads(ds.attrs["plan"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    keys = ("dx",) if plan.get("scheme") == "paper" else ("n", "n_tip", "tip_cell", "tip_ratio")
+    out = {k: plan[k] for k in keys if k in plan}
+    if plan.get("scheme") != "paper":
+        out["subcells"] = int(plan.get("subcells", 1))
     return out
 
 

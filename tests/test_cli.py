@@ -447,6 +447,28 @@ def test_bench_quick_measures_both_cases():
     assert any(line.startswith("# table 5 entry case") for line in lines)
 
 
+def test_bench_plan_ray_case_is_the_plans_ray():
+    """The bench's plan-ray plug case (`leakoff-tip`) runs the leak-off plan's own ray: its
+    parameters are ray_params of the plan's spec, its options the spec's Options but the mesh
+    (which each rung sets), and its bounded rungs the ray's own mesh refined 1, 2, 4 times."""
+    import dataclasses
+    from phasemap.bench import MESH_FIELDS, PLUG_CASES, _plug_case
+    from phasemap.plug_ladder import plan_lam
+    from sweeps.plan import load
+    from sweeps.rays import ray_options, ray_params, ray_spec
+    spec = PLUG_CASES["leakoff-tip"]
+    prm, kw = _plug_case(spec)
+    plan = load(ROOT / "sweeps" / "plans" / "leakoff.toml")
+    ray = ray_spec(plan, plan_lam(plan, spec["lam"]), spec["Phi"], spec["C"], what="plug")
+    assert prm == ray_params(ray)
+    opt = ray_options(ray)
+    bounded = kw.pop("_bounded")
+    assert bounded == tuple((opt.n, opt.n_tip, opt.tip_ratio, f) for f in (1, 2, 4))
+    assert kw == {f.name: getattr(opt, f.name) for f in dataclasses.fields(opt)
+                  if f.name not in MESH_FIELDS}
+    assert prm.C0 > 0.0 and kw["stop_at_arrest"] == plan.stop_at_arrest   # a leak-off ray
+
+
 def test_particle_runs_default_to_the_sweeps_resolution():
     """`phasemap run` with particles uses the cube's resolution (n = 24 and tip cells graded so
     that the smallest is <= 0.1 l0 at --l-end), so a single run and the sweep agree; clean fluid

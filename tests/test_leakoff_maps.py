@@ -387,6 +387,34 @@ def test_predict_on_a_C_slice(syn):
     assert predict(ds, lam=30.0, Phi=0.2, C=0.0)["plug"] == "tip"
     assert predict(ds, lam=30.0, Phi=0.2)["C"] == 0.0                         # default C = 0
     assert out["cube_fluid_inlet"] == "pressure" and out["cube_Qn"] == 1.0
+    # the answer names the resolution the cube's rays ran on (its plan's mesh, sub-cells)
+    assert out["cube_resolution"] == dict(n=8, n_tip=2, tip_cell=SYN_PLAN.tip_cell,
+                                          tip_ratio=SYN_PLAN.tip_ratio, subcells=1)
+
+
+def test_predict_names_the_cubes_subcells(syn):
+    """A cube built by a plan with particle sub-cells says so in every answer; a cube without
+    a recorded plan answers None there rather than guessing."""
+    from dataclasses import replace
+    ds = _cube.build(replace(SYN_PLAN, subcells=32),
+                     [fake_record(SYN_PLAN, lam, P, C, k) for (P, C), kinds in KINDS.items()
+                      for lam, k in zip(LAMS, kinds)], LAMBDA_C)
+    assert predict(ds, lam=10.0, Phi=0.2, C=0.1)["cube_resolution"]["subcells"] == 32
+    bare = ds.copy()
+    del bare.attrs["plan"]
+    assert predict(bare, lam=10.0, Phi=0.2, C=0.1)["cube_resolution"] is None
+
+
+def test_plugmap_legend_names_the_bisected_switch(syn):
+    """The plug map's lam_c marker names the switch the cube's bisection looked for: the
+    paper's entry -> not entry, or the leak-off plan's not entry -> entry (bisect_below)."""
+    ds = syn[0]
+    assert figures.switch_label(ds) == r"entry $\to$ not entry"
+    rev = ds.copy()
+    rev["lambda_c"] = rev["lambda_c"].assign_attrs(below_kinds="mid tip none leakoff_arrest")
+    assert figures.switch_label(rev) == r"not entry $\to$ entry"
+    rev["lambda_c"] = rev["lambda_c"].assign_attrs(below_kinds="entry mid")
+    assert figures.switch_label(rev) == r"entry/mid $\to$ tip/none/leakoff arrest"
 
 
 def test_predict_between_C_slices(syn):
