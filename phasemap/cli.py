@@ -30,6 +30,10 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MAX_STEPS = 0, 1, 2, 3
 # the valid range of every numeric `run` flag, as said in error messages (the solver enforces the
 # ranges of the physical inputs itself; these strings are for messages about text that is not a
 # finite number, or is missing)
+# particle sub-cells per cell of the leak-off cube's plan (sweeps/plans/leakoff.toml; a test
+# checks the two agree): a single leak-off run at fewer says so in its summary
+LEAKOFF_SUBCELLS = 32
+
 VALID = {
     "E": "> 0 [Pa]",
     "nu": "in [0, 0.5)",
@@ -638,6 +642,12 @@ def human_summary(rep):
                 f"x = {_fmt(rep['x_plug'], 'm')}")
         lines.append(f"particles: plug {plug}; peak phibar {_fmt(rep['phib_max'])}; "
                      f"particle mass error {_fmt(rep['particle_mass_error'])}")
+        opts = rep["options"]
+        if rep["CL"] and opts["mesh"] == "bounded" and opts["subcells"] < LEAKOFF_SUBCELLS:
+            # the leak-off map's plug kinds are stable from 32 sub-cells on, not at 1 (README)
+            lines.append(f"note: {opts['subcells']} particle sub-cell(s) per cell; the leak-off "
+                         f"cube runs at --subcells {LEAKOFF_SUBCELLS}, where plug kinds are stable "
+                         "under refinement (README, \"Particle sub-cells\")")
     held = (f", {rep['fallbacks']} held by a failed one-element advance"
             if rep.get("fallbacks") else "")
     lines.append(f"steps: {rep['n_steps']} ({rep['n_newton']} Newton iterations{held}), "

@@ -106,6 +106,13 @@ def test_human_summary_and_negative_value_joined():
     assert "particles: plug none; peak phibar" in cli.human_summary(rep)
     rep.update(plug="tip", t_plug=60.0, l_plug=19.2, x_plug=18.9)
     assert "particles: plug tip at t = 60 s, l = 19.2 m, x = 18.9 m" in cli.human_summary(rep)
+    assert "note:" not in cli.human_summary(rep)      # no leak-off: no resolution note
+    # a leak-off run below the leak-off cube's sub-cells says so; at them it does not
+    leak = dict(rep, CL=1e-5, C=0.2, efficiency=0.8, outcome="plug", arrest_cause=None, Qmax=None,
+                pump_switches=0)
+    assert "the leak-off cube runs at --subcells 32" in cli.human_summary(leak)
+    leak["options"] = dict(rep["options"], subcells=32)
+    assert "note:" not in cli.human_summary(leak)
     # `--E -1e9` must reach the range check (argparse alone says "expected one argument")
     p = phasemap("run", *with_value(BASE, "--E", "-1e9"))
     assert p.returncode == 2 and "E" in p.stderr and "> 0" in p.stderr
@@ -445,6 +452,12 @@ def test_bench_quick_measures_both_cases():
     assert sorted(r["transport"] for r in t5) == ["explicit", "explicit", "implicit", "implicit"]
     assert all(np.isfinite(r["t_entry"]) and r["wall_s"] > 0.0 for r in t5)
     assert any(line.startswith("# table 5 entry case") for line in lines)
+
+
+def test_leakoff_note_names_the_plans_subcells():
+    """The run summary's note quotes the leak-off plan's own sub-cell count."""
+    from sweeps.plan import load
+    assert cli.LEAKOFF_SUBCELLS == load(ROOT / "sweeps" / "plans" / "leakoff.toml").subcells
 
 
 def test_bench_plan_ray_case_is_the_plans_ray():
