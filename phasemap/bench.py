@@ -243,20 +243,21 @@ MESH_FIELDS = ("mesh", "n", "n_tip", "tip_ratio", "dx", "subcells", "stop_at_plu
 
 
 def _plug_case(spec):
-    """(Dimensionless, Options keywords) of a PLUG_CASES entry."""
+    """(Dimensionless, Options keywords, bounded rungs or None) of a PLUG_CASES entry."""
     from solver.params import Dimensionless
     if "plan" in spec:
         return _plan_ray(spec)
     if "case" not in spec:
-        return Dimensionless(**spec["prm"]), spec["options"]
+        return Dimensionless(**spec["prm"]), spec["options"], spec.get("bounded")
     from . import cases as named
     ph = named.physical(spec["case"])
-    return ph.dimensionless(), dict(t_end=spec["t_end_s"] / ph.T_star)
+    return ph.dimensionless(), dict(t_end=spec["t_end_s"] / ph.T_star), spec.get("bounded")
 
 
 def _plan_ray(spec):
-    """(Dimensionless, Options keywords but the mesh's, the ray's own bounded mesh) of a
-    PLUG_CASES entry that names a plan ray."""
+    """(Dimensionless, Options keywords but the mesh's, bounded rungs: the ray's own mesh
+    refined by each of the entry's `refine` factors) of a PLUG_CASES entry that names a plan
+    ray."""
     import dataclasses
     from sweeps.plan import load
     from sweeps.rays import ray_options, ray_params, ray_spec
@@ -267,8 +268,7 @@ def _plan_ray(spec):
     opt = ray_options(s)
     kw = {f.name: getattr(opt, f.name) for f in dataclasses.fields(opt)
           if f.name not in MESH_FIELDS}
-    return ray_params(s), dict(kw, _bounded=tuple((opt.n, opt.n_tip, opt.tip_ratio, f)
-                                                  for f in spec["refine"]))
+    return ray_params(s), kw, tuple((opt.n, opt.n_tip, opt.tip_ratio, f) for f in spec["refine"])
 
 
 def _bench_plug(case, out, bounded=LADDER, halvings=4):
@@ -279,9 +279,9 @@ def _bench_plug(case, out, bounded=LADDER, halvings=4):
     then the cheapest run of each mesh within 1 % (or that it was not reached). A run that
     fails is shown with its status, not as a plug time."""
     spec = PLUG_CASES[case]
-    prm, options = _plug_case(spec)
+    prm, options, own = _plug_case(spec)
     from sweeps.rays import refine_options
-    bounded = options.pop("_bounded", spec.get("bounded", bounded))
+    bounded = own or bounded
     run = dict(stop_at_plug=True, **options)
     K = spec.get("subcells", 1)
     configs = []

@@ -384,7 +384,10 @@ def cmd_predict(args):
                   f"l = {r['l_plug_over_Lk']:.4g} L_k")
     res = out.get("cube_resolution")
     if res and "n" in res:
-        print(f"  the cube's resolution: n = {res['n']} + {res.get('n_tip', 0)} tip cells, "
+        tc = res.get("tip_cell")
+        more = (f" (more where a ray's end needs its smallest <= {tc:g} l0)"
+                if isinstance(tc, (int, float)) and math.isfinite(tc) else "")
+        print(f"  the cube's resolution: n = {res['n']} + {res.get('n_tip', 0)} tip cells{more}, "
               f"{res['subcells']} particle sub-cell{'s' if res['subcells'] > 1 else ''} per cell")
     return EXIT_OK
 

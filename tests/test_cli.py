@@ -470,12 +470,11 @@ def test_bench_plan_ray_case_is_the_plans_ray():
     from sweeps.plan import load
     from sweeps.rays import ray_options, ray_params, ray_spec
     spec = PLUG_CASES["leakoff-tip"]
-    prm, kw = _plug_case(spec)
+    prm, kw, bounded = _plug_case(spec)
     plan = load(ROOT / "sweeps" / "plans" / "leakoff.toml")
     ray = ray_spec(plan, plan_lam(plan, spec["lam"]), spec["Phi"], spec["C"], what="plug")
     assert prm == ray_params(ray)
     opt = ray_options(ray)
-    bounded = kw.pop("_bounded")
     assert bounded == tuple((opt.n, opt.n_tip, opt.tip_ratio, f) for f in (1, 2, 4))
     assert kw == {f.name: getattr(opt, f.name) for f in dataclasses.fields(opt)
                   if f.name not in MESH_FIELDS}

@@ -480,6 +480,8 @@ def test_cli_predict_C_and_CL(syn):
     assert json.loads(r.stdout)["C"] == pytest.approx(Physical(**PHYS, CL=2.6e-6).groups()["Cn"])
     r = phasemap("predict", "--lam", "1", "--Phi", "0.2", "--C", "0.05", "--cube", path)
     assert r.returncode == 0 and "C = 0.05" in r.stdout
+    assert "the cube's resolution: n = 8 + 2 tip cells" in r.stdout      # SYN_PLAN's mesh
+    assert "1 particle sub-cell per cell" in r.stdout
 
 
 @pytest.mark.parametrize("args, name, bisect", [
