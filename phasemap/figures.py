@@ -212,7 +212,7 @@ def _state_panel(ax, ds, P, title, legend=True):
         handles = [Line2D([], [], ls="none", marker="s", color=c, label=lab)
                    for _, lab, c in state_legend(ds)]
         if lc is not None:
-            handles.append(Line2D([], [], color="k", lw=1.4, label=rf"$\lambda_c$ = {lc:.3g}"))
+            handles.append(Line2D([], [], color="k", lw=1.4, label=rf"$\lambda_c$ = {lc:.3g} ({switch_label(ds)})"))
         ax.legend(handles=handles, loc="lower right", frameon=True)
 
 
@@ -287,7 +287,8 @@ def fig14(ds, out, name="fig14"):
                 low = lc[ok] - np.minimum(lo[ok], lc[ok] - err[ok])
                 up = np.maximum(hi[ok], lc[ok] + err[ok]) - lc[ok]
                 ax.errorbar(P[ok], lc[ok], yerr=[low, up], fmt="o-", color="k", ms=4,
-                            capsize=3, label=r"$\lambda_c$ (bracket and resolution)")
+                            capsize=3,
+                            label=rf"$\lambda_c$ ({switch_label(ds)}; bracket and resolution)")
             miss = [i for i, n in enumerate(names) if n == "no_switch"]
             if miss:
                 ax.vlines(P[miss], ds["lam_searched_min"].values[miss], ds["lam_searched_max"].values[miss],
