@@ -218,11 +218,36 @@ def _predict_slice(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
                                          lam < lc)
             if note:
                 out["note"] = note
+            # the switch assumes one block of each side; the cube's own rays on this side of
+            # the bracket may say otherwise (with leak-off the plug's place slides with lam)
+            near = _neighbours(ds, lam, Phi, lo if lam < lc else hi, lam < lc)
+            wrong = ([] if ray_plug in RAY_KINDS or out["plug"] == "uncertain" else
+                     sorted({k for k in near if k not in side}))
+            if ray_plug in RAY_KINDS and ray_plug not in side:
+                out["plug"] = ray_plug
+                out["note"] = (f"the cube's ray here ends in {ray_plug}, not in a kind the bisected "
+                               "switch puts on this side: the map is not one block of each kind here")
+            elif wrong:
+                out["plug"] = "uncertain"
+                out["note"] = (f"the cube's rays on either side of lam end in {' and '.join(near)}; "
+                               f"the bisected switch puts no {' or '.join(wrong)} here: uncertain "
+                               "(phasemap run at this lam would answer)")
     else:
-        out["plug"] = ray_plug if ray_plug in RAY_KINDS else "none"
-        out["note"] = ("the cube's bisection found no entry/tip switch at this Phi; the plug kind "
-                       "is that of the cube's ray" + ("" if ray is not None else
-                                                     " (no ray here: 'none' seen at every bisected lam)"))
+        switch = "entry/tip" if set(_below(ds)) == {"entry"} else "(" + _switch_name(ds) + ")"
+        out["note"] = (f"the cube's bisection found no {switch} switch at this Phi; the plug kind "
+                       "is that of the cube's ray")
+        if ray_plug in RAY_KINDS:
+            out["plug"] = ray_plug
+        else:
+            near = _neighbours(ds, lam, Phi)
+            if len(near) == 2 and near[0] == near[1]:
+                out["plug"] = near[0]
+                out["note"] += f"s on either side of lam (both {near[0]})"
+            else:
+                out["plug"] = "uncertain"
+                out["note"] += ("s on either side of lam, which differ (" + " and ".join(near)
+                                + "): uncertain (phasemap run at this lam would answer)"
+                                if near else ": no ray at this Phi")
     if ray is not None:
         K0 = float(ds.attrs["K0"])
         out["ray"] = dict(lam=float(ray["lam"]), plug=ray_plug,
@@ -237,6 +262,36 @@ def _predict_slice(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
 
 
 RAY_KINDS = ("entry", "mid", "tip", "leakoff_arrest", "none")
+
+
+def _below(ds):
+    from sweeps.cube import below_kinds
+    return below_kinds(ds)
+
+
+def _switch_name(ds):
+    """The bisected switch in words, small lam -> large lam."""
+    below = set(_below(ds))
+    name = (lambda ks: "entry" if ks == {"entry"} else "not entry" if ks == set(RAY_KINDS) - {"entry"}
+            else "/".join(k for k in RAY_KINDS if k in ks))
+    return f"{name(below)} -> {name(set(RAY_KINDS) - below)}"
+
+
+def _neighbours(ds, lam, Phi, edge=None, below=True):
+    """The kinds of the cube's rays next to lam at a cube Phi: the nearest below and the nearest
+    above (only those beyond a bracket's `edge` on lam's side, when given); [] off the Phi axis."""
+    from sweeps.cube import decode
+    P = ds["Phi"].values
+    i = np.nonzero(np.isclose(P, Phi, rtol=0, atol=1e-9))[0]
+    if not i.size:
+        return []
+    codes = decode(ds["plug"])
+    L = ds["lam"].values
+    kinds = [codes[int(c)] for c in ds["plug"].values[i[0]]]
+    ok = [j for j in range(L.size) if edge is None or (L[j] < edge if below else L[j] > edge)]
+    lower = [j for j in ok if L[j] <= lam]
+    upper = [j for j in ok if L[j] > lam]
+    return [kinds[j] for j in (lower[-1:] + upper[:1])]
 
 
 def _on_side(ds, lam, Phi, edge, ray_plug, kinds, below):

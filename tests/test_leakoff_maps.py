@@ -417,6 +417,37 @@ def test_plugmap_legend_names_the_bisected_switch(syn):
     assert figures.switch_label(rev) == r"entry/mid $\to$ tip/none/leakoff arrest"
 
 
+def _striped_cube(kinds, lambda_c):
+    """A one-slice synthetic cube (Phi = 0.2, C = 0.1) whose rays at lam = 1, 10, 100, 1000
+    end in `kinds`: a map that is not one block of each kind."""
+    from dataclasses import replace
+    plan = replace(SYN_PLAN, Phi=(0.2,), C=(0.1,), lam=(1.0, 10.0, 100.0, 1000.0),
+                   bisect_Phi=(0.2,))
+    recs = [fake_record(plan, lam, 0.2, 0.1, k) for lam, k in zip(plan.lam, kinds)]
+    return _cube.build(plan, recs, [dict(Phi=0.2, C=0.1, n_runs=9, **lambda_c)])
+
+
+def test_predict_reads_the_cube_rays_where_the_map_is_not_one_block():
+    """Off a cube ray, without a switch, two neighbouring rays of one kind give that kind and
+    of two kinds "uncertain" (never a "none" the cube does not show); with a switch, a cube ray
+    of a kind the switch does not put on its side wins, and neighbours of such a kind make the
+    answer uncertain."""
+    none = dict(lambda_c=None, lo=None, hi=None, outcome="no_switch")
+    ds = _striped_cube(("none", "tip", "tip", "entry"), none)
+    assert predict(ds, lam=30.0, Phi=0.2, C=0.1)["plug"] == "tip"            # tip | tip
+    out = predict(ds, lam=300.0, Phi=0.2, C=0.1)                              # tip | entry
+    assert out["plug"] == "uncertain" and "phasemap run" in out["note"]
+    assert predict(ds, lam=1000.0, Phi=0.2, C=0.1)["plug"] == "entry"        # the ray itself
+    found = dict(lambda_c=4.0, lo=3.9, hi=4.1, outcome="found")              # entry -> not entry
+    ds = _striped_cube(("entry", "tip", "entry", "tip"), found)
+    assert predict(ds, lam=1.0, Phi=0.2, C=0.1)["plug"] == "entry"
+    out = predict(ds, lam=100.0, Phi=0.2, C=0.1)                              # an entry ray above
+    assert out["plug"] == "entry" and "not one block" in out["note"]
+    out = predict(ds, lam=300.0, Phi=0.2, C=0.1)                              # entry | tip above
+    assert out["plug"] == "uncertain" and "entry" in out["note"]
+    assert predict(ds, lam=12.0, Phi=0.2, C=0.1)["plug"] == "uncertain"      # tip | entry above
+
+
 def test_predict_between_C_slices(syn):
     """Between two slices: their common kind, lam_c linear in C; different kinds: uncertain."""
     ds = syn[0]
