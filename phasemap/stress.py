@@ -12,7 +12,10 @@
   over C0_RANGE (from negligible to the largest meaningful value: at C0 = 1e2 the initial
   crack, opening ~4, loses it within ~1e-3 T*, leak-off dominated from the first step), and
   30 % have a pump limit Qmax log-uniform over QMAX_RANGE per wing (from a trickle far below
-  the free inflow to far above it).
+  the free inflow to far above it). A quarter of the cases with face blocking run their
+  particles on 2 to 32 sub-cells per cell (Options.subcells; their own random stream, so the
+  other draws are those of the sample before sub-cells), and 0 <= phibar <= 1 is judged on the
+  sub-cells too (Result.phib_sub).
 `check(result)` says which invariant a Result violates (True = violated), see INVARIANTS;
 `run_stress(n, seed, workers)` runs them all (in worker processes when workers > 1) and sums up.
 A pressure above P_w at a record whose inlet flux is negative is backflow out of the fracture
@@ -62,6 +65,9 @@ KINDS = ("lam", "viscous", "threshold", "size", "violent", "clean")
 C0_RANGE = (1e-3, 1e2)    # Carter leak-off in solver units (Dimensionless.C0)
 QMAX_RANGE = (1e-3, 1e2)  # pump limit per wing in solver units (Dimensionless.Qmax)
 LEAK_SHARE, PUMP_SHARE = 0.4, 0.3
+SUBCELL_SHARE = 0.25       # cases with particle sub-cells (Options.subcells; face blocking only)
+SUBCELL_CHOICES = (2, 4, 8, 16, 32)   # 32: the leak-off cube's
+SUBCELL_STREAM = 7         # the sub-cell draws' own random stream (numpy SeedSequence entropy)
 
 
 # ---------------------------------------------------------------------------------- cases
@@ -194,6 +200,12 @@ def cases(n, seed=0):
         K0, A0, Phi = _draw(rng, kind)
         opts = _options(rng)
         out.append(make_case(K0, A0, Phi, opts, kind, len(out), *_leak_pump(rng)))
+    # particle sub-cells on a share of the cases that can have them, drawn from a stream of
+    # their own so that every other draw of a case stays what it was before they existed
+    sub = np.random.default_rng([seed, SUBCELL_STREAM])
+    for case in out:
+        if sub.random() < SUBCELL_SHARE and case["options"].get("blocking_at") == "face":
+            case["options"]["subcells"] = int(sub.choice(SUBCELL_CHOICES))
     return out
 
 
@@ -247,11 +259,20 @@ def observe(result):
         p_over_backflow_records=int((over_p0 & q_neg).sum()),
         p_over_forward_records=int((over_p0 & ~q_neg).sum()),
         final_p_over=over_p, final_p_backflow=bool(over_p and q_last < 0.0),
-        phib_min=_extreme(result.phib, np.nanmin), phib_final_max=_extreme(result.phib, np.nanmax),
+        phib_min=_extreme(_finest_phib(result), np.nanmin),
+        phib_final_max=_extreme(_finest_phib(result), np.nanmax),
         phib_max=_float(result.phib_max), mass_error=_float(result.mass_error),
         particle_mass_error=_float(result.particle_mass_error),
         dl_min=float(dl.min()) if dl.size else 0.0, l_decreases=int(np.sum(~(dl >= 0.0))),
         plug=_plug(result))
+
+
+def _finest_phib(result):
+    """The final phibar of the cells and, with particle sub-cells, of the sub-cells: the bound
+    0 <= phibar <= 1 is judged on every transport cell, not only on the cells' sums."""
+    cells, sub = _arr(getattr(result, "phib", None)), _arr(getattr(result, "phib_sub", None))
+    parts = [a for a in (cells, sub) if a is not None and a.size]
+    return np.concatenate(parts) if parts else cells
 
 
 def _float(x):
@@ -284,7 +305,7 @@ def check(result, obs=None):
     series_ok = all(_all_finite(_arr(getattr(result, k, None))) for k in SERIES)
     finite = (series_ok and all(_all_finite(_arr(getattr(result, k, None)))
                                 for k in ("w", "p", "phib")))
-    phib = _arr(result.phib)
+    phib = _finest_phib(result)          # the cells and, with sub-cells, the sub-cells
     phib_ok = (phib is None or bool(np.all((phib >= -PHIB_TOL) & (phib <= 1.0 + PHIB_TOL))))
     phib_ok = phib_ok and _float(result.phib_max) <= 1.0 + PHIB_TOL
     w = _arr(result.w)

@@ -254,6 +254,8 @@ class Result:
     phib_peak_xi: np.ndarray = None  # series: x/l of that cell's centre
     packed_length: np.ndarray = None  # series: the deposit's packed length / l (Options.plug_length)
     phib: np.ndarray = None
+    phib_sub: np.ndarray = None     # final phibar of the transport's own cells: the particle
+                                    # sub-cells (Options.subcells > 1), else the cells' phib
     particles_in: float = 0.0
     particles_injected: float = 0.0
     phib_max: float = 0.0
@@ -894,7 +896,8 @@ def simulate(params, options=None):
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
                   phib_peak=arr["peak"], phib_peak_xi=arr["peak_xi"],
                   packed_length=arr["packed"],
-                  phib=part.phib.copy(), particles_in=2.0 * float(np.sum(part.N)),
+                  phib=part.phib.copy(), phib_sub=part.phf[: part.k * w.size].copy(),
+                  particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, transport_work=part.work,
                   transport_fallbacks=part.fallbacks, profiles=profiles, fallbacks=int(fallbacks),

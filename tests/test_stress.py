@@ -114,6 +114,23 @@ def test_cases_span_the_stated_ranges():
     assert {c["kind"] for c in cs} == set(stress.KINDS)
 
 
+def test_a_share_of_the_cases_runs_particle_sub_cells(monkeypatch):
+    """About a quarter of the face-blocking cases carry 2 ... 32 particle sub-cells (valid
+    Options), drawn apart: without them every case is what the sample was before sub-cells."""
+    cs = stress.cases(500)
+    ks = [c["options"].get("subcells", 1) for c in cs]
+    face = sum(c["options"]["blocking_at"] == "face" for c in cs)
+    assert 0.15 * face < sum(k > 1 for k in ks) < 0.35 * face
+    assert set(ks) == {1, *stress.SUBCELL_CHOICES}
+    assert all(c["options"]["blocking_at"] == "face" for c, k in zip(cs, ks) if k > 1)
+    for c in cs:
+        stress.options_of(c)                      # Options accept every drawn mesh
+    bare = [dict(c, options={k: v for k, v in c["options"].items() if k != "subcells"})
+            for c in cs]
+    monkeypatch.setattr(stress, "SUBCELL_SHARE", 0.0)
+    assert stress.cases(500) == bare
+
+
 @pytest.mark.parametrize("bad", [0, -1, "x", "1.5", True])
 def test_bad_n_is_an_input_error(bad):
     with pytest.raises(InputError) as e:
@@ -146,6 +163,8 @@ def _with(arr, i, value):
     (dict(phib=lambda r: _with(r.phib, 0, 1.01)), "phibar"),
     (dict(phib=lambda r: _with(r.phib, 0, -1e-6)), "phibar"),
     (dict(phib_max=1.0 + 1e-9), "phibar"),
+    (dict(phib_sub=lambda r: _with(np.r_[r.phib, r.phib], 1, -1e-6)), "phibar"),   # a sub-cell
+    (dict(phib_sub=lambda r: _with(np.r_[r.phib, r.phib], -1, 1.01)), "phibar"),
     (dict(w=lambda r: _with(r.w, -1, -1e-12)), "w_nonneg"),
     (dict(p=lambda r: _with(r.p, 2, 1.0 + 1e-6)), "pressure"),
     (dict(p0=lambda r: _with(r.p0, 5, 1.0 + 1e-6)), "pressure"),
