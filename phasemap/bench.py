@@ -238,7 +238,8 @@ PLUG_CASES = {
                         refine=(1, 2, 4), paper_dx=0.1, halvings=4),
 }
 
-# the Options fields that make a mesh: a plan ray's other options carry over to both meshes
+# the Options fields each rung of _bench_plug sets itself (its mesh, and stop_at_plug): a plan
+# ray's other options carry over to both meshes
 MESH_FIELDS = ("mesh", "n", "n_tip", "tip_ratio", "dx", "subcells", "stop_at_plug")
 
 

@@ -22,18 +22,20 @@ import os
 import sys
 
 from solver.params import InputError
+from sweeps.plan import load as _load_plan
 
 from . import cases as _cases
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MAX_STEPS = 0, 1, 2, 3
 
+# particle sub-cells per cell of the leak-off cube (its plan's own key): a single leak-off run
+# at fewer says so in its summary
+LEAKOFF_SUBCELLS = _load_plan(os.path.join(os.path.dirname(os.path.dirname(
+    os.path.abspath(__file__))), "sweeps", "plans", "leakoff.toml")).subcells
+
 # the valid range of every numeric `run` flag, as said in error messages (the solver enforces the
 # ranges of the physical inputs itself; these strings are for messages about text that is not a
 # finite number, or is missing)
-# particle sub-cells per cell of the leak-off cube's plan (sweeps/plans/leakoff.toml; a test
-# checks the two agree): a single leak-off run at fewer says so in its summary
-LEAKOFF_SUBCELLS = 32
-
 VALID = {
     "E": "> 0 [Pa]",
     "nu": "in [0, 0.5)",

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sweeps.bisect import KINDS
-from sweeps.cube import below_kinds, decode
+from sweeps.cube import decode, switch_sides
 
 from .regimes import H_THRESHOLD, O_THRESHOLD, S_LAMBDA
 
@@ -145,14 +144,8 @@ def _nearest_Phi(ds, Phi):
 
 
 def switch_label(ds):
-    """The switch the cube's lam_c marks, small lam -> large lam ("entry -> not entry" for the
-    paper's; the plan's bisect_below names the small-lam side)."""
-    below, every = set(below_kinds(ds)), set(KINDS)
-
-    def name(kinds):
-        return ("entry" if kinds == {"entry"} else "not entry" if kinds == every - {"entry"}
-                else "/".join(k for k in KINDS if k in kinds).replace("_", " "))
-    return rf"{name(below)} $\to$ {name(every - below)}"
+    """The switch the cube's lam_c marks, small lam -> large lam (sweeps.cube.switch_sides)."""
+    return r"{} $\to$ {}".format(*switch_sides(ds))
 
 
 def _lambda_c(ds, Phi):
@@ -212,7 +205,8 @@ def _state_panel(ax, ds, P, title, legend=True):
         handles = [Line2D([], [], ls="none", marker="s", color=c, label=lab)
                    for _, lab, c in state_legend(ds)]
         if lc is not None:
-            handles.append(Line2D([], [], color="k", lw=1.4, label=rf"$\lambda_c$ = {lc:.3g} ({switch_label(ds)})"))
+            handles.append(Line2D([], [], color="k", lw=1.4,
+                                  label=rf"$\lambda_c$ = {lc:.3g} ({switch_label(ds)})"))
         ax.legend(handles=handles, loc="lower right", frameon=True)
 
 

@@ -233,21 +233,23 @@ def _predict_slice(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
                                f"the bisected switch puts no {' or '.join(wrong)} here: uncertain "
                                "(phasemap run at this lam would answer)")
     else:
-        switch = "entry/tip" if set(_below(ds)) == {"entry"} else "(" + _switch_name(ds) + ")"
-        out["note"] = (f"the cube's bisection found no {switch} switch at this Phi; the plug kind "
-                       "is that of the cube's ray")
+        from sweeps.cube import switch_sides
+        sides = switch_sides(ds)
+        switch = "entry/tip" if sides[0] == "entry" else "({} -> {})".format(*sides)
+        head = f"the cube's bisection found no {switch} switch at this Phi; the plug kind is that"
+        near = [] if ray_plug in RAY_KINDS else _neighbours(ds, lam, Phi)
         if ray_plug in RAY_KINDS:
-            out["plug"] = ray_plug
+            out["plug"], out["note"] = ray_plug, f"{head} of the cube's ray"
+        elif len(near) == 2 and near[0] == near[1]:
+            out["plug"] = near[0]
+            out["note"] = f"{head} of the cube's rays on either side of lam (both {near[0]})"
+        elif near:
+            out["plug"] = "uncertain"
+            out["note"] = (f"{head} of the cube's rays on either side of lam, which differ ("
+                           + " and ".join(near) + "): uncertain (phasemap run at this lam would "
+                           "answer)")
         else:
-            near = _neighbours(ds, lam, Phi)
-            if len(near) == 2 and near[0] == near[1]:
-                out["plug"] = near[0]
-                out["note"] += f"s on either side of lam (both {near[0]})"
-            else:
-                out["plug"] = "uncertain"
-                out["note"] += ("s on either side of lam, which differ (" + " and ".join(near)
-                                + "): uncertain (phasemap run at this lam would answer)"
-                                if near else ": no ray at this Phi")
+            out["plug"], out["note"] = "uncertain", f"{head} of the cube's rays: none at this Phi"
     if ray is not None:
         K0 = float(ds.attrs["K0"])
         out["ray"] = dict(lam=float(ray["lam"]), plug=ray_plug,
@@ -264,30 +266,23 @@ def _predict_slice(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
 RAY_KINDS = ("entry", "mid", "tip", "leakoff_arrest", "none")
 
 
-def _below(ds):
-    from sweeps.cube import below_kinds
-    return below_kinds(ds)
-
-
-def _switch_name(ds):
-    """The bisected switch in words, small lam -> large lam."""
-    below = set(_below(ds))
-    name = (lambda ks: "entry" if ks == {"entry"} else "not entry" if ks == set(RAY_KINDS) - {"entry"}
-            else "/".join(k for k in RAY_KINDS if k in ks))
-    return f"{name(below)} -> {name(set(RAY_KINDS) - below)}"
+def _kinds_at(ds, Phi):
+    """(lam values, the kind each cube ray ends in) at a cube Phi; None off the Phi axis."""
+    from sweeps.cube import decode
+    i = np.nonzero(np.isclose(ds["Phi"].values, Phi, rtol=0, atol=1e-9))[0]
+    if not i.size:
+        return None
+    codes = decode(ds["plug"])
+    return ds["lam"].values, [codes[int(c)] for c in ds["plug"].values[i[0]]]
 
 
 def _neighbours(ds, lam, Phi, edge=None, below=True):
     """The kinds of the cube's rays next to lam at a cube Phi: the nearest below and the nearest
     above (only those beyond a bracket's `edge` on lam's side, when given); [] off the Phi axis."""
-    from sweeps.cube import decode
-    P = ds["Phi"].values
-    i = np.nonzero(np.isclose(P, Phi, rtol=0, atol=1e-9))[0]
-    if not i.size:
+    at = _kinds_at(ds, Phi)
+    if at is None:
         return []
-    codes = decode(ds["plug"])
-    L = ds["lam"].values
-    kinds = [codes[int(c)] for c in ds["plug"].values[i[0]]]
+    L, kinds = at
     ok = [j for j in range(L.size) if edge is None or (L[j] < edge if below else L[j] > edge)]
     lower = [j for j in ok if L[j] <= lam]
     upper = [j for j in ok if L[j] > lam]
@@ -304,15 +299,10 @@ def _on_side(ds, lam, Phi, edge, ray_plug, kinds, below):
         return next(iter(kinds)), None
     if ray_plug in kinds:
         return ray_plug, None
-    codes = decode(ds["plug"])
-    P = ds["Phi"].values
-    i = np.nonzero(np.isclose(P, Phi, rtol=0, atol=1e-9))[0]
+    at = _kinds_at(ds, Phi)
     seen = set()
-    if i.size:
-        L = ds["lam"].values
-        seen = {codes[int(c)] for c, x in zip(ds["plug"].values[i[0]], L)
-                if (x < edge if below else x > edge)}
-        seen &= set(RAY_KINDS)
+    if at is not None:
+        seen = {k for x, k in zip(*at) if (x < edge if below else x > edge)} & set(RAY_KINDS)
     if len(seen) == 1 and seen <= kinds:
         return seen.pop(), None
     if not seen and not below and kinds == set(RAY_KINDS) - {"entry"} and float(ds["C"]) == 0.0:

@@ -233,6 +233,18 @@ def below_kinds(ds):
     return tuple(ds["lambda_c"].attrs.get("below_kinds", "entry").split())
 
 
+def switch_sides(ds):
+    """The cube's lam_c switch in words, (small-lam side, large-lam side): "entry" / "not
+    entry" for a single kind or its complement, else the kinds joined by "/"."""
+    from .bisect import KINDS
+    below, every = set(below_kinds(ds)), set(KINDS)
+
+    def name(kinds):
+        return ("entry" if kinds == {"entry"} else "not entry" if kinds == every - {"entry"}
+                else "/".join(k for k in KINDS if k in kinds).replace("_", " "))
+    return name(below), name(every - below)
+
+
 def write(ds, path):
     """Write atomically as netCDF4 (sweeps.atomic)."""
     enc = {k: {"zlib": True, "complevel": 4} for k in ds.data_vars if ds[k].dtype.kind == "f"}
