@@ -67,8 +67,27 @@ def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md",
     return rows
 
 
+def machine_probe(reps=400):
+    """A fixed workload that says how fast this machine is running now (shared machines vary
+    by 2x within an hour): the best time of one 65 x 65 dense solve (numpy/LAPACK) and of a
+    65 x 65 matrix-vector product, in microseconds."""
+    rng = np.random.default_rng(0)
+    J = rng.random((65, 65)) + 65.0 * np.eye(65)
+    R = rng.random(65)
+    best = [np.inf, np.inf]
+    for _ in range(reps):
+        for k, f in enumerate((lambda: np.linalg.solve(J, R), lambda: J @ R)):
+            t0 = time.perf_counter()
+            f()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return 1e6 * best[0], 1e6 * best[1]
+
+
 def _bench(quick, paper, out, plug_case=("dense-entry",)):
     """The measurements (dx in metres; lengths otherwise in units of l0)."""
+    solve_us, matvec_us = machine_probe()
+    out(f"# machine probe (best of 400): 65x65 dense solve {solve_us:.1f} us, matrix-vector "
+        f"{matvec_us:.2f} us (the timings below scale with it)")
     prm = Physical(**TABLE4)
     start = "griffith"      # time the propagation, not the closed crack's filling transient
     t0 = time.perf_counter()

@@ -72,12 +72,24 @@ def influence_matrix(xi_faces):
     return C
 
 
-def stress_intensity(w_tip, xi_faces, l):
+@njit(cache=True, nogil=True)
+def blend_columns(C_k, C_m, theta):
+    """C_k + (C_m - C_k) theta_j column by column: each cell's influence between its toughness
+    (square-root) and viscous (2/3-power) shape by its viscous fraction theta_j."""
+    C = np.empty_like(C_k)
+    for i in range(C_k.shape[0]):
+        for j in range(C_k.shape[1]):
+            C[i, j] = C_k[i, j] + (C_m[i, j] - C_k[i, j]) * theta[j]
+    return C
+
+
+def stress_intensity(w_tip, xi_faces, l, m_tip=None):
     """K = K_I * 4 sqrt(2/pi) / (P_w l0^{1/2}) from the tip cell's mean opening (eq. 2.10).
 
     w = g sqrt(l^2 - x^2) ~ g sqrt(2 l) (l - x)^{1/2}, g = wbar / (l * mean(sqrt(1 - xi^2))).
+    m_tip: that mean over the tip cell when the caller has it (griffith_cell_means(xi_faces)[-1]).
     """
-    m = griffith_cell_means(xi_faces)[-1]
+    m = griffith_cell_means(xi_faces)[-1] if m_tip is None else m_tip
     return w_tip / (l * m) * np.sqrt(2.0 * l)
 
 

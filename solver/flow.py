@@ -27,7 +27,7 @@ from numba import njit
 
 from . import tip_leakoff as _tl
 from .leakoff import W_FLOOR, carter_losses_d, step_prefixes
-from .rheology import Qs_hat_d
+from .rheology import Qs_d, Qs_hat_x, clamp_phib
 from .tip import front_speed, tip_volume  # noqa: F401 (front_speed lives in tip: re-exported)
 
 PROPAGATE_L = 0
@@ -40,6 +40,17 @@ INLET_RATE = 1
 # Newton outcome codes
 CONVERGED = 0
 DIVERGED = 1
+
+# chord iterations (newton_solve, reuse): the least contraction of the scaled residual per
+# update for which an old inverse Jacobian is kept; below it the Jacobian is refreshed. A cost
+# trade-off only (every iterate is judged by the true residual): a refresh costs ~20 updates.
+CHORD_RATE = 0.2
+# A chord solve ends at CHORD_TOL times Newton's tolerance (or at round-off below it): Newton's
+# last, quadratic, update leaves a residual far below its tolerance (median 4e-15 at tol 1e-11)
+# while a linear one stops just under it, and the step residuals are what the fluid volume
+# balance accumulates (injected = stored to 1e-12 over a run with Newton, 5e-12 with chord
+# iterations stopped at tol)
+CHORD_TOL = 1e-2
 
 
 @njit(cache=True, nogil=True)
@@ -58,9 +69,18 @@ def face_mobility(phL, phR, wf, A):
     """
     if A <= 0.0:
         return 1.0, 0.0
+    pL, pR = clamp_phib(phL), clamp_phib(phR)
+    return face_mobility_q(pL, Qs_d(pL)[0], pR, Qs_d(pR)[0], wf, A)
+
+
+@njit(cache=True, nogil=True)
+def face_mobility_q(pL, qsL, pR, qsR, wf, A):
+    """face_mobility from the two cells' clamped phibar p and Q^s(p) (cell_mobility)."""
+    if A <= 0.0:
+        return 1.0, 0.0
     x = wf / A
-    m1, _d1, dm1 = Qs_hat_d(phL, x)
-    m2, _d2, dm2 = Qs_hat_d(phR, x)
+    m1, dm1 = Qs_hat_x(qsL, pL, x)
+    m2, dm2 = Qs_hat_x(qsR, pR, x)
     s = m1 + m2
     M = 2.0 * m1 * m2 / s
     dM = 2.0 * (m2 * m2 * dm1 + m1 * m1 * dm2) / (s * s)
@@ -68,12 +88,25 @@ def face_mobility(phL, phR, wf, A):
 
 
 @njit(cache=True, nogil=True)
+def cell_mobility(phib, A):
+    """Each cell's clamped phibar and Q^s(phibar), rows (p, qs), for face_mobility_q: phibar is
+    frozen over a fluid step (eq. 4.1), so Newton looks Q^s up once per solve, not per face and
+    iterate (two table lookups per face were 60 % of a residual). Clean fluid (A <= 0): unused."""
+    mob = np.zeros((2, phib.size))
+    if A > 0.0:
+        for i in range(phib.size):
+            mob[0, i] = clamp_phib(phib[i])
+            mob[1, i] = Qs_d(mob[0, i])[0]
+    return mob
+
+
+@njit(cache=True, nogil=True)
 def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                      tip_scale, row0, phib, A, loss, dloss, Cp, T, packed):
+                      tip_scale, row0, mob, A, loss, dloss, Cp, T, packed, want_J):
     """Residual R (n + 1 or n) and its Jacobian for the unknowns (w, l) / (w, dt) / (w).
 
-    phib: cell concentrations, frozen over the step (eq. 4.1); A: particle radius in opening
-    units (<= 0: clean fluid, mobility 1). loss, dloss: each cell's leak-off over the step and
+    mob: cell_mobility of the cell concentrations, frozen over the step (eq. 4.1); A: particle
+    radius in opening units (<= 0: clean fluid, mobility 1). loss, dloss: each cell's leak-off over the step and
     its derivative in the last unknown (l or dt; solver.leakoff), zeros without leak-off;
     Cp, T: the leak-off coefficient C0 and solver.tip_leakoff's tables for the tip asymptote
     (Cp = 0: the toughness-viscosity asymptote of solver.tip, T unused); packed: the floor
@@ -83,6 +116,8 @@ def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, in
     tip_scale: maps the tip cell's mean opening onto the pure square-root asymptote's mean
     (elasticity.tip_scale), so that the front is still exactly where K_I = K_Ic for the
     Griffith-weighted tip element.
+    want_J = False skips the Jacobian's dense (elasticity) part, O(n^2), where only R is wanted
+    (the chord iterations of newton_solve); J is then incomplete and must not be used.
     """
     n = w.size
     p = C @ w / l
@@ -106,13 +141,13 @@ def residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet, in
         wf = 0.5 * (w[f - 1] + w[f])
         dxc = 0.5 * (xi_f[f + 1] - xi_f[f - 1])
         G = p[f] - p[f - 1]
-        mf, dmf = face_mobility(phib[f - 1], phib[f], wf, A)
+        mf, dmf = face_mobility_q(mob[0, f - 1], mob[1, f - 1], mob[0, f], mob[1, f], wf, A)
         q = -mf * wf ** 3 * G / (l * dxc)
         # flux leaves cell f-1, enters cell f
         R[f - 1] += dt * q
         R[f] -= dt * q
         dq_dwf = -(mf * 3.0 * wf ** 2 + dmf * wf ** 3) * G / (l * dxc)
-        for k in range(n):
+        for k in range(n if want_J else 0):
             dq = -mf * wf ** 3 * (C[f, k] - C[f - 1, k]) / (l * l * dxc)
             if k == f - 1 or k == f:
                 dq += 0.5 * dq_dwf
@@ -244,9 +279,26 @@ def step_losses(l, dt, mode, xi_f, leak, l_old, prefixes):
 
 
 @njit(cache=True, nogil=True)
+def _broyden(Jinv, s, y):
+    """Broyden's ("good") rank-one update of an inverse Jacobian in place, so that
+    Jinv y = s for the last update s and the residual change y it caused (Sherman-Morrison);
+    skipped where the update is degenerate."""
+    Jy = Jinv @ y
+    sJ = s @ Jinv
+    den = s @ Jy
+    if not (abs(den) > 1e-300 and np.isfinite(den)):
+        return
+    m = s.size
+    for i in range(m):
+        c = (s[i] - Jy[i]) / den
+        for k in range(m):
+            Jinv[i, k] += c * sJ[k]
+
+
+@njit(cache=True, nogil=True)
 def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                 tip_scale, row0, phib, A, tol, max_iter, leak, packed):
-    """Damped Newton for one implicit step. Returns (w, l, dt, iterations, code, loss).
+                 tip_scale, row0, phib, A, tol, max_iter, leak, packed, Jinv, reuse):
+    """Damped Newton for one implicit step. Returns (w, l, dt, iterations, code, loss, Jinv).
 
     leak = (C0, t_old, X, T0, m, T): Carter leak-off, the front history (solver.leakoff) and
     the tables of the leak-off tip asymptote (solver.tip_leakoff; a dummy when C0 = 0);
@@ -257,31 +309,69 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     Globalisation: the update is first cut so that every opening stays positive (at most a
     90 % decrease per iteration) and the front does not retreat, then halved until the scaled
     residual decreases (backtracking on the max norm).
+
+    reuse: chord iterations. Jinv, the inverse Jacobian of an earlier solve (any other shape
+    than this system's: none yet), is applied as long as each full update contracts the
+    scaled residual by CHORD_RATE or more, and corrected after each accepted update by
+    Broyden's rank-one update (_broyden: two matrix-vector products instead of an inversion);
+    otherwise the Jacobian is refreshed at the iterate (one inversion, returned for the next
+    solve) and the damped Newton above takes one step with it. Between steps of the bounded
+    mesh the Jacobian changes little (the growth per step is 0.2 %), so one inversion serves
+    about eight steps on table 5's ray; every iterate is judged by the true residual, and the
+    solve ends at CHORD_TOL times the tolerance, where a quadratic Newton update would have
+    left it: the converged step is Newton's to ~1e-11 relative (measured 2e-11 over table 5's
+    3900 steps; tests/test_flow.py). Where the front creeps at the LEFM threshold with
+    leak-off (arrest and propagation flipping step by step) the run amplifies any difference,
+    round-off included, and the two agree only as well as the run's own sensitivity allows.
+    reuse = False: a fresh Jacobian at every iteration, solved directly (np.linalg.solve; the
+    fixed mesh, a new mesh at every advance).
     """
     n = w0.size
+    m = n if mode == FROZEN else n + 1
     w = w0.copy()
     l = l0
     dt = dt0
+    chord = reuse and Jinv.shape[0] == m         # iterate with the given inverse
+    mob = cell_mobility(phib, A)
     prefixes = leak_prefixes(leak, dt)
     loss, dloss = step_losses(l, dt, mode, xi_f, leak, l_old, prefixes)
     R, J, dried = residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet,
-                                    inlet_value, tip_scale, row0, phib, A, loss, dloss, leak[0],
-                                    leak[5], packed)
+                                    inlet_value, tip_scale, row0, mob, A, loss, dloss, leak[0],
+                                    leak[5], packed, not chord)
+    have_J = not chord                           # J is the Jacobian at the iterate
     wscale = max(np.max(np.abs(w)), 1e-300)
     norm = _scaled_norm(R, n, l, xi_f, wscale, inlet, mode)
     for it in range(1, max_iter + 1):
-        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(R))):
-            return w, l, dt, it, DIVERGED, loss
-        try:
-            dX = np.linalg.solve(J, -R)
-        except Exception:                # a singular Jacobian: this Newton solve has failed
-            return w, l, dt, it, DIVERGED, loss
+        if not chord:
+            if not have_J:                       # refresh at the iterate
+                loss, dloss = step_losses(l, dt, mode, xi_f, leak, l_old, prefixes)
+                R, J, dried = residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K,
+                                                inlet, inlet_value, tip_scale, row0, mob, A,
+                                                loss, dloss, leak[0], leak[5], packed, True)
+                have_J = True
+            if not (np.all(np.isfinite(J)) and np.all(np.isfinite(R))):
+                return w, l, dt, it, DIVERGED, loss, Jinv
+            try:
+                if reuse:
+                    Jinv = np.ascontiguousarray(np.linalg.inv(J))
+                    dX = -(Jinv @ R)
+                else:
+                    dX = np.linalg.solve(J, -R)
+            except Exception:            # a singular Jacobian: this Newton solve has failed
+                return w, l, dt, it, DIVERGED, loss, Jinv
+        else:
+            dX = -(Jinv @ R)
         if not np.all(np.isfinite(dX)):
-            return w, l, dt, it, DIVERGED, loss
-        if norm < 1e3 * tol and _step_size(dX, n, w, l, dt, wscale, mode) < 1e-13:
+            if chord:
+                chord, have_J = False, False
+                continue
+            return w, l, dt, it, DIVERGED, loss, Jinv
+        if (norm < (tol if chord else 1e3 * tol)
+                and _step_size(dX, n, w, l, dt, wscale, mode) < 1e-13):
             # the residual sits at its round-off floor (fine fixed meshes, where C has entries
-            # ~ 1/dx): a full Newton step no longer moves the solution, so it is converged
-            return w, l, dt, it, CONVERGED, loss - dried
+            # ~ 1/dx): a full Newton step no longer moves the solution, so it is converged (a
+            # chord update only below tol: an old inverse can be blind to the row that is left)
+            return w, l, dt, it, CONVERGED, loss - dried, Jinv
         alpha = 1.0
         for i in range(n):
             if dX[i] < 0.0 and w[i] + alpha * dX[i] < 0.1 * w[i]:
@@ -291,27 +381,37 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
         if mode == PROPAGATE_DT and dt + alpha * dX[n] < 0.1 * dt:
             alpha = 0.9 * dt / (-dX[n])
         accepted = False
-        for _ in range(12):
+        for _ in range(1 if chord else 12):
             w_try = w + alpha * dX[:n]
             l_try = l + alpha * dX[n] if mode == PROPAGATE_L else l
             dt_try = dt + alpha * dX[n] if mode == PROPAGATE_DT else dt
             loss_try, dloss_try = step_losses(l_try, dt_try, mode, xi_f, leak, l_old, prefixes)
             R_try, J_try, dried_try = residual_jacobian(
                 w_try, l_try, dt_try, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                tip_scale, row0, phib, A, loss_try, dloss_try, leak[0], leak[5], packed)
+                tip_scale, row0, mob, A, loss_try, dloss_try, leak[0], leak[5], packed,
+                not reuse)
             norm_try = _scaled_norm(R_try, n, l_try, xi_f, wscale, inlet, mode)
-            if np.isfinite(norm_try) and (norm_try < norm or norm_try < tol):
+            if np.isfinite(norm_try) and (norm_try < (CHORD_RATE if chord else 1.0) * norm
+                                          or norm_try < tol):
                 accepted = True
                 break
             alpha *= 0.5
         if not accepted:
-            return w, l, dt, it, DIVERGED, loss
+            if chord and norm < tol:     # below tol and no longer contracting: round-off
+                return w, l, dt, it, CONVERGED, loss - dried, Jinv
+            if chord:                    # the old inverse no longer contracts: refresh it
+                chord, have_J = False, False
+                continue
+            return w, l, dt, it, DIVERGED, loss, Jinv
         step = alpha * _step_size(dX, n, w, l, dt, wscale, mode)
+        if reuse:                        # go on with the inverse (fresh or kept), corrected by
+            _broyden(Jinv, alpha * dX, R_try - R)      # what this update taught it
+            chord, have_J = True, False
         w, l, dt, R, J, norm = w_try, l_try, dt_try, R_try, J_try, norm_try
         loss, dried = loss_try, dried_try
-        if norm < tol and step < 1e3 * tol:
-            return w, l, dt, it, CONVERGED, loss - dried
-    return w, l, dt, max_iter, DIVERGED, loss
+        if norm < (CHORD_TOL if chord else 1.0) * tol and step < 1e3 * tol:
+            return w, l, dt, it, CONVERGED, loss - dried, Jinv
+    return w, l, dt, max_iter, DIVERGED, loss, Jinv
 
 
 @njit(cache=True, nogil=True)
@@ -324,3 +424,20 @@ def inlet_flux(w, l, dt, C, xi_f, x_old, V_old, phib, A, loss0):
     q1 = -m1 * wf ** 3 * (p[1] - p[0]) / (l * 0.5 * (xi_f[2] - xi_f[0]))
     delta = l * xi_f[1] - x_old[1]
     return (w[0] * l * (xi_f[1] - xi_f[0]) - V_old[0] + dt * q1 - delta * wf + loss0) / dt
+
+
+@njit(cache=True, nogil=True)
+def step_changes(w_new, w, loss):
+    """What the step controller and the balance take from a converged step, in one pass:
+    (largest |w_new - w| / w over the old cells, fluid leaked (the positive losses), fluid the
+    floor rule supplied (the negative ones)), per wing."""
+    dw = 0.0
+    for i in range(w.size):
+        dw = max(dw, abs(w_new[i] - w[i]) / w[i])
+    leaked = supplied = 0.0
+    for i in range(loss.size):
+        if loss[i] > 0.0:
+            leaked += loss[i]
+        else:
+            supplied -= loss[i]
+    return dw, leaked, supplied

@@ -383,13 +383,28 @@ def _clamp_x(x):
 
 
 @njit(cache=True, nogil=True)
+def clamp_phib(phib):
+    """phib limited to [0, 1] (NaN -> 0), as the slurry functions read it."""
+    return min(max(phib, 0.0), 1.0) if phib == phib else 0.0
+
+
+@njit(cache=True, nogil=True)
 def Qs_hat_d(phib, w_over_a):
     """Eq. (2.8): Qhat^s = Q^s + phib D/x^2, x = w/a; returns (value, d/dphib, d/dx)."""
-    x = _clamp_x(w_over_a)
-    p = min(max(phib, 0.0), 1.0) if phib == phib else 0.0
+    p = clamp_phib(phib)
     qs, dqs = Qs_d(p)
+    v, dv_dx = Qs_hat_x(qs, p, w_over_a)
+    x = _clamp_x(w_over_a)
+    return v, dqs + D_PERM * (1.0 / (x * x)), dv_dx
+
+
+@njit(cache=True, nogil=True)
+def Qs_hat_x(qs, p, w_over_a):
+    """Eq. (2.8) from a known qs = Q^s(p), p = clamp_phib(phib): (Qhat^s, d/dx), x = w/a. A
+    slurry whose phib is frozen over a step (eq. 4.1) looks Q^s up once, not per iterate."""
+    x = _clamp_x(w_over_a)
     ix2 = 1.0 / (x * x)
-    return qs + p * D_PERM * ix2, dqs + D_PERM * ix2, -2.0 * p * D_PERM * ix2 / x
+    return qs + p * D_PERM * ix2, -2.0 * p * D_PERM * ix2 / x
 
 
 @njit(cache=True, nogil=True)
@@ -404,7 +419,7 @@ def Qp_hat_d(phib, w_over_a):
     Qhat^p = 0 at phib = 0 (any x) and at phib = 1; -> Q^p/Q^s for x -> inf; -> 0 for x -> 0.
     """
     x = _clamp_x(w_over_a)
-    p = min(max(phib, 0.0), 1.0) if phib == phib else 0.0
+    p = clamp_phib(phib)
     qs, dqs, qp, dqp = QsQp_d(p)
     # written as Q^p / (Q^s + r), r = phib D / x^2: finite for x -> inf and for x -> X_MIN
     ix2 = 1.0 / (x * x)
@@ -429,7 +444,7 @@ def mobility_s(phib, w, a):
 
     (The slurry flux of eq. 2.5 is q^s = -mobility_s/(12 mu) dp/dx; for w <= 0 the value is 0.)
     """
-    p = min(max(phib, 0.0), 1.0) if phib == phib else 0.0
+    p = clamp_phib(phib)
     a2d = a * a * D_PERM
     if not (w > 0.0):                       # closed channel: no flux; right derivative in w
         return 0.0, 0.0, a2d * p

@@ -11,14 +11,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import flow
-from .leakoff import FrontHistory
-from .elasticity import (_gauss_legendre, griffith_cell_means, influence_matrix,
+from .leakoff import FrontHistory, carter_losses
+from .elasticity import (_gauss_legendre, blend_columns, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
 from .subgrid import cell_sums, flow_phib, share_losses, sub_faces, sub_step
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
-                        transport_step)
+                        pile_summary, transport_step)
 from .transport_implicit import transport_implicit
 from .tip import viscous_fraction
 from . import tip_leakoff
@@ -102,6 +102,10 @@ class Options:
     phibar creeps up to plug_phib along the slow tail Q^p(phibar) -> 0.
     subcells: particle sub-cells per fluid cell (bounded mesh; solver.subgrid): the transport
     and the jammed cell on k equal parts of every cell, the fluid on the cells (default 1).
+    chord: keep the last step's inverse Jacobian while it still contracts the residual
+    (solver.flow.newton_solve, chord iterations; bounded mesh only: the fixed mesh is a new one
+    at every advance): the same converged step to the Newton tolerance at a fraction of the
+    dense solves. False: a fresh Jacobian per iteration.
     stop_at_arrest: end the run at the first arrest that follows a plug or that leak-off
     causes (a caller that needs the outcome, not the relaxation after it).
     """
@@ -120,6 +124,7 @@ class Options:
     max_steps: int = 200_000
     newton_tol: float = 1e-11
     max_newton: int = 40
+    chord: bool = True
     inlet_blocking: bool = True
     stop_at_plug: bool = False
     profile_times: tuple = ()
@@ -514,19 +519,19 @@ class _Mesh:
             self.C_m, self.m_m = _viscous_matrix(tuple(xi_f))
         self.theta = np.zeros(n)
         self._apply(self.theta)
+        self.Jinv = np.zeros((0, 0))    # the last solve's inverse Jacobian (chord iterations)
 
     def _apply(self, theta):
         self.theta = theta
-        self.C = self.C_k + (self.C_m - self.C_k) * theta if theta.any() else self.C_k
+        self.C = blend_columns(self.C_k, self.C_m, theta) if theta.any() else self.C_k
         # p(0) extrapolated linearly from the first two cell centres (the inlet kink is one-sided)
         x0, x1 = self.xi_c[0], self.xi_c[1]
         self.row0 = self.C[0] - (self.C[1] - self.C[0]) * x0 / (x1 - x0)
-        th = theta[-1]
-        scale_k = (2.0 / 3.0) * np.sqrt(2.0 * self.dxi[-1]) / self.m_k[-1]
-        scale_m = (3.0 / 5.0) * (2.0 * self.dxi[-1]) ** (2.0 / 3.0) / self.m_m[-1] if th > 0 else 0.0
-        self.tip_scale = (1.0 - th) * scale_k + th * scale_m
-        m0 = (1.0 - theta[0]) * self.m_k[0] + (theta[0] * self.m_m[0] if theta[0] > 0 else 0.0)
-        self.m0 = m0
+        th, th0, h = float(theta[-1]), float(theta[0]), 2.0 * float(self.dxi[-1])
+        scale_k = (2.0 / 3.0) * math.sqrt(h) / self.m_k[-1]
+        scale_m = (3.0 / 5.0) * h ** (2.0 / 3.0) / self.m_m[-1] if th > 0 else 0.0
+        self.tip_scale = float((1.0 - th) * scale_k + th * scale_m)
+        self.m0 = float((1.0 - th0) * self.m_k[0] + (th0 * self.m_m[0] if th0 > 0 else 0.0))
 
     def blend(self, l, V, K, Cp=0.0, T=None):
         """Refresh the cell shapes from the front speed V of the last step (with leak-off, from
@@ -544,9 +549,10 @@ class _Mesh:
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
         w0, l0 = guess if guess is not None else (w.copy(), l)
-        out = flow.newton_solve(w0, l0, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0,
-                                inlet, inlet_value, self.tip_scale, self.row0, phib, A,
-                                opt.newton_tol, opt.max_newton, leak, packed)
+        *out, self.Jinv = flow.newton_solve(
+            w0, l0, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0, inlet, inlet_value,
+            self.tip_scale, self.row0, phib, A, opt.newton_tol, opt.max_newton, leak, packed,
+            self.Jinv, opt.chord and opt.mesh == "bounded")
         return out, x_old, V_old
 
 
@@ -647,8 +653,9 @@ class _Particles:
         p = flow.pressures(mesh.C, w, l)
         if self.k > 1:
             if leak[0] > 0.0:           # the cells' losses shared by the sub-cells' exposure
-                carter = flow.step_losses(l, dt, flow.PROPAGATE_L, sub_faces(mesh.xi_f, self.k),
-                                          leak, l_old, flow.leak_prefixes(leak, dt))[0]
+                C0, t_old, X, T0, m_hist, _ = leak
+                carter = carter_losses(l * sub_faces(mesh.xi_f, self.k), X, T0, m_hist, l_old,
+                                       t_old, l, dt, C0)
                 loss = share_losses(carter, loss, self.k)
             else:
                 loss = np.zeros(self.k * w.size)
@@ -688,19 +695,17 @@ class _Particles:
         self.phib_max = max(self.phib_max, phmax)
         return injected
 
-    def front(self, l, mesh):
-        """l_p: the farthest (sub-)cell centre holding particles (phibar > 1e-3 Phi)."""
-        phib, xi_c, _ = self.finest(mesh)
-        inside = np.nonzero(phib > 1e-3 * self.Phi)[0]
-        return l * xi_c[inside[-1]] if inside.size else 0.0
-
-    def peak(self, mesh):
-        """(largest phibar, x/l of its (sub-)cell centre)."""
-        phib, xi_c, _ = self.finest(mesh)
-        if not self.on or phib.size == 0:
-            return 0.0, float(xi_c[0])
-        i = int(np.argmax(phib))
-        return float(phib[i]), float(xi_c[i])
+    def summary(self, l, mesh):
+        """(l_p, the farthest (sub-)cell centre holding particles (phibar > 1e-3 Phi), 0 when
+        none; the largest phibar and x/l of its centre; the packed length, the sum of
+        packed_share) in one kernel pass (solver.transport.pile_summary)."""
+        if not self.on:
+            return 0.0, 0.0, float(mesh.xi_c[0]), 0.0
+        phib, xi_c, dxi = self.finest(mesh)
+        front, peak, peak_xi, packed = pile_summary(
+            phib, xi_c, dxi, 1e-3 * self.Phi, DEPOSIT_PHIB,
+            max(self.opt.plug_phib - DEPOSIT_PHIB, 1e-12))
+        return l * max(front, 0.0), peak, peak_xi, packed
 
 
 def simulate(params, options=None):
@@ -745,7 +750,7 @@ def simulate(params, options=None):
     leaked = floor_source = 0.0
     # the leak-off tip asymptote's tables are built (once per process) only when they are used
     tables = tip_leakoff.tables() if prm.C0 > 0.0 else tip_leakoff.NO_TABLES
-    w_prev, dt_prev = None, 0.0
+    predictor = _Predictor()
 
     def record(q_in, propagating):
         rec["t"].append(t)
@@ -753,13 +758,13 @@ def simulate(params, options=None):
         rec["w0"].append(w[0] / mesh.m0)                 # w(0) = g_0 l of the Griffith-weighted cell
         rec["p0"].append(np.dot(mesh.row0, w) / l)
         rec["q0"].append(2.0 * q_in)
-        rec["K"].append(stress_intensity(w[-1], mesh.xi_f, l))
+        rec["K"].append(stress_intensity(w[-1], mesh.xi_f, l, mesh.m_k[-1]))
         rec["prop"].append(propagating)
-        rec["lp"].append(part.front(l, mesh))
-        peak, peak_xi = part.peak(mesh)
+        lp, peak, peak_xi, packed = part.summary(l, mesh)
+        rec["lp"].append(lp)
         rec["peak"].append(peak)
         rec["peak_xi"].append(peak_xi)
-        rec["packed"].append(float(part.packed_share(mesh).sum()) if part.on else 0.0)
+        rec["packed"].append(packed)
 
     pending = sorted(float(x) for x in opt.profile_times)
     profiles = []
@@ -772,6 +777,7 @@ def simulate(params, options=None):
 
     record(0.0 if opt.start == "closed" else np.nan, False)
     keep_profiles()
+    predictor.push(t, w, l)
     while steps < opt.max_steps:
         if t >= opt.t_end * (1 - 1e-12) or l >= opt.l_end:
             status = SUCCESS
@@ -801,7 +807,7 @@ def simulate(params, options=None):
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code, loss), x_old, V_old = mesh.stepper(
                     w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib_flow, part.A, leak,
-                    part.N, _predictor(w, w_prev, l, dt, dt_prev, V_front) if guess else None)
+                    part.N, predictor(dt) if guess else None)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
@@ -820,7 +826,7 @@ def simulate(params, options=None):
                     events.append(dict(kind="pump_limit", t=t, l=l, on=pump.on))
                     continue
                 break
-            if guess and w_prev is not None:
+            if guess and len(predictor.states) >= 2:
                 guess = False           # retry from the old state before cutting the step, so
                 continue                # that the predictor never changes the step sequence
             advance = False             # could not advance one element: step in time instead
@@ -832,9 +838,9 @@ def simulate(params, options=None):
             part.grow(new_mesh.n)
         if l - 1e-12 * l < l_new < l:    # a front at rest, converged to round-off below l
             l_new = l
-        leaked += 2.0 * float(np.sum(np.maximum(loss, 0.0)))
-        floor_source -= 2.0 * float(np.sum(np.minimum(loss, 0.0)))
-        dw = np.max(np.abs(w_new[: w.size] - w) / w)
+        dw, leaked_step, supplied = flow.step_changes(w_new, w, loss)
+        leaked += 2.0 * leaked_step
+        floor_source += 2.0 * supplied
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
@@ -844,8 +850,10 @@ def simulate(params, options=None):
         dphib = (float(np.max(np.abs(part.phf[: part.k * w.size] - phib_before)))
                  if part.on else 0.0)
         history.advance(l, t, l_new, t + dt_new)
-        w_prev, dt_prev = (w, dt_new) if w_new.size == w.size else (None, 0.0)
         w, l, t = w_new, l_new, t + dt_new
+        if predictor.states and w.size != predictor.states[-1][1].size:
+            predictor.reset()           # the fixed mesh grew a cell (it does not predict)
+        predictor.push(t, w, l)
         injected += dt_new * 2.0 * q_in
         steps += 1
         # a frozen fallback after a failed one-element advance is not an arrest
@@ -904,15 +912,31 @@ def simulate(params, options=None):
                   leaked=leaked, floor_source=floor_source, volume0=volume0)
 
 
-def _predictor(w, w_prev, l, dt, dt_prev, V_front):
-    """Newton's starting iterate on the bounded mesh: w extrapolated linearly in time from
-    the last two states (kept >= half the old opening) and l advanced at the last front
-    speed; None (start from the old state) before there are two states. It saves about a
-    Newton iteration per step; the converged step does not depend on it."""
-    if w_prev is None or dt_prev <= 0.0:
-        return None
-    guess = w + (dt / dt_prev) * (w - w_prev)
-    return np.maximum(guess, 0.5 * w), l + V_front * dt
+class _Predictor:
+    """Newton's starting iterate on the bounded mesh: w and l extrapolated in time through the
+    last three states (quadratic; linear while there are two; w kept >= half the old opening);
+    None (start from the old state) before there are two. It saves about three iterations per
+    step of the chord iterations (solver.flow.newton_solve), whose contraction is linear; the
+    converged step does not depend on it."""
+
+    def __init__(self):
+        self.states = []
+
+    def push(self, t, w, l):
+        self.states = self.states[-2:] + [(t, w, l)]
+
+    def reset(self):
+        self.states = []
+
+    def __call__(self, dt):
+        if len(self.states) < 2:
+            return None
+        t = self.states[-1][0] + dt
+        ts = [s[0] for s in self.states]
+        weights = [math.prod((t - tj) / (ti - tj) for tj in ts if tj != ti) for ti in ts]
+        w = sum(c * s[1] for c, s in zip(weights, self.states))
+        l = sum(c * s[2] for c, s in zip(weights, self.states))
+        return np.maximum(w, 0.5 * self.states[-1][1]), l
 
 
 class _PumpLimit:
@@ -953,8 +977,8 @@ def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part, leak):
     ratio = np.interp(new.xi_c, mesh.xi_c, w / _griffith_means(mesh.xi_f, 1.0))
     w_guess = ratio * _griffith_means(new.xi_f, 1.0) * (l_new / l)
     phib = np.append(part.phib, 0.0)
-    w_new, l_out, dt_new, it, code, loss = flow.newton_solve(
+    w_new, l_out, dt_new, it, code, loss, _ = flow.newton_solve(
         w_guess, l_new, opt.dx / V_tip, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
         prm.K0, inlet, inlet_value, new.tip_scale, new.row0, phib, part.A, opt.newton_tol,
-        opt.max_newton, leak, np.append(part.N, 0.0))
+        opt.max_newton, leak, np.append(part.N, 0.0), new.Jinv, False)
     return w_new, l_new, dt_new, it, code, loss, x_old, V_old, new

@@ -81,8 +81,15 @@ def godunov_d(kappa, phL, phR, phstar):
     (dG/dphL >= 0, dG/dphR <= 0); the clamps only guard against table round-off."""
     qL, dqL = Qp_d(phL)
     qR, dqR = Qp_d(phR)
+    return godunov_q(kappa, phL, phR, phstar, qL, dqL, qR, dqR, Qp(phstar))
+
+
+@njit(cache=True, nogil=True)
+def godunov_q(kappa, phL, phR, phstar, qL, dqL, qR, dqR, qstar):
+    """godunov_d from the two states' (Q^p, dQ^p/dphibar) and qstar = Q^p(phstar), which the
+    residual looks up once per cell instead of once per face end."""
     if (phL <= phR) != (kappa >= 0.0) and min(phL, phR) <= phstar <= max(phL, phR):
-        return kappa * Qp(phstar), 0.0, 0.0          # the maximum is interior (transonic)
+        return kappa * qstar, 0.0, 0.0               # the maximum is interior (transonic)
     # otherwise G is kappa Q^p at one end: the smaller (min branch) or larger (max branch)
     take_min = (phL <= phR) == (kappa >= 0.0)
     if qL == qR:
@@ -99,12 +106,17 @@ def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR
     """H(phibar) of the module docstring, the face fluxes F (n + 1) with their derivatives in
     the left (dL) and right (dR) states; returns the L1 norm of H."""
     n = ph.size
-    g, a, b = godunov_d(kappa_in, phi_in, ph[0], phstar)
+    qstar = Qp(phstar)
+    qi, dqi = Qp_d(phi_in)
+    q, dq = Qp_d(ph[0])
+    g, a, b = godunov_q(kappa_in, phi_in, ph[0], phstar, qi, dqi, q, dq, qstar)
     F[0] = dt * g
     dL[0] = 0.0
     dR[0] = dt * b
     for f in range(1, n):
-        g, a, b = godunov_d(kappa[f], ph[f - 1], ph[f], phstar)
+        qL, dqL = q, dq                  # each cell's Q^p looked up once, for both its faces
+        q, dq = Qp_d(ph[f])
+        g, a, b = godunov_q(kappa[f], ph[f - 1], ph[f], phstar, qL, dqL, q, dq, qstar)
         s = swept[f]
         # ALE upwind: the cell ahead of the face (right) if it moves forward, else the one
         # behind; a cell's state enters as min(phibar, 1), as Q^p(phibar) does (clamped): a

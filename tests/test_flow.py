@@ -26,10 +26,11 @@ def _leak(on):
 
 def _residual_jacobian(w, l, dt, mode, args, leak):
     """flow.residual_jacobian with the leak-off term evaluated at (l, dt), as Newton does."""
-    xi_f, l_old, phib = args[1], args[4], args[10]
+    xi_f, l_old, phib, A = args[1], args[4], args[10], args[11]
     loss, dloss = flow.step_losses(l, dt, mode, xi_f, leak, l_old, flow.leak_prefixes(leak, dt))
+    args = args[:10] + (flow.cell_mobility(phib, A),) + args[11:]
     return flow.residual_jacobian(w, l, dt, mode, *args, loss, dloss, leak[0], leak[5],
-                                  np.zeros(w.size))[:2]
+                                  np.zeros(w.size), True)[:2]
 
 
 def _state(mode, inlet, slurry):
@@ -109,7 +110,7 @@ def test_tip_row_stays_regular_below_the_lefm_opening():
 
 
 def test_newton_predictor_does_not_change_the_steps(monkeypatch):
-    """Newton starts each bounded-mesh step from a predictor (solver.simulate._predictor) and,
+    """Newton starts each bounded-mesh step from a predictor (solver.simulate._Predictor) and,
     if that fails, from the old state at the same dt: the run is then the one without the
     predictor, step for step: the same step count, and times, l, w(0) and phibar equal to
     1e-10 relative (both converge each step to the Newton tolerance 1e-11, and the next step
@@ -125,7 +126,7 @@ def test_newton_predictor_does_not_change_the_steps(monkeypatch):
     for prm, opt in cases:
         with_predictor = S.simulate(prm, opt)
         with monkeypatch.context() as m:
-            m.setattr(S, "_predictor", lambda *args: None)
+            m.setattr(S._Predictor, "__call__", lambda self, dt: None)
             without = S.simulate(prm, opt)
         assert with_predictor.n_steps == without.n_steps
         assert np.allclose(with_predictor.t, without.t, rtol=1e-10, atol=0.0)
@@ -133,3 +134,32 @@ def test_newton_predictor_does_not_change_the_steps(monkeypatch):
         assert np.allclose(with_predictor.w0, without.w0, rtol=1e-10)
         assert np.allclose(with_predictor.phib, without.phib, rtol=1e-10, atol=1e-12)
         assert with_predictor.n_newton < without.n_newton
+
+
+def test_chord_iterations_give_the_newton_steps():
+    """Chord iterations (Options.chord, the default: the last inverse Jacobian kept while it
+    contracts the residual, Broyden-corrected; solver.flow.newton_solve) against a fresh
+    Jacobian at every iteration: the same steps, and t, l, w(0), phibar equal to 1e-8 relative.
+    Each step converges to the Newton tolerance 1e-11 on the scaled residual either way, which
+    bounds the step's solution only to that times the Jacobian's condition number (1e3-1e5),
+    and the next step size is computed from the converged openings, so the runs differ by
+    that carried over the steps (measured: 2e-11 on table 5's 3900 steps to 200 m, 3e-9 in t
+    with leak-off). Table 4 to 3 l0, table 5 with particles to 5 m, and table 5 with leak-off
+    and a pump limit to 3 l0. (A front that creeps at the LEFM threshold with leak-off, arrest
+    and propagation flipping step by step, amplifies any 1e-15 difference: no such run here.)"""
+    from solver import simulate as S
+    from solver.params import Physical
+    slurry = dict(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2)
+    cases = ((Physical(E=50e9, nu=0.2, KIc=2.4e6, mu=0.05, Pw=16e6, l0=0.1),
+              dict(n=24, start="griffith", l_end=3.0)),
+             (Physical(**slurry), dict(n=24, n_tip=8, start="griffith", l_end=50.0)),
+             (Physical(**slurry, CL=2e-6, Qmax=1e-4),
+              dict(n=24, n_tip=8, start="griffith", l_end=3.0)))
+    for prm, kw in cases:
+        chord = S.simulate(prm, S.Options(**kw))
+        newton = S.simulate(prm, S.Options(**kw, chord=False))
+        assert chord.status == newton.status == S.SUCCESS
+        assert chord.n_steps == newton.n_steps
+        for a, b in ((chord.t, newton.t), (chord.l, newton.l), (chord.w0, newton.w0)):
+            assert np.allclose(a, b, rtol=1e-8, atol=0.0)
+        assert np.allclose(chord.phib, newton.phib, rtol=1e-8, atol=1e-12)
