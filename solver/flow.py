@@ -51,6 +51,10 @@ CHORD_RATE = 0.2
 # balance accumulates (injected = stored to 1e-12 over a run with Newton, 5e-12 with chord
 # iterations stopped at tol)
 CHORD_TOL = 1e-2
+# A chord update below this (relative, as _step_size) that does not lower the residual marks
+# its round-off floor (Newton's 1e-13 is for an exact update; an old inverse maps the floor's
+# noise, ~1e-9 of the smallest tip cells' volumes at 96 + 32, to updates of ~1e-12)
+CHORD_FLOOR = 1e-11
 
 
 @njit(cache=True, nogil=True)
@@ -366,11 +370,12 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
                 chord, have_J = False, False
                 continue
             return w, l, dt, it, DIVERGED, loss, Jinv
-        if (norm < (tol if chord else 1e3 * tol)
-                and _step_size(dX, n, w, l, dt, wscale, mode) < 1e-13):
+        floor = norm < 1e3 * tol and (_step_size(dX, n, w, l, dt, wscale, mode)
+                                      < (CHORD_FLOOR if chord else 1e-13))
+        if floor and not chord:
             # the residual sits at its round-off floor (fine fixed meshes, where C has entries
-            # ~ 1/dx): a full Newton step no longer moves the solution, so it is converged (a
-            # chord update only below tol: an old inverse can be blind to the row that is left)
+            # ~ 1/dx; the smallest tip cells, whose fluxes are ~1e8 times their volume): a
+            # full Newton step no longer moves the solution, so it is converged
             return w, l, dt, it, CONVERGED, loss - dried, Jinv
         alpha = 1.0
         for i in range(n):
@@ -391,13 +396,17 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
                 tip_scale, row0, mob, A, loss_try, dloss_try, leak[0], leak[5], packed,
                 not reuse)
             norm_try = _scaled_norm(R_try, n, l_try, xi_f, wscale, inlet, mode)
-            if np.isfinite(norm_try) and (norm_try < (CHORD_RATE if chord else 1.0) * norm
-                                          or norm_try < tol):
+            if np.isfinite(norm_try) and (
+                    (norm_try < CHORD_RATE * norm or norm_try < CHORD_TOL * tol) if chord else
+                    (norm_try < norm or norm_try < tol)):
                 accepted = True
                 break
             alpha *= 0.5
         if not accepted:
-            if chord and norm < tol:     # below tol and no longer contracting: round-off
+            if chord and (floor or norm < tol):
+                # a chord update that neither moves the solution nor lowers the residual: the
+                # round-off floor, judged after the trial (an old inverse can give a small
+                # update for a residual a fresh one would still remove); or below tol already
                 return w, l, dt, it, CONVERGED, loss - dried, Jinv
             if chord:                    # the old inverse no longer contracts: refresh it
                 chord, have_J = False, False
@@ -405,7 +414,8 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
             return w, l, dt, it, DIVERGED, loss, Jinv
         step = alpha * _step_size(dX, n, w, l, dt, wscale, mode)
         if reuse:                        # go on with the inverse (fresh or kept), corrected by
-            _broyden(Jinv, alpha * dX, R_try - R)      # what this update taught it
+            if step > 1e-12:             # what this update taught it (not by round-off)
+                _broyden(Jinv, alpha * dX, R_try - R)
             chord, have_J = True, False
         w, l, dt, R, J, norm = w_try, l_try, dt_try, R_try, J_try, norm_try
         loss, dried = loss_try, dried_try
