@@ -321,10 +321,11 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     otherwise the Jacobian is refreshed at the iterate (one inversion, returned for the next
     solve) and the damped Newton above takes one step with it. Between steps of the bounded
     mesh the Jacobian changes little (the growth per step is 0.2 %), so one inversion serves
-    about eight steps on table 5's ray; every iterate is judged by the true residual, and the
-    solve ends at CHORD_TOL times the tolerance, where a quadratic Newton update would have
-    left it: the converged step is Newton's to ~1e-11 relative (measured 2e-11 over table 5's
-    3900 steps; tests/test_flow.py). Where the front creeps at the LEFM threshold with
+    about ten steps on table 5's ray (9 % of the solves refresh, at 48 + 16 and 96 + 32);
+    every iterate is judged by the true residual, and the solve ends at CHORD_TOL times the
+    tolerance, where a quadratic Newton update would have left it, or at the round-off floor
+    (CHORD_FLOOR): the converged step is Newton's to ~1e-11 relative (measured 3e-11 over
+    table 5's 3900 steps; tests/test_flow.py). Where the front creeps at the LEFM threshold with
     leak-off (arrest and propagation flipping step by step) the run amplifies any difference,
     round-off included, and the two agree only as well as the run's own sensitivity allows.
     reuse = False: a fresh Jacobian at every iteration, solved directly (np.linalg.solve; the
