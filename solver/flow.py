@@ -51,10 +51,6 @@ CHORD_RATE = 0.2
 # balance accumulates (injected = stored to 1e-12 over a run with Newton, 5e-12 with chord
 # iterations stopped at tol)
 CHORD_TOL = 1e-2
-# A chord update below this (relative, as _step_size) that does not lower the residual marks
-# its round-off floor (Newton's 1e-13 is for an exact update; an old inverse maps the floor's
-# noise, ~1e-9 of the smallest tip cells' volumes at 96 + 32, to updates of ~1e-12)
-CHORD_FLOOR = 1e-11
 
 
 @njit(cache=True, nogil=True)
@@ -323,9 +319,10 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     mesh the Jacobian changes little (the growth per step is 0.2 %), so one inversion serves
     about ten steps on table 5's ray (9 % of the solves refresh, at 48 + 16 and 96 + 32);
     every iterate is judged by the true residual, and the solve ends at CHORD_TOL times the
-    tolerance, where a quadratic Newton update would have left it, or at the round-off floor
-    (CHORD_FLOOR): the converged step is Newton's to ~1e-11 relative (measured 3e-11 over
-    table 5's 3900 steps; tests/test_flow.py). Where the front creeps at the LEFM threshold with
+    tolerance, where a quadratic Newton update would have left it, or, where it stalls above
+    the tolerance, after one direct Newton update (Newton's own round-off test): the converged
+    step is Newton's to ~1e-11 relative (measured 3e-11 over table 5's 3900 steps;
+    tests/test_flow.py), and the fluid volume balance Newton's (2e-13 there). Where the front creeps at the LEFM threshold with
     leak-off (arrest and propagation flipping step by step) the run amplifies any difference,
     round-off included, and the two agree only as well as the run's own sensitivity allows.
     reuse = False: a fresh Jacobian at every iteration, solved directly (np.linalg.solve; the
@@ -344,6 +341,7 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
                                     inlet_value, tip_scale, row0, mob, A, loss, dloss, leak[0],
                                     leak[5], packed, not chord)
     have_J = not chord                           # J is the Jacobian at the iterate
+    polish = False                               # a direct Newton update, the inverse kept
     wscale = max(np.max(np.abs(w)), 1e-300)
     norm = _scaled_norm(R, n, l, xi_f, wscale, inlet, mode)
     for it in range(1, max_iter + 1):
@@ -357,7 +355,7 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
             if not (np.all(np.isfinite(J)) and np.all(np.isfinite(R))):
                 return w, l, dt, it, DIVERGED, loss, Jinv
             try:
-                if reuse:
+                if reuse and not polish:
                     Jinv = np.ascontiguousarray(np.linalg.inv(J))
                     dX = -(Jinv @ R)
                 else:
@@ -371,9 +369,8 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
                 chord, have_J = False, False
                 continue
             return w, l, dt, it, DIVERGED, loss, Jinv
-        floor = norm < 1e3 * tol and (_step_size(dX, n, w, l, dt, wscale, mode)
-                                      < (CHORD_FLOOR if chord else 1e-13))
-        if floor and not chord:
+        if (not chord and norm < 1e3 * tol
+                and _step_size(dX, n, w, l, dt, wscale, mode) < 1e-13):
             # the residual sits at its round-off floor (fine fixed meshes, where C has entries
             # ~ 1/dx; the smallest tip cells, whose fluxes are ~1e8 times their volume): a
             # full Newton step no longer moves the solution, so it is converged
@@ -404,20 +401,21 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
                 break
             alpha *= 0.5
         if not accepted:
-            if chord and (floor or norm < tol):
-                # a chord update that neither moves the solution nor lowers the residual: the
-                # round-off floor, judged after the trial (an old inverse can give a small
-                # update for a residual a fresh one would still remove); or below tol already
+            if chord and norm < tol:     # below tol and no longer contracting: round-off
                 return w, l, dt, it, CONVERGED, loss - dried, Jinv
-            if chord:                    # the old inverse no longer contracts: refresh it
-                chord, have_J = False, False
+            if chord:
+                # the inverse no longer contracts: far from the solution it is refreshed; near
+                # it one Newton update, solved directly, finishes as Newton would (down to the
+                # residual's round-off floor, which at the smallest tip cells lies above tol)
+                # and the inverse, still good, is kept
+                chord, have_J, polish = False, False, norm < 1e3 * tol
                 continue
             return w, l, dt, it, DIVERGED, loss, Jinv
         step = alpha * _step_size(dX, n, w, l, dt, wscale, mode)
         if reuse:                        # go on with the inverse (fresh or kept), corrected by
             if step > 1e-12:             # what this update taught it (not by round-off)
                 _broyden(Jinv, alpha * dX, R_try - R)
-            chord, have_J = True, False
+            chord, have_J, polish = True, False, False
         w, l, dt, R, J, norm = w_try, l_try, dt_try, R_try, J_try, norm_try
         loss, dried = loss_try, dried_try
         if norm < (CHORD_TOL if chord else 1.0) * tol and step < 1e3 * tol:

@@ -103,9 +103,11 @@ class Options:
     subcells: particle sub-cells per fluid cell (bounded mesh; solver.subgrid): the transport
     and the jammed cell on k equal parts of every cell, the fluid on the cells (default 1).
     chord: keep the last step's inverse Jacobian while it still contracts the residual
-    (solver.flow.newton_solve, chord iterations; bounded mesh only: the fixed mesh is a new one
-    at every advance): the same converged step to the Newton tolerance at a fraction of the
-    dense solves. False: a fresh Jacobian per iteration.
+    (solver.flow.newton_solve, chord iterations): the same converged step to the Newton
+    tolerance at a fraction of the dense solves. Used on the bounded mesh with particles only:
+    the fixed mesh is a new one at every advance, and a clean fluid's Newton converges in about
+    one iteration per step (table 4: 1.1), which a chord cannot beat. False: a fresh Jacobian
+    per iteration.
     stop_at_arrest: end the run at the first arrest that follows a plug or that leak-off
     causes (a caller that needs the outcome, not the relaxation after it).
     """
@@ -552,7 +554,7 @@ class _Mesh:
         *out, self.Jinv = flow.newton_solve(
             w0, l0, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0, inlet, inlet_value,
             self.tip_scale, self.row0, phib, A, opt.newton_tol, opt.max_newton, leak, packed,
-            self.Jinv, opt.chord and opt.mesh == "bounded")
+            self.Jinv, opt.chord and opt.mesh == "bounded" and A > 0.0)
         return out, x_old, V_old
 
 
