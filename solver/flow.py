@@ -322,9 +322,10 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     tolerance, where a quadratic Newton update would have left it, or, where it stalls above
     the tolerance, after one direct Newton update (Newton's own round-off test): the converged
     step is Newton's to ~1e-11 relative (measured 3e-11 over table 5's 3900 steps;
-    tests/test_flow.py), and the fluid volume balance Newton's (2e-13 there). Where the front creeps at the LEFM threshold with
-    leak-off (arrest and propagation flipping step by step) the run amplifies any difference,
-    round-off included, and the two agree only as well as the run's own sensitivity allows.
+    tests/test_flow.py), and the fluid volume balance Newton's (2e-13 there). Where the front
+    creeps at the LEFM threshold with leak-off (arrest and propagation flipping step by step)
+    the run amplifies any difference, round-off included, and the two agree only as well as
+    the run's own sensitivity allows.
     reuse = False: a fresh Jacobian at every iteration, solved directly (np.linalg.solve; the
     fixed mesh, a new mesh at every advance).
     """

@@ -18,7 +18,7 @@ from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
 from .subgrid import cell_sums, flow_phib, share_losses, sub_faces, sub_step
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
-                        pile_summary, transport_step)
+                        deposit_shares, pile_summary, transport_step)
 from .transport_implicit import transport_implicit
 from .tip import viscous_fraction
 from . import tip_leakoff
@@ -629,9 +629,9 @@ class _Particles:
         dxi clip((phibar - DEPOSIT_PHIB) / (plug_phib - DEPOSIT_PHIB), 0, 1) (with a
         plug_phib <= DEPOSIT_PHIB, allowed without plug_length, a cell above DEPOSIT_PHIB
         counts in full)."""
-        span = max(self.opt.plug_phib - DEPOSIT_PHIB, 1e-12)
         phib, _, dxi = self.finest(mesh)
-        return np.clip((phib - DEPOSIT_PHIB) / span, 0.0, 1.0) * dxi[: phib.size]
+        return deposit_shares(phib, dxi[: phib.size], DEPOSIT_PHIB,
+                              max(self.opt.plug_phib - DEPOSIT_PHIB, 1e-12))
 
     def grow(self, n):
         """The fixed mesh added a cell at the tip: it starts empty."""
@@ -700,14 +700,12 @@ class _Particles:
     def summary(self, l, mesh):
         """(l_p, the farthest (sub-)cell centre holding particles (phibar > 1e-3 Phi), 0 when
         none; the largest phibar and x/l of its centre; the packed length, the sum of
-        packed_share) in one kernel pass (solver.transport.pile_summary)."""
+        packed_share; solver.transport.pile_summary and deposit_shares)."""
         if not self.on:
             return 0.0, 0.0, float(mesh.xi_c[0]), 0.0
-        phib, xi_c, dxi = self.finest(mesh)
-        front, peak, peak_xi, packed = pile_summary(
-            phib, xi_c, dxi, 1e-3 * self.Phi, DEPOSIT_PHIB,
-            max(self.opt.plug_phib - DEPOSIT_PHIB, 1e-12))
-        return l * max(front, 0.0), peak, peak_xi, packed
+        phib, xi_c, _ = self.finest(mesh)
+        front, peak, peak_xi = pile_summary(phib, xi_c, 1e-3 * self.Phi)
+        return l * max(front, 0.0), peak, peak_xi, float(self.packed_share(mesh).sum())
 
 
 def simulate(params, options=None):
@@ -853,9 +851,8 @@ def simulate(params, options=None):
                  if part.on else 0.0)
         history.advance(l, t, l_new, t + dt_new)
         w, l, t = w_new, l_new, t + dt_new
-        if predictor.states and w.size != predictor.states[-1][1].size:
-            predictor.reset()           # the fixed mesh grew a cell (it does not predict)
-        predictor.push(t, w, l)
+        if not fixed:                   # (the fixed mesh's Newton starts from its own guess)
+            predictor.push(t, w, l)
         injected += dt_new * 2.0 * q_in
         steps += 1
         # a frozen fallback after a failed one-element advance is not an arrest
@@ -917,18 +914,15 @@ def simulate(params, options=None):
 class _Predictor:
     """Newton's starting iterate on the bounded mesh: w and l extrapolated in time through the
     last three states (quadratic; linear while there are two; w kept >= half the old opening);
-    None (start from the old state) before there are two. It saves about three iterations per
-    step of the chord iterations (solver.flow.newton_solve), whose contraction is linear; the
-    converged step does not depend on it."""
+    None (start from the old state) before there are two. Against the linear predictor before
+    it, it saved about one iteration per step when introduced (table 5 at 48 + 16: chords
+    4.3 -> 3.2 a step, Newton 2.0 -> 1.6); the converged step does not depend on it."""
 
     def __init__(self):
         self.states = []
 
     def push(self, t, w, l):
         self.states = self.states[-2:] + [(t, w, l)]
-
-    def reset(self):
-        self.states = []
 
     def __call__(self, dt):
         if len(self.states) < 2:

@@ -291,16 +291,24 @@ def squeeze(N, V_old, V_new, theta):
 
 
 @njit(cache=True, nogil=True)
-def pile_summary(phib, xi_c, dxi, front_phib, deposit_phib, span):
+def deposit_shares(phib, dxi, deposit_phib, span):
+    """Each (sub-)cell's part of a deposit's packed length, in xi: dxi clip((phib -
+    deposit_phib) / span, 0, 1) (solver.simulate's packed_share and plug_length)."""
+    out = np.empty(phib.size)
+    for i in range(phib.size):
+        out[i] = min(max((phib[i] - deposit_phib) / span, 0.0), 1.0) * dxi[i]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def pile_summary(phib, xi_c, front_phib):
     """What a run records of the particles each step, in one pass over the (sub-)cells:
     (xi of the farthest centre with phib > front_phib, or -1 when none; the largest phib; xi
-    of its centre; the deposit's packed length in xi, sum dxi clip((phib - deposit_phib) /
-    span, 0, 1), as solver.simulate's packed_share)."""
-    front, peak, at, packed = -1.0, -np.inf, 0, 0.0
+    of its centre)."""
+    front, peak, at = -1.0, -np.inf, 0
     for i in range(phib.size):
         if phib[i] > front_phib:
             front = xi_c[i]
         if phib[i] > peak:
             peak, at = phib[i], i
-        packed += min(max((phib[i] - deposit_phib) / span, 0.0), 1.0) * dxi[i]
-    return front, peak, xi_c[at], packed
+    return front, peak, xi_c[at]
