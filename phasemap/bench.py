@@ -253,8 +253,11 @@ PLUG_CASES = {
     # sub-cells"): a tip plug of a barely grown crack; the fixed elements carry no sub-cells
     # (Options.subcells is a bounded-mesh option), so they resolve the transport on the
     # elements themselves, as the paper does. refine: the bounded rungs' refine factors.
+    # the first-order flux the plan ran with when this case was measured (outputs/bench.md,
+    # 2026-12-21); the plan itself runs MUSCL since (sweeps/plans/leakoff.toml)
     "leakoff-tip": dict(plan="leakoff", lam=300.0, Phi=0.2, C=0.03, subcells=16,
-                        refine=(1, 2, 4), paper_dx=0.1, halvings=4),
+                        refine=(1, 2, 4), paper_dx=0.1, halvings=4,
+                        options=dict(transport="godunov", transport_stepping="implicit")),
 }
 
 # the Options fields each rung of _bench_plug sets itself (its mesh, and stop_at_plug): a plan
@@ -288,6 +291,7 @@ def _plan_ray(spec):
     opt = ray_options(s)
     kw = {f.name: getattr(opt, f.name) for f in dataclasses.fields(opt)
           if f.name not in MESH_FIELDS}
+    kw.update(spec.get("options", {}))          # what the entry pins beside the plan's ray
     return ray_params(s), kw, tuple((opt.n, opt.n_tip, opt.tip_ratio, f) for f in spec["refine"])
 
 

@@ -28,10 +28,12 @@ from . import cases as _cases
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MAX_STEPS = 0, 1, 2, 3
 
-# particle sub-cells per cell of the leak-off cube (its plan's own key): a single leak-off run
-# at fewer says so in its summary
-LEAKOFF_SUBCELLS = _load_plan(os.path.join(os.path.dirname(os.path.dirname(
-    os.path.abspath(__file__))), "sweeps", "plans", "leakoff.toml")).subcells
+# particle sub-cells per cell and transport of the leak-off cube (its plan's own keys): a single
+# leak-off run at fewer sub-cells or with another transport says so in its summary
+_LEAKOFF_PLAN = _load_plan(os.path.join(os.path.dirname(os.path.dirname(
+    os.path.abspath(__file__))), "sweeps", "plans", "leakoff.toml"))
+LEAKOFF_SUBCELLS = _LEAKOFF_PLAN.subcells
+LEAKOFF_TRANSPORT = (_LEAKOFF_PLAN.transport or "godunov", _LEAKOFF_PLAN.transport_stepping)
 
 # the valid range of every numeric `run` flag, as said in error messages (the solver enforces the
 # ranges of the physical inputs itself; these strings are for messages about text that is not a
@@ -144,13 +146,14 @@ def build_parser():
                    "--particle-inlet still override")
     g.add_argument("--transport", choices=("godunov", "muscl"),
                    help="the particle flux of the converged scheme: godunov (default; first "
-                   "order, monotone) or muscl (minmod slopes, second order on smooth data, "
-                   "explicit CFL sub-steps: a diagnostic of the pile's resolution)")
+                   "order, monotone) or muscl (minmod slopes, second order on smooth data; "
+                   "explicit CFL sub-steps unless --transport-stepping implicit: with "
+                   "--subcells 32 the resolution at which plug times converge, README)")
     g.add_argument("--transport-stepping", dest="transport_stepping",
                    choices=("implicit", "explicit"),
-                   help="implicit (default): one monotone backward-Euler particle update per "
-                   "step; explicit: CFL sub-steps (their number, set by the smallest tip cell, "
-                   "is budgeted: --n-tip is refused above it)")
+                   help="implicit (default for godunov): one bounded backward-Euler particle "
+                   "update per step; explicit (default for muscl): CFL sub-steps (their number, "
+                   "set by the smallest tip cell, is budgeted: --n-tip is refused above it)")
     g.add_argument("--subcells", metavar="K",
                    help="particle sub-cells per cell of the bounded mesh (default 1): the "
                    "transport and the jammed cell on K equal parts of every cell, the fluid on "
@@ -283,9 +286,6 @@ def resolve_inputs(args):
     if getattr(args, "transport_stepping", None) is not None:
         values["transport_stepping"] = args.transport_stepping
     if getattr(args, "transport", None) is not None:
-        if args.transport == "muscl" and values.get("transport_stepping") == "implicit":
-            raise UsageError("invalid transport-stepping='implicit': --transport muscl steps "
-                             "explicitly (the implicit update is the Godunov flux's)")
         values["transport"] = args.transport
     for k in ("stop_at_plug", "stop_at_arrest"):
         if getattr(args, k, False):
@@ -645,11 +645,16 @@ def human_summary(rep):
         lines.append(f"particles: plug {plug}; peak phibar {_fmt(rep['phib_max'])}; "
                      f"particle mass error {_fmt(rep['particle_mass_error'])}")
         opts = rep["options"]
-        if rep["CL"] and opts["mesh"] == "bounded" and opts["subcells"] < LEAKOFF_SUBCELLS:
-            # the leak-off map's plug kinds are stable from 32 sub-cells on, not at 1 (README)
-            lines.append(f"note: {opts['subcells']} particle sub-cell(s) per cell; the leak-off "
-                         f"cube runs at --subcells {LEAKOFF_SUBCELLS}, where plug kinds are stable "
-                         "under refinement (README, \"Particle sub-cells\")")
+        transport = (opts["transport"], opts["transport_stepping"])
+        if rep["CL"] and opts["mesh"] == "bounded" and (opts["subcells"] < LEAKOFF_SUBCELLS
+                                                        or transport != LEAKOFF_TRANSPORT):
+            # the leak-off map's plug kinds are stable from 32 sub-cells on, not at 1, and its
+            # plug times converge with the MUSCL transport (README)
+            lines.append(f"note: {opts['subcells']} particle sub-cell(s) per cell, transport "
+                         f"{transport[0]} ({transport[1]}); the leak-off cube runs at --subcells "
+                         f"{LEAKOFF_SUBCELLS} --transport {LEAKOFF_TRANSPORT[0]} "
+                         f"--transport-stepping {LEAKOFF_TRANSPORT[1]}, where plug kinds are "
+                         "stable under refinement (README, \"Particle sub-cells\")")
     held = (f", {rep['fallbacks']} held by a failed one-element advance"
             if rep.get("fallbacks") else "")
     lines.append(f"steps: {rep['n_steps']} ({rep['n_newton']} Newton iterations{held}), "

@@ -116,8 +116,8 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
 
 def cube_resolution(ds):
     """The mesh the cube's rays ran on (its plan's n, n_tip, tip_cell and particle sub-cells
-    per cell), so that an answer says what resolution it stands for; None for a cube that does
-    not record its plan."""
+    per cell) and their particle transport, so that an answer says what resolution it stands
+    for; None for a cube that does not record its plan."""
     try:
         plan = json.loads(ds.attrs["plan"])
     except (KeyError, TypeError, ValueError):
@@ -126,6 +126,9 @@ def cube_resolution(ds):
     out = {k: plan[k] for k in keys if k in plan}
     if plan.get("scheme") != "paper":
         out["subcells"] = int(plan.get("subcells", 1))
+        # None: the converged scheme's default flux (sweeps.plan)
+        out["transport"] = plan.get("transport") or "godunov"
+        out["transport_stepping"] = plan.get("transport_stepping") or "implicit"
     return out
 
 

@@ -42,6 +42,7 @@ SCHEMES = ("converged", "paper")
 PAPER = dict(scheme="paper", mesh="fixed", dx=0.1, start="closed", transport="paper",
              blocking_at="element", plug_phib=1.0)
 TRANSPORT_STEPPING = ("implicit", "explicit")
+IMPLICIT_TRANSPORTS = ("godunov", "muscl")    # the fluxes with a backward-Euler update
 IMPLICIT_MAX_NEWTON = 30     # Newton iterations of one backward-Euler transport piece before
 IMPLICIT_MIN_FRACTION = 1.0 / 1024   # it is split; below this fraction of dt: explicit
 IMPLICIT_EXPLICIT_UPTO = 4   # a step the explicit kernel does in <= 4 CFL sub-steps stays
@@ -72,22 +73,28 @@ class Options:
     solver.transport.face_coefficients).
     transport: "godunov" (default, bounded by construction), "donor" (the paper's upwind rule
     read literally, a diagnostic; see solver.transport.transport_step), "muscl" (the Godunov
-    flux between minmod-reconstructed face states, second order on smooth data, a diagnostic of
-    the pile's resolution; solver.transport.muscl_states) or "paper" (the paper's printed flux
+    flux between minmod-reconstructed face states, second order on smooth data; on particle
+    sub-cells the flux at which plug times converge, README "Particle sub-cells";
+    solver.transport.muscl_states, solver.muscl_implicit) or "paper" (the paper's printed flux
     rule, solver.transport.paper_flux; only with scheme="paper").
     blocking_at="element" (paper flux only): each of the face's two elements with its own B.
     scheme: "converged" (default; our converged model) or "paper", a label carried by every
     output: the paper's scheme as §4 describes it, a diagnostic. `Options.paper(**overrides)`
     (or `scheme_options("paper", ...)`) expands the preset PAPER; scheme="paper" requires
     transport="paper" and transport="paper" requires scheme="paper".
-    transport_stepping: "implicit" (default): one backward-Euler transport update per fluid
-    step, monotone at any Courant number (solver.transport_implicit), except in steps that
+    transport_stepping: "auto" (default): "implicit" for the Godunov flux, "explicit" for the
+    others. "implicit": one backward-Euler transport update per fluid step, monotone at any
+    Courant number for the Godunov flux (solver.transport_implicit), bounded for the MUSCL one
+    (solver.muscl_implicit: backward Euler preserves the bounds of any spatial operator that
+    keeps them under forward Euler), except in steps that
     the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps (with the fluid step
     limited by dphib_max, its time error on a dehydrating pile is that of the explicit
     kernel: table2-screenout's tip plug at 16.97 s implicit, 16.38 s explicit); "explicit": CFL
-    sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)). The donor, paper and
-    MUSCL fluxes always step explicitly (Options sets "explicit" for them: the implicit update
-    is the Godunov flux's, its monotonicity argument fails for the others).
+    sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)); with MUSCL of only
+    the cells the particles can reach in the step (solver.transport.reach_substeps; the
+    Godunov kernel keeps the whole crack's count, which its implicit update shares). The donor and paper
+    fluxes always step explicitly (Options sets "explicit" for them: they have no implicit
+    update).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).
@@ -132,7 +139,7 @@ class Options:
     profile_times: tuple = ()
     blocking_at: str = "face"
     transport: str = "godunov"
-    transport_stepping: str = "implicit"
+    transport_stepping: str = "auto"
     cfl: float = 0.5
     plug_phib: float = 0.99
     plug_entry_max: float = 1.0 / 3.0
@@ -155,7 +162,10 @@ class Options:
             raise InputError("scheme", "paper exactly when transport is paper (use "
                              "Options.paper() for the paper scheme)",
                              f"{self.scheme} with transport {self.transport}")
-        if self.transport != "godunov":   # only the Godunov flux has an implicit update
+        if self.transport_stepping == "auto":   # the Godunov flux implicit, the others explicit
+            object.__setattr__(self, "transport_stepping",
+                               "implicit" if self.transport == "godunov" else "explicit")
+        elif self.transport not in IMPLICIT_TRANSPORTS:   # no implicit update of their own
             object.__setattr__(self, "transport_stepping", "explicit")
         if self.blocking_at == "element" and self.transport != "paper":
             raise InputError("blocking_at", "face or upwind unless transport is paper",
@@ -579,7 +589,7 @@ class _Particles:
         self.substeps = 0
         self.work = 0
         self.fallbacks = 0
-        self.implicit = opt.transport_stepping == "implicit"   # Options: Godunov only
+        self.implicit = opt.transport_stepping == "implicit"   # Options: Godunov or MUSCL
         self.phib_max = 0.0
         self.event_entry = None
         self.event_plug = None
@@ -676,12 +686,13 @@ class _Particles:
             self.Nf, self.phf, m, phmax, injected, work, fallback = transport_implicit(
                 self.Nf, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
                 IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX,
-                IMPLICIT_EXPLICIT_UPTO)
+                IMPLICIT_EXPLICIT_UPTO, self.opt.transport == "muscl")
             self.fallbacks += fallback
         else:
             self.Nf, self.phf, m, phmax, injected = transport_step(
                 self.Nf, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,
-                PHIB_STAR, DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r)
+                PHIB_STAR, DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r,
+                self.opt.transport == "muscl")
             work = m * self.Nf.size
         if self.k > 1:              # the fluid cells hold their sub-cells' sums
             self.N = cell_sums(self.Nf, self.k)

@@ -93,6 +93,46 @@ def godunov(kappa, phL, phR, phstar):
 
 
 @njit(cache=True, nogil=True)
+def godunov_d(kappa, phL, phR, phstar):
+    """(G, dG/dphL, dG/dphR): solver.transport.godunov with the one-sided derivatives of the
+    piece that is active (0 on the transonic constant kappa Q^p(phstar)). Where both ends tie
+    (phL = phR) the upwind end is taken, the one whose derivative has the monotone sign
+    (dG/dphL >= 0, dG/dphR <= 0); the clamps only guard against table round-off."""
+    qL, dqL = Qp_d(phL)
+    qR, dqR = Qp_d(phR)
+    return godunov_q(kappa, phL, phR, phstar, qL, dqL, qR, dqR, Qp(phstar))
+
+
+@njit(cache=True, nogil=True)
+def godunov_q(kappa, phL, phR, phstar, qL, dqL, qR, dqR, qstar):
+    """godunov_d from the two states' (Q^p, dQ^p/dphibar) and qstar = Q^p(phstar), which the
+    residual looks up once per cell instead of once per face end."""
+    if (phL <= phR) != (kappa >= 0.0) and min(phL, phR) <= phstar <= max(phL, phR):
+        return kappa * qstar, 0.0, 0.0               # the maximum is interior (transonic)
+    # otherwise G is kappa Q^p at one end: the smaller (min branch) or larger (max branch)
+    take_min = (phL <= phR) == (kappa >= 0.0)
+    if qL == qR:
+        left = kappa * dqL >= 0.0
+    else:
+        left = (qL < qR) == take_min
+    if left:
+        return kappa * qL, max(kappa * dqL, 0.0), 0.0
+    return kappa * qR, 0.0, min(kappa * dqR, 0.0)
+
+
+@njit(cache=True, nogil=True)
+def cell_balances(ph, N_old, V, F, H):
+    """Each cell's backward-Euler particle balance H_i = V_i phibar_i - N_old_i - F_i + F_{i+1}
+    from the face fluxes F (solver.transport_implicit, solver.muscl_implicit); a pinched cell
+    (V = 0) is held at phibar = 0, a sink that emits nothing (H_i = 0). Returns |H|_1."""
+    norm = 0.0
+    for i in range(ph.size):
+        H[i] = V[i] * ph[i] - N_old[i] - F[i] + F[i + 1] if V[i] > 0.0 else 0.0
+        norm += abs(H[i])
+    return norm
+
+
+@njit(cache=True, nogil=True)
 def face_gradient(w, p, l, xi_f, f):
     """(w_f, g_f = -w_f^3 dp/dx) at interior face f, from the two cells beside it."""
     wf = 0.5 * (w[f - 1] + w[f])
@@ -136,26 +176,65 @@ def element_coefficients(w, p, l, xi_f, A):
 
 
 @njit(cache=True, nogil=True)
-def cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max):
-    """The explicit sub-steps over one step at Courant number cfl: every cell may exchange at
-    most cfl of its smallest volume per sub-step (at most 1e7)."""
-    rate = 0.0
-    for i in range(V_new.size):
+def cell_rates(V_old, V_new, kappa, swept, kappa_in, dt, dqp_max):
+    """Each cell's explicit exchange over the whole step, as a fraction of its smallest volume
+    (the CFL number of one sub-step spanning dt)."""
+    n = V_new.size
+    rate = np.empty(n)
+    for i in range(n):
         vmin = min(V_old[i], V_new[i]) if V_old[i] > 0.0 else V_new[i]
         if not vmin > 0.0:
             vmin = 1e-300                # a cell pinched shut: the CFL count saturates below
         out = dt * dqp_max * (abs(kappa[i]) + abs(kappa[i + 1])) + abs(swept[i]) + abs(swept[i + 1])
         if i == 0:
             out += dt * dqp_max * abs(kappa_in)
-        r = out / vmin
-        if r > rate:
-            rate = r
-    return max(1, int(np.ceil(min(rate / cfl, 1e7))))
+        rate[i] = out / vmin
+    return rate
+
+
+@njit(cache=True, nogil=True)
+def _substeps(r, cfl):
+    return max(1, int(np.ceil(min(r / cfl, 1e7))))
+
+
+@njit(cache=True, nogil=True)
+def cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max):
+    """The explicit sub-steps over one step at Courant number cfl: every cell may exchange at
+    most cfl of its smallest volume per sub-step (at most 1e7)."""
+    return _substeps(cell_rates(V_old, V_new, kappa, swept, kappa_in, dt, dqp_max).max(), cfl)
+
+
+@njit(cache=True, nogil=True)
+def reach_substeps(N, rate, cfl, stages):
+    """(sub-steps m, cells u) of a step of a monotone explicit scheme whose fluxes vanish between
+    two empty cells (Godunov, MUSCL): content moves at most one cell per stage, so over m
+    sub-steps of `stages` stages each only the cells before u = j + stages m + 1 (j the last
+    cell holding particles, -1 for none; the inlet feeds cell 0) can hold any; the rest stay
+    exactly empty whatever their Courant number, so only cells before u set m. m and u grow
+    together to their fixed point (at most the whole crack's m)."""
+    n = N.size
+    j = -1
+    for i in range(n - 1, -1, -1):
+        if N[i] > 0.0:
+            j = i
+            break
+    u = min(n, j + 2)
+    peak = 0.0
+    done = 0
+    while True:
+        for i in range(done, u):
+            peak = max(peak, rate[i])
+        done = u
+        m = _substeps(peak, cfl)
+        nu = min(n, j + stages * m + 1)
+        if nu <= u:
+            return m, u
+        u = nu
 
 
 @njit(cache=True, nogil=True)
 def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phstar, dqp_max,
-                   flux_code, kappa_r):
+                   flux_code, kappa_r, reach=False):
     """Advance the particle contents N over one implicit step of length dt.
 
     kappa: face coefficients (n + 1; face 0 = inlet, face n = tip, both unused here);
@@ -177,14 +256,22 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     construction. MUSCL (3) is the Godunov flux between the face states of muscl_states, with
     Heun sub-steps (a convex combination of two forward-Euler ones) and the compaction flux; a
     diagnostic of the first-order flux's smearing. kappa_r is read only by PAPER (pass kappa
-    otherwise).
+    otherwise). reach: with the Godunov or MUSCL flux, sub-step only the cells the particles can
+    reach within the step (reach_substeps; the same scheme, at the Courant number of those
+    cells alone).
     Returns (N, phibar at the end, sub-steps, max phibar seen, particles injected).
     """
     n = N.size
     kmax = np.maximum(np.abs(kappa), np.abs(kappa_r))
-    m = cfl_substeps(V_old, V_new, kmax, swept, kappa_in, dt, cfl, dqp_max)
+    rate = cell_rates(V_old, V_new, kmax, swept, kappa_in, dt, dqp_max)
+    if reach and (flux_code == GODUNOV or flux_code == MUSCL):
+        # only the cells the particles can reach within the step are sub-stepped (the others'
+        # fluxes are exactly 0); the paper's diagnostics keep the whole crack's CFL count
+        m, u = reach_substeps(N, rate, cfl, 2 if flux_code == MUSCL else 1)
+    else:
+        m, u = _substeps(rate.max(), cfl), n
     dth = 1.0 / m
-    ph = np.empty(n)
+    ph = np.zeros(n)
     flux = np.zeros(n + 1)
     stage = np.empty(n)
     phmax = 0.0
@@ -192,24 +279,24 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     for k in range(m):
         theta = k * dth
         phmax = max(phmax, _fluxes(N, V_old, V_new, theta, kappa, kappa_r, swept, kappa_in,
-                                   phi_in, dt, phstar, flux_code, ph, flux))
+                                   phi_in, dt, phstar, flux_code, ph, flux, u))
         if flux_code == MUSCL:
             # Heun (SSP-RK2): the mean of the state and of two forward-Euler stages, a convex
             # combination of forward-Euler steps, so as bounded as one of them (Shu & Osher)
-            for i in range(n):
+            for i in range(u):
                 stage[i] = N[i] + dth * (flux[i] - flux[i + 1])
             injected += 0.5 * dth * flux[0]
             _fluxes(stage, V_old, V_new, theta + dth, kappa, kappa_r, swept, kappa_in, phi_in,
-                    dt, phstar, flux_code, ph, flux)
+                    dt, phstar, flux_code, ph, flux, u)
             injected += 0.5 * dth * flux[0]
-            for i in range(n):
+            for i in range(u):
                 N[i] = 0.5 * (N[i] + stage[i] + dth * (flux[i] - flux[i + 1]))
         else:
             injected += dth * flux[0]
-            for i in range(n):
+            for i in range(u):
                 N[i] += dth * (flux[i] - flux[i + 1])
         if flux_code == GODUNOV or flux_code == MUSCL:
-            injected -= squeeze(N, V_old, V_new, theta + dth)
+            injected -= squeeze(N, V_old, V_new, theta + dth, u)
     for i in range(n):
         ph[i] = N[i] / V_new[i] if V_new[i] > 0.0 else 0.0
         if ph[i] > phmax:
@@ -219,10 +306,10 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
 
 @njit(cache=True, nogil=True)
 def _fluxes(N, V_old, V_new, theta, kappa, kappa_r, swept, kappa_in, phi_in, dt, phstar,
-            flux_code, ph, flux):
+            flux_code, ph, flux, n):
     """The face fluxes (times dt; flux[0] the injected one) of contents N at the fraction theta
-    of the step, into `flux`; phibar into `ph`. Returns the largest phibar."""
-    n = N.size
+    of the step, into `flux`; phibar into `ph`; over the first n cells (the faces beyond carry
+    0: reach_substeps). Returns the largest phibar."""
     phmax = 0.0
     for i in range(n):
         V = V_old[i] + theta * (V_new[i] - V_old[i])
@@ -236,7 +323,7 @@ def _fluxes(N, V_old, V_new, theta, kappa, kappa_r, swept, kappa_in, phi_in, dt,
     for f in range(1, n):
         phl, phr = ph[f - 1], ph[f]
         if flux_code == MUSCL:
-            phl, phr = muscl_states(ph, f)
+            phl, phr = muscl_states(ph, f)     # ph beyond n: 0, as those cells hold
         if flux_code == PAPER:
             flux[f] = dt * paper_flux(kappa[f], kappa_r[f], ph[f - 1], ph[f])
         elif flux_code == DONOR:
@@ -269,13 +356,15 @@ def muscl_states(ph, f):
 
 
 @njit(cache=True, nogil=True)
-def squeeze(N, V_old, V_new, theta):
+def squeeze(N, V_old, V_new, theta, n=-1):
     """The compaction flux: a packed cell whose slurry volume shrinks cannot hold its particles
     (phibar = 1 is the packing limit, and Q^p(1) = 0 lets none leave through its faces), so the
     excess over the packed content is squeezed into the neighbour on the inlet side, where the
     pack came from; what cell 0 cannot hold returns to the wellbore. Conservative: what leaves
-    a cell enters another, or the wellbore (counted as negative injection). Returns that."""
-    n = N.size
+    a cell enters another, or the wellbore (counted as negative injection). n: the first n
+    cells only (all by default; the others hold nothing). Returns that."""
+    if n < 0:
+        n = N.size
     returned = 0.0
     for i in range(n - 1, -1, -1):               # inward sweep: excess moves toward the inlet
         # at the end of the step exactly V_new (the interpolation is off by an ulp there)

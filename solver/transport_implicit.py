@@ -68,37 +68,12 @@ import numpy as np
 from numba import njit
 
 from .rheology import Qp, Qp_d
-from .transport import GODUNOV, cfl_substeps, squeeze, transport_step
+from .muscl_implicit import WIDTH, band_solve, jacobian
+from .muscl_implicit import residual as residual_muscl
+from .transport import (GODUNOV, MUSCL, cell_balances, cfl_substeps, godunov_d,  # noqa: F401
+                        godunov_q, squeeze, transport_step)
 
 V_PINCH = 1e-12          # of the largest cell volume: a cell this small counts as pinched shut
-
-
-@njit(cache=True, nogil=True)
-def godunov_d(kappa, phL, phR, phstar):
-    """(G, dG/dphL, dG/dphR): solver.transport.godunov with the one-sided derivatives of the
-    piece that is active (0 on the transonic constant kappa Q^p(phstar)). Where both ends tie
-    (phL = phR) the upwind end is taken, the one whose derivative has the monotone sign
-    (dG/dphL >= 0, dG/dphR <= 0); the clamps only guard against table round-off."""
-    qL, dqL = Qp_d(phL)
-    qR, dqR = Qp_d(phR)
-    return godunov_q(kappa, phL, phR, phstar, qL, dqL, qR, dqR, Qp(phstar))
-
-
-@njit(cache=True, nogil=True)
-def godunov_q(kappa, phL, phR, phstar, qL, dqL, qR, dqR, qstar):
-    """godunov_d from the two states' (Q^p, dQ^p/dphibar) and qstar = Q^p(phstar), which the
-    residual looks up once per cell instead of once per face end."""
-    if (phL <= phR) != (kappa >= 0.0) and min(phL, phR) <= phstar <= max(phL, phR):
-        return kappa * qstar, 0.0, 0.0               # the maximum is interior (transonic)
-    # otherwise G is kappa Q^p at one end: the smaller (min branch) or larger (max branch)
-    take_min = (phL <= phR) == (kappa >= 0.0)
-    if qL == qR:
-        left = kappa * dqL >= 0.0
-    else:
-        left = (qL < qR) == take_min
-    if left:
-        return kappa * qL, max(kappa * dqL, 0.0), 0.0
-    return kappa * qR, 0.0, min(kappa * dqR, 0.0)
 
 
 @njit(cache=True, nogil=True)
@@ -133,12 +108,7 @@ def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR
     F[n] = 0.0
     dL[n] = 0.0
     dR[n] = 0.0
-    norm = 0.0
-    for i in range(n):
-        # a pinched cell (V = 0 here) is held at phibar = 0: a sink that emits nothing
-        H[i] = V[i] * ph[i] - N_old[i] - F[i] + F[i + 1] if V[i] > 0.0 else 0.0
-        norm += abs(H[i])
-    return norm
+    return cell_balances(ph, N_old, V, F, H)
 
 
 @njit(cache=True, nogil=True)
@@ -157,12 +127,20 @@ def thomas(lo, di, up, rhs, x, c):
 
 
 @njit(cache=True, nogil=True)
-def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton, F):
+def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton, F,
+                   muscl=False):
     """Newton solve of H(phibar) = 0 from the guess in ph (overwritten with the last iterate);
-    F receives the face fluxes of that iterate. Returns (converged, residual evaluations)."""
+    F receives the face fluxes of that iterate. Returns (converged, residual evaluations).
+    muscl: the balance with MUSCL face states (solver.muscl_implicit: pentadiagonal Jacobian,
+    banded elimination with pivoting) instead of the cells' means (tridiagonal, Thomas)."""
     n = ph.size
     dL = np.empty(n + 1)
     dR = np.empty(n + 1)
+    dLt = np.empty(n + 1)
+    dRt = np.empty(n + 1)
+    D = np.empty((n + 1, 4) if muscl else (1, 4))     # MUSCL: dF_f / dphibar_{f-2 ... f+1}
+    Dt = np.empty_like(D)
+    A = np.empty((n, WIDTH) if muscl else (1, WIDTH))
     H = np.empty(n)
     lo = np.empty(n)
     di = np.empty(n)
@@ -172,13 +150,14 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
     c = np.empty(n)
     trial = np.empty(n)
     Ft = np.empty(n + 1)
-    dLt = np.empty(n + 1)
-    dRt = np.empty(n + 1)
     Ht = np.empty(n)
     scale = 0.0
     for i in range(n):
         scale += V[i] + N_old[i]
-    norm = residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR, H)
+    if muscl:
+        norm = residual_muscl(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H)
+    else:
+        norm = residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR, H)
     evals = 1
     last = np.inf                        # the last Newton update (relative, phibar units)
     for _ in range(max_newton):
@@ -187,20 +166,26 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
         if norm == 0.0 or (norm <= 1e-15 * scale and last <= 1e-10):
             return True, evals
         for i in range(n):
-            lo[i] = -dL[i]
-            di[i] = V[i] - dR[i] + dL[i + 1]
-            up[i] = dR[i + 1]
             rhs[i] = -H[i]
-        for i in range(n):
-            if V[i] == 0.0:              # pinched: its update is 0, decoupled from the rest
-                lo[i] = 0.0
-                up[i] = 0.0
-                di[i] = 1.0
-                if i > 0:
-                    up[i - 1] = 0.0
-                if i < n - 1:
-                    lo[i + 1] = 0.0
-        thomas(lo, di, up, rhs, dx, c)
+        if muscl:
+            jacobian(V, D, A)
+            if not band_solve(A, rhs, dx):
+                return False, evals
+        else:
+            for i in range(n):
+                lo[i] = -dL[i]
+                di[i] = V[i] - dR[i] + dL[i + 1]
+                up[i] = dR[i + 1]
+            for i in range(n):
+                if V[i] == 0.0:          # pinched: its update is 0, decoupled from the rest
+                    lo[i] = 0.0
+                    up[i] = 0.0
+                    di[i] = 1.0
+                    if i > 0:
+                        up[i - 1] = 0.0
+                    if i < n - 1:
+                        lo[i + 1] = 0.0
+            thomas(lo, di, up, rhs, dx, c)
         step = 0.0
         for i in range(n):
             if not np.isfinite(dx[i]):   # a zero pivot: cannot happen on an M-matrix, but
@@ -208,11 +193,16 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
             step = max(step, abs(dx[i]) / max(1.0, ph[i]))
         alpha = 1.0
         accepted = False
+        nt = norm
         for _ in range(12):              # backtracking on |H|_1 (Armijo, factor 1/2)
             for i in range(n):
                 trial[i] = max(ph[i] + alpha * dx[i], 0.0)
-            nt = residual(trial, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, Ft, dLt,
-                          dRt, Ht)
+            if muscl:
+                nt = residual_muscl(trial, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar,
+                                    Ft, Dt, Ht)
+            else:
+                nt = residual(trial, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, Ft,
+                              dLt, dRt, Ht)
             evals += 1
             if nt <= (1.0 - 1e-4 * alpha) * norm or nt == 0.0:
                 accepted = True
@@ -229,6 +219,10 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
             F[f] = Ft[f]
             dL[f] = dLt[f]
             dR[f] = dRt[f]
+        if muscl:
+            for f in range(n + 1):
+                for k in range(4):
+                    D[f, k] = Dt[f, k]
         norm = nt
         last = alpha * step
         if alpha == 1.0 and step <= 1e-12:   # a full step this small: quadratic convergence
@@ -238,7 +232,7 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
 
 @njit(cache=True, nogil=True)
 def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton,
-                       min_fraction, cfl, dqp_max, explicit_upto=0):
+                       min_fraction, cfl, dqp_max, explicit_upto=0, muscl=False):
     """Advance the particle contents N over one implicit fluid step of length dt by backward
     Euler (module docstring); the arguments are those of solver.transport.transport_step.
     explicit_upto: a step that the explicit kernel covers in at most this many CFL sub-steps
@@ -251,14 +245,17 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
     sub-steps of a step left to the explicit kernel), max phibar, particles injected,
     work = cells x residual or flux evaluations, explicit sub-steps of the fallback: pieces
     Newton could not converge at min_fraction).
+    muscl: the MUSCL face states in the balance (solver.muscl_implicit), and the explicit MUSCL
+    kernel where the explicit one takes over.
     """
     n = N.size
+    code = MUSCL if muscl else GODUNOV
     if explicit_upto > 0:
         m = cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max)
         if m <= explicit_upto:
             N, ph, m, phmax, injected = transport_step(N, V_old, V_new, kappa, swept, kappa_in,
-                                                       phi_in, dt, cfl, phstar, dqp_max, GODUNOV,
-                                                       kappa)
+                                                       phi_in, dt, cfl, phstar, dqp_max, code,
+                                                       kappa, muscl)
             return N, ph, m, phmax, injected, m * n, 0
     ph = np.empty(n)
     F = np.empty(n + 1)
@@ -289,7 +286,7 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
         for fc in range(n + 1):
             sw[fc] = f * swept[fc]
         ok, evals = backward_euler(ph, N0, V, kappa, sw, kappa_in, phi_in, f * dt, phstar,
-                                   max_newton, F)
+                                   max_newton, F, muscl)
         work += evals * n
         if ok:
             for i in range(n):
@@ -303,7 +300,7 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
                 Va[i] = V_old[i] + theta * (V_new[i] - V_old[i])
                 V[i] = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
             N, _, m, pm, inj = transport_step(N, Va, V, kappa, sw, kappa_in, phi_in, f * dt, cfl,
-                                              phstar, dqp_max, GODUNOV, kappa)
+                                              phstar, dqp_max, code, kappa, muscl)
             injected += inj
             explicit += m
             work += m * n

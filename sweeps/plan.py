@@ -37,9 +37,10 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
                 below marked [scheme]; a value given in the plan wins.
     dx          the fixed element size in l0 (scheme "paper" only; default 0.1 = 0.01 m on
                 the paper's l0 = 0.1 m); l0/dx an integer
-    transport   [scheme] "godunov" (converged default) or "donor" (the paper's upwind rule
-                read literally, a diagnostic: README "Particles and plugging"); "paper" for
-                and only for scheme "paper"
+    transport   [scheme] "godunov" (converged default), "muscl" (minmod face states, second
+                order: with subcells the flux at which plug times converge) or "donor" (the
+                paper's upwind rule read literally, a diagnostic: README "Particles and
+                plugging"); "paper" for and only for scheme "paper"
     blocking_at [scheme] "face" (converged default) or "upwind" (where B(w/a) is evaluated);
                 with scheme "paper" also "element" (its default: each element's own B)
     plug_phib   [scheme] the jamming concentration that marks a plug (solver.simulate.Options;
@@ -47,7 +48,7 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     transport_stepping  "implicit" (default: one monotone backward-Euler update per
                 step, solver.transport_implicit) or "explicit" (CFL sub-steps, whose work
                 grows like 1/(smallest tip cell)); the donor and paper fluxes always step
-                explicitly
+                explicitly; the Godunov and MUSCL fluxes step as given
     plug_entry_max, plug_tip_min   where a plug is entry (x_plug/l < plug_entry_max), tip
                 (x_plug/l > plug_tip_min) or mid (in between), 0 <= entry_max <= tip_min <= 1
     start       "closed" (default, the paper's closed initial crack) or "griffith" (uniformly

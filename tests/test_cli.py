@@ -107,11 +107,15 @@ def test_human_summary_and_negative_value_joined():
     rep.update(plug="tip", t_plug=60.0, l_plug=19.2, x_plug=18.9)
     assert "particles: plug tip at t = 60 s, l = 19.2 m, x = 18.9 m" in cli.human_summary(rep)
     assert "note:" not in cli.human_summary(rep)      # no leak-off: no resolution note
-    # a leak-off run below the leak-off cube's sub-cells says so; at them it does not
+    # a leak-off run below the leak-off cube's sub-cells or with another transport says so;
+    # at the cube's resolution and transport it does not
     leak = dict(rep, CL=1e-5, C=0.2, efficiency=0.8, outcome="plug", arrest_cause=None, Qmax=None,
                 pump_switches=0)
-    assert "the leak-off cube runs at --subcells 32" in cli.human_summary(leak)
+    assert ("the leak-off cube runs at --subcells 32 --transport muscl --transport-stepping "
+            "implicit") in cli.human_summary(leak)
     leak["options"] = dict(rep["options"], subcells=32)
+    assert "note:" in cli.human_summary(leak)         # the Godunov flux, not the cube's
+    leak["options"].update(transport="muscl", transport_stepping="implicit")
     assert "note:" not in cli.human_summary(leak)
     # `--E -1e9` must reach the range check (argparse alone says "expected one argument")
     p = phasemap("run", *with_value(BASE, "--E", "-1e9"))
@@ -170,7 +174,7 @@ BAD = [
     ("n-tip", BASE + ["--n-tip", "28", "--transport-stepping", "explicit"]),   # n = 24
     ("mesh", BASE + ["--mesh", "adaptive"]),
     ("start", BASE + ["--start", "open"]),
-    ("transport-stepping", BASE + ["--transport", "muscl", "--transport-stepping", "implicit"]),
+    ("transport-stepping", BASE + ["--transport-stepping", "sometimes"]),
     ("scheme", BASE + ["--scheme", "paper", "--transport", "muscl"]),
     ("subcells", BASE + ["--subcells", "0"]),
     ("subcells", BASE + ["--subcells", "2.5"]),
@@ -455,15 +459,18 @@ def test_bench_quick_measures_both_cases():
 
 
 def test_leakoff_note_names_the_plans_subcells():
-    """The run summary's note quotes the leak-off plan's own sub-cell count."""
+    """The run summary's note quotes the leak-off plan's own sub-cell count and transport."""
     from sweeps.plan import load
-    assert cli.LEAKOFF_SUBCELLS == load(ROOT / "sweeps" / "plans" / "leakoff.toml").subcells
+    plan = load(ROOT / "sweeps" / "plans" / "leakoff.toml")
+    assert cli.LEAKOFF_SUBCELLS == plan.subcells
+    assert cli.LEAKOFF_TRANSPORT == (plan.transport, plan.transport_stepping)
 
 
 def test_bench_plan_ray_case_is_the_plans_ray():
     """The bench's plan-ray plug case (`leakoff-tip`) runs the leak-off plan's own ray: its
     parameters are ray_params of the plan's spec, its options the spec's Options but the mesh
-    (which each rung sets), and its bounded rungs the ray's own mesh refined 1, 2, 4 times."""
+    (which each rung sets) and what the entry pins (the flux it was measured with), and its
+    bounded rungs the ray's own mesh refined 1, 2, 4 times."""
     import dataclasses
     from phasemap.bench import MESH_FIELDS, PLUG_CASES, _plug_case
     from phasemap.plug_ladder import plan_lam
@@ -476,8 +483,8 @@ def test_bench_plan_ray_case_is_the_plans_ray():
     assert prm == ray_params(ray)
     opt = ray_options(ray)
     assert bounded == tuple((opt.n, opt.n_tip, opt.tip_ratio, f) for f in (1, 2, 4))
-    assert kw == {f.name: getattr(opt, f.name) for f in dataclasses.fields(opt)
-                  if f.name not in MESH_FIELDS}
+    assert kw == {**{f.name: getattr(opt, f.name) for f in dataclasses.fields(opt)
+                     if f.name not in MESH_FIELDS}, **spec.get("options", {})}
     assert prm.C0 > 0.0 and kw["stop_at_arrest"] == plan.stop_at_arrest   # a leak-off ray
 
 
@@ -508,13 +515,18 @@ def test_particle_runs_default_to_the_sweeps_resolution():
 
 
 def test_muscl_transport_reaches_the_options_and_the_json(capsys):
-    """--transport muscl runs the second-order flux with explicit sub-steps, as the JSON says."""
+    """--transport muscl runs the second-order flux with explicit sub-steps by default and with
+    the backward-Euler update when asked, as the JSON says."""
     code, out, err = main_io(capsys, "run", "--case", "table2-midplug", "--transport", "muscl",
                              "--t-end", "2", "--json")
     assert code == 0, err
     d = json.loads(out)
     assert d["options"]["transport"] == "muscl"
     assert d["options"]["transport_stepping"] == "explicit"
+    code, out, err = main_io(capsys, "run", "--case", "table2-midplug", "--transport", "muscl",
+                             "--transport-stepping", "implicit", "--t-end", "2", "--json")
+    assert code == 0, err
+    assert json.loads(out)["options"]["transport_stepping"] == "implicit"
 
 
 def test_subcells_reach_the_options_and_the_json(capsys):

@@ -387,19 +387,23 @@ def test_predict_on_a_C_slice(syn):
     assert predict(ds, lam=30.0, Phi=0.2, C=0.0)["plug"] == "tip"
     assert predict(ds, lam=30.0, Phi=0.2)["C"] == 0.0                         # default C = 0
     assert out["cube_fluid_inlet"] == "pressure" and out["cube_Qn"] == 1.0
-    # the answer names the resolution the cube's rays ran on (its plan's mesh, sub-cells)
+    # the answer names the resolution the cube's rays ran on (its plan's mesh, sub-cells,
+    # particle transport)
     assert out["cube_resolution"] == dict(n=8, n_tip=2, tip_cell=SYN_PLAN.tip_cell,
-                                          tip_ratio=SYN_PLAN.tip_ratio, subcells=1)
+                                          tip_ratio=SYN_PLAN.tip_ratio, subcells=1,
+                                          transport="godunov", transport_stepping="implicit")
 
 
 def test_predict_names_the_cubes_subcells(syn):
-    """A cube built by a plan with particle sub-cells says so in every answer; a cube without
+    """A cube built by a plan with particle sub-cells and the MUSCL transport says so in every
+    answer; a cube without
     a recorded plan answers None there rather than guessing."""
     from dataclasses import replace
-    ds = _cube.build(replace(SYN_PLAN, subcells=32),
+    ds = _cube.build(replace(SYN_PLAN, subcells=32, transport="muscl"),
                      [fake_record(SYN_PLAN, lam, P, C, k) for (P, C), kinds in KINDS.items()
                       for lam, k in zip(LAMS, kinds)], LAMBDA_C)
-    assert predict(ds, lam=10.0, Phi=0.2, C=0.1)["cube_resolution"]["subcells"] == 32
+    res = predict(ds, lam=10.0, Phi=0.2, C=0.1)["cube_resolution"]
+    assert res["subcells"] == 32 and res["transport"] == "muscl"
     bare = ds.copy()
     del bare.attrs["plan"]
     assert predict(bare, lam=10.0, Phi=0.2, C=0.1)["cube_resolution"] is None

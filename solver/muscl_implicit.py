@@ -1,0 +1,165 @@
+"""Backward Euler with MUSCL face states: the implicit transport at second order in space.
+
+Why: on the particle sub-cells (solver.subgrid) the jammed cell's time converged slowly (order
+0.3-0.7 in the sub-cell size) with the first-order Godunov flux, whose numerical diffusion
+smears the dehydrating front of the particle-laden slurry that becomes the plug; the explicit
+MUSCL kernel (solver.transport, Heun sub-steps) converges it, but its CFL sub-steps in the small
+tip sub-cells cost 10-30 times the implicit update. This is the same MUSCL flux inside the
+backward-Euler balance of solver.transport_implicit:
+
+    H_i(phibar) = V_i phibar_i - N_old_i - F_i + F_{i+1},
+    F_f = dt G_f(phibar_L, phibar_R) - s_f min(phibar_R if s_f > 0 else phibar_L, 1),
+
+with phibar_L, phibar_R the face states of solver.transport.muscl_states (each cell's phibar
+moved to the face by half its minmod slope, zero slope in the first and last cells) instead of
+the two cells' means; the inlet face stays the first-order Godunov face of the injected state.
+
+Bounds and conservation. Backward Euler is strong-stability preserving at every step size
+(its SSP coefficient is infinite: Gottlieb, Shu & Tadmor 2001, SIAM Rev. 43): where forward
+Euler with a spatial operator keeps the solution inside [min, max] of its neighbours for small
+steps, as MUSCL-minmod does, the exact backward-Euler solution keeps it for any step. Newton's
+iterates are projected onto phibar >= 0; contents are formed from the final fluxes, so they
+telescope (particle mass to round-off) whatever the residual, and what a packed cell cannot
+hold goes to the compaction flux (solver.transport.squeeze) as in the first-order kernel. The
+Jacobian is pentadiagonal (F_f depends on the cells f - 2 ... f + 1) and, unlike the
+first-order one, not an M-matrix, so it is solved by banded Gaussian elimination with partial
+pivoting (band_solve). Newton itself, its stopping rules and the splitting of a piece it does
+not converge (below the smallest fraction the explicit MUSCL kernel finishes it) are
+solver.transport_implicit's (backward_euler and transport_implicit with muscl=True).
+"""
+import numpy as np
+from numba import njit
+
+from .rheology import Qp, Qp_d
+from .transport import cell_balances, godunov_q
+
+KL = 2          # sub-diagonals of the Jacobian; its super-diagonals too
+WIDTH = 3 * KL + 1   # a row's stored columns: r - KL ... r + 2 KL (room for the pivoting fill)
+
+
+@njit(cache=True, nogil=True)
+def _slope(ph, i):
+    """(minmod slope of cell i, d slope/d phibar_{i-1}, d/d phibar_i, d/d phibar_{i+1});
+    zero in the first and last cells, as solver.transport.muscl_states."""
+    n = ph.size
+    if i < 1 or i + 1 >= n:
+        return 0.0, 0.0, 0.0, 0.0
+    a = ph[i] - ph[i - 1]
+    b = ph[i + 1] - ph[i]
+    if a * b <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    if abs(a) < abs(b):
+        return a, -1.0, 1.0, 0.0
+    return b, 0.0, -1.0, 1.0
+
+
+@njit(cache=True, nogil=True)
+def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H):
+    """H(phibar) of the module docstring and the face fluxes F (n + 1) with D[f, c] = dF_f /
+    d phibar_{f-2+c} (c = 0 ... 3); returns the L1 norm of H."""
+    n = ph.size
+    qstar = Qp(phstar)
+    for f in range(n + 1):
+        for c in range(4):
+            D[f, c] = 0.0
+    qi, dqi = Qp_d(phi_in)
+    q0, dq0 = Qp_d(ph[0])
+    g, a, b = godunov_q(kappa_in, phi_in, ph[0], phstar, qi, dqi, q0, dq0, qstar)
+    F[0] = dt * g
+    D[0, 2] = dt * b                    # face 0's right cell is cell 0 (c = 2: f - 2 + 2)
+    for f in range(1, n):
+        i = f - 1
+        sl, l0, l1, l2 = _slope(ph, i)       # in cells i - 1, i, i + 1 = f - 2, f - 1, f
+        sr, r0, r1, r2 = _slope(ph, f)       # in cells f - 1, f, f + 1
+        phl = ph[i] + 0.5 * sl
+        phr = ph[f] - 0.5 * sr
+        qL, dqL = Qp_d(phl)
+        qR, dqR = Qp_d(phr)
+        g, a, b = godunov_q(kappa[f], phl, phr, phstar, qL, dqL, qR, dqR, qstar)
+        s = swept[f]
+        # ALE upwind on the face state, at most packed slurry (solver.transport_implicit)
+        if s > 0.0:
+            F[f] = dt * g - s * min(phr, 1.0)
+            a_l, a_r = dt * a, dt * b - (s if phr < 1.0 else 0.0)
+        else:
+            F[f] = dt * g - s * min(phl, 1.0)
+            a_l, a_r = dt * a - (s if phl < 1.0 else 0.0), dt * b
+        # chain rule: phl = ph[i] + sl/2 over cells f-2, f-1, f; phr = ph[f] - sr/2 over f-1, f, f+1
+        D[f, 0] += a_l * 0.5 * l0
+        D[f, 1] += a_l * (1.0 + 0.5 * l1) - a_r * 0.5 * r0
+        D[f, 2] += a_l * 0.5 * l2 + a_r * (1.0 - 0.5 * r1)
+        D[f, 3] += -a_r * 0.5 * r2
+    F[n] = 0.0
+    return cell_balances(ph, N_old, V, F, H)
+
+
+@njit(cache=True, nogil=True)
+def jacobian(V, D, A):
+    """dH/dphibar in row band storage: A[r, c - r + KL] for the columns c = r - KL ... r + KL
+    (the remaining KL columns of each row are the fill of band_solve's pivoting). Row i:
+    V_i on the diagonal, - dF_i + dF_{i+1}; a pinched cell (V = 0) is decoupled (its row the
+    identity, its column zero elsewhere: its update is 0)."""
+    n = V.size
+    for r in range(n):
+        for c in range(WIDTH):
+            A[r, c] = 0.0
+    for i in range(n):
+        if V[i] == 0.0:
+            A[i, KL] = 1.0
+            continue
+        A[i, KL] += V[i]
+        for c in range(4):            # F_i over cells i - 2 ... i + 1; F_{i+1} over i - 1 ... i + 2
+            j = i - 2 + c
+            if 0 <= j < n and V[j] > 0.0:
+                A[i, j - i + KL] -= D[i, c]
+            j = i - 1 + c
+            if 0 <= j < n and V[j] > 0.0:
+                A[i, j - i + KL] += D[i + 1, c]
+
+
+@njit(cache=True, nogil=True)
+def band_solve(A, rhs, x):
+    """Solve the banded system of `jacobian` (overwritten) for x by Gaussian elimination with
+    partial pivoting among the KL rows below each pivot. Returns False on a zero pivot."""
+    n = rhs.size
+    b = rhs.copy()
+    row = np.empty(WIDTH)
+    for k in range(n):
+        # the pivot among rows k ... k + KL of column k (stored at offset k - r + KL)
+        p = k
+        best = abs(A[k, KL])
+        for r in range(k + 1, min(k + KL + 1, n)):
+            v = abs(A[r, k - r + KL])
+            if v > best:
+                best = v
+                p = r
+        if best == 0.0:
+            return False
+        if p != k:
+            # swap rows k and p over the columns k ... k + 2 KL (their only non-zeros now)
+            for c in range(k, min(k + 2 * KL + 1, n)):
+                ck, cp = c - k + KL, c - p + KL
+                v = A[k, ck]
+                A[k, ck] = A[p, cp] if cp < WIDTH else 0.0
+                if cp < WIDTH:
+                    A[p, cp] = v
+            v = b[k]
+            b[k] = b[p]
+            b[p] = v
+        piv = A[k, KL]
+        for c in range(WIDTH):
+            row[c] = A[k, c]
+        for r in range(k + 1, min(k + KL + 1, n)):
+            m = A[r, k - r + KL] / piv
+            if m == 0.0:
+                continue
+            A[r, k - r + KL] = 0.0
+            for c in range(k + 1, min(k + 2 * KL + 1, n)):
+                A[r, c - r + KL] -= m * row[c - k + KL]
+            b[r] -= m * b[k]
+    for k in range(n - 1, -1, -1):
+        s = b[k]
+        for c in range(k + 1, min(k + 2 * KL + 1, n)):
+            s -= A[k, c - k + KL] * x[c]
+        x[k] = s / A[k, KL]
+    return True

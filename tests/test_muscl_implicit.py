@@ -1,0 +1,156 @@
+"""Backward Euler with MUSCL face states (solver.muscl_implicit): its Jacobian, its banded
+solver, conservation and bounds on hard random steps, and convergence to exact Riemann
+solutions at Courant numbers past the explicit limit, less diffusive than the first-order
+implicit update on the same steps."""
+import numpy as np
+import pytest
+
+from solver.muscl_implicit import KL, WIDTH, band_solve, jacobian, residual
+from solver.simulate import IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION
+from solver.transport import DQP_MAX, PHIB_STAR
+from solver.transport_implicit import transport_implicit
+from tests.test_transport import _hard_case, exact_riemann
+
+
+def implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt, muscl=True):
+    """One implicit transport step with the solver's Newton controls."""
+    return transport_implicit(N, V_old, V_new, kap, swept, kappa_in, phi_in, dt, PHIB_STAR,
+                              IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, 0.5, DQP_MAX, 0,
+                              muscl)
+
+
+def _dense(A):
+    """The dense matrix of jacobian's row band storage (columns r - KL ... r + KL)."""
+    n = A.shape[0]
+    M = np.zeros((n, n))
+    for r in range(n):
+        for c in range(max(0, r - KL), min(n, r + KL + 1)):
+            M[r, c] = A[r, c - r + KL]
+    return M
+
+
+def test_jacobian_is_the_residuals_derivative():
+    """At random smooth states (no two neighbours' differences equal in size, no minmod
+    switch or Godunov min/max switch within the perturbation) the pentadiagonal Jacobian equals
+    central differences of H to 1e-6 relative (step 1e-7; the Q^p table is C^1)."""
+    rng = np.random.default_rng(5)
+    h = 1e-7
+    checked = 0
+    for _ in range(60):
+        n = int(rng.integers(5, 25))
+        ph = np.sort(rng.uniform(0.05, 0.95, n))[::rng.choice([-1, 1])].copy()
+        ph += rng.normal(0, 0.02, n)           # some extrema, where minmod clips to zero
+        V = rng.uniform(0.5, 2.0, n) / n
+        N_old = rng.uniform(0, 1, n) * V
+        kap = rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 2.0, n + 1)
+        swept = rng.uniform(-0.2, 0.2, n + 1) / n
+        F, D, H = np.empty(n + 1), np.empty((n + 1, 4)), np.empty(n)
+        args = (N_old, V, kap, swept, 1.0, 0.2, 0.3, PHIB_STAR)
+        residual(ph, *args, F, D, H)
+        A = np.empty((n, WIDTH))
+        jacobian(V, D, A)
+        J = _dense(A)
+        Ffd = np.empty(n + 1)
+        for j in range(n):
+            Hp, Hm = np.empty(n), np.empty(n)
+            p, m = ph.copy(), ph.copy()
+            p[j] += h
+            m[j] -= h
+            Dp, Dm = np.empty((n + 1, 4)), np.empty((n + 1, 4))
+            residual(p, *args, Ffd, Dp, Hp)
+            residual(m, *args, Ffd, Dm, Hm)
+            # a kink inside [ph - h, ph + h] shows as different one-sided Jacobians: skip it
+            Ap, Am = np.empty((n, WIDTH)), np.empty((n, WIDTH))
+            jacobian(V, Dp, Ap)
+            jacobian(V, Dm, Am)
+            if not np.allclose(Ap, Am, rtol=1e-4, atol=1e-6):
+                continue
+            fd = (Hp - Hm) / (2 * h)
+            assert np.allclose(J[:, j], fd, rtol=1e-6, atol=1e-8), (j, J[:, j], fd)
+            checked += 1
+    assert checked > 400
+
+
+def test_band_solve_with_pivoting():
+    """band_solve equals a dense solve to 1e-10 on random pentadiagonal systems, also where
+    the diagonal vanishes (pivoting needed), and reports a singular column."""
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        n = int(rng.integers(1, 30))
+        A = np.zeros((n, WIDTH))
+        for r in range(n):
+            for c in range(max(0, r - KL), min(n, r + KL + 1)):
+                A[r, c - r + KL] = rng.normal()
+            if rng.random() < 0.3:
+                A[r, KL] = 0.0
+        M = _dense(A)
+        if abs(np.linalg.det(M)) < 1e-6:
+            continue
+        b = rng.normal(size=n)
+        x = np.empty(n)
+        assert band_solve(A.copy(), b, x)
+        assert np.allclose(x, np.linalg.solve(M, b), rtol=1e-10, atol=1e-10)
+    A = np.zeros((4, WIDTH))
+    A[:, KL] = 1.0
+    A[2, :] = 0.0                               # a zero row: no pivot in column 2
+    assert not band_solve(A, np.ones(4), np.empty(4))
+
+
+def test_conserves_and_stays_bounded_on_hard_inputs():
+    """On 300 random hard steps (solver.transport_implicit's test cases: both flow directions,
+    blocked faces, ALE sweeps, volumes changing threefold, pinched cells, Courant numbers to
+    ~1e3): particle content changes by the injected amount to round-off (1e-14 of the content:
+    contents come from telescoping fluxes), 0 <= phibar <= 1, whatever the solve needed. Newton
+    on the minmod kinks converges in one piece less often than the first-order update's (measured
+    185 of 300, against 280; 113 split into smaller pieces, 2 finished by the explicit MUSCL
+    kernel): the floors below guard that, with a margin, as a regression of the solver's cost."""
+    rng = np.random.default_rng(7)
+    whole = explicit = 0
+    for _ in range(300):
+        M = int(rng.integers(2, 60))
+        N, V_old, V_new, kap, swept, kin, phi_in = _hard_case(rng, M)
+        N0 = N.sum()
+        dt = 10.0 ** rng.uniform(-3, 1)
+        N1, ph, pieces, phmax, inj, work, expl = implicit(N.copy(), V_old, V_new, kap, swept,
+                                                          kin, phi_in, dt)
+        whole += pieces == 1 and expl == 0
+        explicit += expl > 0
+        assert abs(N1.sum() - N0 - inj) <= 1e-14 * max(N0 + abs(inj), 1e-300)
+        assert N1.min() >= 0.0 and ph.min() >= 0.0 and ph.max() <= 1.0 and phmax <= 1.0
+    assert whole >= 170 and explicit <= 5, (whole, explicit)
+
+
+def _riemann(uL, uR, M, T, courant, muscl, L=6.0, x0=3.0):
+    dx = L / M
+    xc = (np.arange(M) + 0.5) * dx
+    ph = np.where(xc < x0, uL, uR)
+    V = np.full(M, dx)
+    N = ph * V
+    kap = np.ones(M + 1)
+    swept = np.zeros(M + 1)
+    steps = int(np.ceil(T / (courant * dx / DQP_MAX)))
+    dt = T / steps
+    total = N.sum()
+    for _ in range(steps):
+        N, ph, pieces, phmax, inj, work, expl = implicit(N, V, V, kap, swept, 1.0, uL, dt, muscl)
+        total += inj
+        assert ph.min() >= 0.0 and ph.max() <= 1.0
+    assert abs(N.sum() - total) < 1e-12
+    ex = exact_riemann(uL, uR, 1.0, (xc - x0) / T)
+    band = np.abs(xc - x0) < 1.5
+    return np.sum(np.abs(ph - ex)[band]) * dx
+
+
+@pytest.mark.parametrize("uL,uR", [(0.2, 0.0), (0.0, 0.6), (0.3, 0.9), (0.9, 0.2), (0.6, 0.1)])
+def test_riemann_converges_at_large_courant_and_smears_less(uL, uR):
+    """At Courant number 4 (past the explicit limit) the implicit MUSCL update converges to the
+    exact entropy solution with the step refined with the cells: L1 order >= 0.4 per halving
+    (1/2 is what a limited scheme guarantees on discontinuous data; measured 0.51-1.01),
+    content changes by the inflow exactly, 0 <= phibar <= 1; and its error on 1200 cells is
+    below the first-order implicit update's on the same steps (measured 0.74-0.86 of it: at
+    Courant 4 backward Euler's own smearing, ~C times the spatial one, dominates both)."""
+    errs = [_riemann(uL, uR, M, 2.0, 4.0, True) for M in (300, 600, 1200)]
+    order = np.log2(errs[0] / errs[1]), np.log2(errs[1] / errs[2])
+    assert min(order) > 0.4, (errs, order)
+    first = _riemann(uL, uR, 1200, 2.0, 4.0, False)
+    assert errs[-1] < first, (errs[-1], first)
