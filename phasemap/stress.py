@@ -15,7 +15,8 @@
   the free inflow to far above it). A quarter of the cases with face blocking run their
   particles on 2 to 32 sub-cells per cell (Options.subcells; their own random stream, so the
   other draws are those of the sample before sub-cells), and 0 <= phibar <= 1 is judged on the
-  sub-cells too (Result.phib_sub).
+  sub-cells too (Result.phib_sub). A quarter of all cases, drawn on a third stream, run the
+  implicit MUSCL transport (transport "muscl", stepping "implicit": the leak-off plan's).
 `check(result)` says which invariant a Result violates (True = violated), see INVARIANTS;
 `run_stress(n, seed, workers)` runs them all (in worker processes when workers > 1) and sums up.
 A pressure above P_w at a record whose inlet flux is negative is backflow out of the fracture
@@ -68,6 +69,8 @@ LEAK_SHARE, PUMP_SHARE = 0.4, 0.3
 SUBCELL_SHARE = 0.25       # cases with particle sub-cells (Options.subcells; face blocking only)
 SUBCELL_CHOICES = (2, 4, 8, 16, 32)   # 32: the leak-off cube's
 SUBCELL_STREAM = 7         # the sub-cell draws' own random stream (numpy SeedSequence entropy)
+MUSCL_SHARE = 0.25         # cases with the implicit MUSCL transport (solver.muscl_implicit)
+MUSCL_STREAM = 11          # their own random stream
 
 
 # ---------------------------------------------------------------------------------- cases
@@ -206,6 +209,10 @@ def cases(n, seed=0):
     for case in out:
         if sub.random() < SUBCELL_SHARE and case["options"].get("blocking_at") == "face":
             case["options"]["subcells"] = int(sub.choice(SUBCELL_CHOICES))
+    mus = np.random.default_rng([seed, MUSCL_STREAM])
+    for case in out:
+        if mus.random() < MUSCL_SHARE:
+            case["options"].update(transport="muscl", transport_stepping="implicit")
     return out
 
 

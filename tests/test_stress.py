@@ -131,6 +131,22 @@ def test_a_share_of_the_cases_runs_particle_sub_cells(monkeypatch):
     assert stress.cases(500) == bare
 
 
+def test_a_share_of_the_cases_runs_the_implicit_muscl_transport(monkeypatch):
+    """About a quarter of all cases run the implicit MUSCL transport (valid Options), drawn
+    apart: without them every case is what the sample was before."""
+    cs = stress.cases(500)
+    mu = [c["options"].get("transport") == "muscl" for c in cs]
+    assert 0.15 * len(cs) < sum(mu) < 0.35 * len(cs)
+    for c, m in zip(cs, mu):
+        o = stress.options_of(c)
+        assert (o.transport, o.transport_stepping) == (("muscl", "implicit") if m else
+                                                       ("godunov", "implicit"))
+    bare = [dict(c, options={k: v for k, v in c["options"].items()
+                             if k not in ("transport", "transport_stepping")}) for c in cs]
+    monkeypatch.setattr(stress, "MUSCL_SHARE", 0.0)
+    assert stress.cases(500) == bare
+
+
 @pytest.mark.parametrize("bad", [0, -1, "x", "1.5", True])
 def test_bad_n_is_an_input_error(bad):
     with pytest.raises(InputError) as e:
