@@ -92,9 +92,9 @@ class Options:
     kernel: table2-screenout's tip plug at 16.97 s implicit, 16.38 s explicit); "explicit": CFL
     sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)); with MUSCL of only
     the cells the particles can reach in the step (solver.transport.reach_substeps; the
-    Godunov kernel keeps the whole crack's count, which its implicit update shares). The donor and paper
-    fluxes always step explicitly (Options sets "explicit" for them: they have no implicit
-    update).
+    Godunov kernel keeps the whole crack's count, which its implicit update shares). The
+    donor and paper fluxes always step explicitly (Options sets "explicit" for them: they
+    have no implicit update).
     cfl: Courant number of the explicit particle sub-steps. plug_phib: the concentration at
     which a cell counts as jammed (the paper's plug is phibar = 1, §2.2; reached only
     asymptotically, hence a value just below 1; see `Result.plug`).

@@ -50,6 +50,11 @@ switch. If Newton does not converge in max_newton iterations the step is split i
 never a failure). The work is counted as cells x residual evaluations, the measure bench
 compares with explicit sub-steps x cells.
 
+With muscl=True (transport "muscl", stepping "implicit") the same driver and Newton solve the
+balance with MUSCL face states instead of the cells' means (solver.muscl_implicit: its bounds
+argument, its pentadiagonal Jacobian and banded solver), and the explicit MUSCL kernel takes
+the fallback and the cheap steps.
+
 Where the explicit kernel would need only a few CFL sub-steps (explicit_upto, 4 in
 solver.simulate) the step is left to it: there it is cheaper than a Newton solve and less
 diffusive, and, being monotone under its CFL limit, the composition of steps stays monotone.
