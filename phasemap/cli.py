@@ -33,7 +33,7 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MAX_STEPS = 0, 1, 2, 3
 _LEAKOFF_PLAN = _load_plan(os.path.join(os.path.dirname(os.path.dirname(
     os.path.abspath(__file__))), "sweeps", "plans", "leakoff.toml"))
 LEAKOFF_SUBCELLS = _LEAKOFF_PLAN.subcells
-LEAKOFF_TRANSPORT = (_LEAKOFF_PLAN.transport or "godunov", _LEAKOFF_PLAN.transport_stepping)
+LEAKOFF_TRANSPORT = (_LEAKOFF_PLAN.transport, _LEAKOFF_PLAN.transport_stepping)  # resolved
 
 # the valid range of every numeric `run` flag, as said in error messages (the solver enforces the
 # ranges of the physical inputs itself; these strings are for messages about text that is not a

@@ -17,6 +17,7 @@ import math
 import numpy as np
 
 from solver.params import InputError, Physical
+from sweeps.plan import SCHEME_DEFAULTS, Plan
 
 from . import regimes
 
@@ -126,9 +127,10 @@ def cube_resolution(ds):
     out = {k: plan[k] for k in keys if k in plan}
     if plan.get("scheme") != "paper":
         out["subcells"] = int(plan.get("subcells", 1))
-        # None: the converged scheme's default flux (sweeps.plan)
-        out["transport"] = plan.get("transport") or "godunov"
-        out["transport_stepping"] = plan.get("transport_stepping") or "implicit"
+        # a plan that left them unset ran on its scheme's and the Plan's defaults
+        out["transport"] = (plan.get("transport")
+                            or SCHEME_DEFAULTS[plan.get("scheme", "converged")]["transport"])
+        out["transport_stepping"] = plan.get("transport_stepping") or Plan.transport_stepping
     return out
 
 

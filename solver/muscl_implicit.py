@@ -31,26 +31,10 @@ import numpy as np
 from numba import njit
 
 from .rheology import Qp, Qp_d
-from .transport import cell_balances, godunov_q
+from .transport import cell_balances, cell_slope, godunov_q
 
 KL = 2          # sub-diagonals of the Jacobian; its super-diagonals too
 WIDTH = 3 * KL + 1   # a row's stored columns: r - KL ... r + 2 KL (room for the pivoting fill)
-
-
-@njit(cache=True, nogil=True)
-def _slope(ph, i):
-    """(minmod slope of cell i, d slope/d phibar_{i-1}, d/d phibar_i, d/d phibar_{i+1});
-    zero in the first and last cells, as solver.transport.muscl_states."""
-    n = ph.size
-    if i < 1 or i + 1 >= n:
-        return 0.0, 0.0, 0.0, 0.0
-    a = ph[i] - ph[i - 1]
-    b = ph[i + 1] - ph[i]
-    if a * b <= 0.0:
-        return 0.0, 0.0, 0.0, 0.0
-    if abs(a) < abs(b):
-        return a, -1.0, 1.0, 0.0
-    return b, 0.0, -1.0, 1.0
 
 
 @njit(cache=True, nogil=True)
@@ -59,18 +43,17 @@ def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H):
     d phibar_{f-2+c} (c = 0 ... 3); returns the L1 norm of H."""
     n = ph.size
     qstar = Qp(phstar)
-    for f in range(n + 1):
-        for c in range(4):
-            D[f, c] = 0.0
     qi, dqi = Qp_d(phi_in)
     q0, dq0 = Qp_d(ph[0])
     g, a, b = godunov_q(kappa_in, phi_in, ph[0], phstar, qi, dqi, q0, dq0, qstar)
     F[0] = dt * g
+    D[0, 0] = D[0, 1] = D[0, 3] = 0.0
     D[0, 2] = dt * b                    # face 0's right cell is cell 0 (c = 2: f - 2 + 2)
+    sr, r0, r1, r2 = cell_slope(ph, 0)
     for f in range(1, n):
         i = f - 1
-        sl, l0, l1, l2 = _slope(ph, i)       # in cells i - 1, i, i + 1 = f - 2, f - 1, f
-        sr, r0, r1, r2 = _slope(ph, f)       # in cells f - 1, f, f + 1
+        sl, l0, l1, l2 = sr, r0, r1, r2      # cell i's slope, in cells i - 1, i, i + 1
+        sr, r0, r1, r2 = cell_slope(ph, f)   # cell f's, in cells f - 1, f, f + 1
         phl = ph[i] + 0.5 * sl
         phr = ph[f] - 0.5 * sr
         qL, dqL = Qp_d(phl)
@@ -85,10 +68,12 @@ def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H):
             F[f] = dt * g - s * min(phl, 1.0)
             a_l, a_r = dt * a - (s if phl < 1.0 else 0.0), dt * b
         # chain rule: phl = ph[i] + sl/2 over cells f-2, f-1, f; phr = ph[f] - sr/2 over f-1, f, f+1
-        D[f, 0] += a_l * 0.5 * l0
-        D[f, 1] += a_l * (1.0 + 0.5 * l1) - a_r * 0.5 * r0
-        D[f, 2] += a_l * 0.5 * l2 + a_r * (1.0 - 0.5 * r1)
-        D[f, 3] += -a_r * 0.5 * r2
+        D[f, 0] = a_l * 0.5 * l0
+        D[f, 1] = a_l * (1.0 + 0.5 * l1) - a_r * 0.5 * r0
+        D[f, 2] = a_l * 0.5 * l2 + a_r * (1.0 - 0.5 * r1)
+        D[f, 3] = -a_r * 0.5 * r2
+    for c in range(4):
+        D[n, c] = 0.0                   # the tip face is shut
     F[n] = 0.0
     return cell_balances(ph, N_old, V, F, H)
 

@@ -691,8 +691,7 @@ class _Particles:
         else:
             self.Nf, self.phf, m, phmax, injected = transport_step(
                 self.Nf, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,
-                PHIB_STAR, DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r,
-                self.opt.transport == "muscl")
+                PHIB_STAR, DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r)
             work = m * self.Nf.size
         if self.k > 1:              # the fluid cells hold their sub-cells' sums
             self.N = cell_sums(self.Nf, self.k)

@@ -234,7 +234,7 @@ def reach_substeps(N, rate, cfl, stages):
 
 @njit(cache=True, nogil=True)
 def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phstar, dqp_max,
-                   flux_code, kappa_r, reach=False):
+                   flux_code, kappa_r):
     """Advance the particle contents N over one implicit step of length dt.
 
     kappa: face coefficients (n + 1; face 0 = inlet, face n = tip, both unused here);
@@ -256,18 +256,19 @@ def transport_step(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, cfl, phs
     construction. MUSCL (3) is the Godunov flux between the face states of muscl_states, with
     Heun sub-steps (a convex combination of two forward-Euler ones) and the compaction flux; a
     diagnostic of the first-order flux's smearing. kappa_r is read only by PAPER (pass kappa
-    otherwise). reach: with the Godunov or MUSCL flux, sub-step only the cells the particles can
-    reach within the step (reach_substeps; the same scheme, at the Courant number of those
-    cells alone).
+    otherwise). MUSCL sub-steps only the cells the particles can reach within the step
+    (reach_substeps: the same scheme, at the Courant number of those cells alone); the others
+    keep the whole crack's count (the Godunov kernel's results, shared by the implicit update's
+    cheap steps, stay as they were measured).
     Returns (N, phibar at the end, sub-steps, max phibar seen, particles injected).
     """
     n = N.size
     kmax = np.maximum(np.abs(kappa), np.abs(kappa_r))
     rate = cell_rates(V_old, V_new, kmax, swept, kappa_in, dt, dqp_max)
-    if reach and (flux_code == GODUNOV or flux_code == MUSCL):
-        # only the cells the particles can reach within the step are sub-stepped (the others'
-        # fluxes are exactly 0); the paper's diagnostics keep the whole crack's CFL count
-        m, u = reach_substeps(N, rate, cfl, 2 if flux_code == MUSCL else 1)
+    if flux_code == MUSCL:
+        # only the cells the particles can reach within the step (two stages a sub-step) are
+        # sub-stepped: the others' fluxes are exactly 0
+        m, u = reach_substeps(N, rate, cfl, 2)
     else:
         m, u = _substeps(rate.max(), cfl), n
     dth = 1.0 / m
@@ -345,14 +346,27 @@ def _minmod(a, b):
 
 
 @njit(cache=True, nogil=True)
+def cell_slope(ph, i):
+    """(minmod slope of cell i, its derivatives in phibar_{i-1}, phibar_i, phibar_{i+1}): the
+    smaller of the two neighbour differences where they share a sign, else 0; zero in the first
+    and last cells."""
+    n = ph.size
+    if i < 1 or i + 1 >= n:
+        return 0.0, 0.0, 0.0, 0.0
+    a = ph[i] - ph[i - 1]
+    b = ph[i + 1] - ph[i]
+    if a * b <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    if abs(a) < abs(b):
+        return a, -1.0, 1.0, 0.0
+    return b, 0.0, -1.0, 1.0
+
+
+@njit(cache=True, nogil=True)
 def muscl_states(ph, f):
     """Face f's left and right states, each cell's phibar moved to the face by half its minmod
-    slope (zero in the first and last cells): between their neighbours' values, so in [0, 1]."""
-    n = ph.size
-    i = f - 1
-    sl = _minmod(ph[i] - ph[i - 1], ph[i + 1] - ph[i]) if i >= 1 else 0.0
-    sr = _minmod(ph[f] - ph[f - 1], ph[f + 1] - ph[f]) if f + 1 < n else 0.0
-    return ph[i] + 0.5 * sl, ph[f] - 0.5 * sr
+    slope (cell_slope): between their neighbours' values, so in [0, 1]."""
+    return ph[f - 1] + 0.5 * cell_slope(ph, f - 1)[0], ph[f] - 0.5 * cell_slope(ph, f)[0]
 
 
 @njit(cache=True, nogil=True)

@@ -222,12 +222,14 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
             H[i] = Ht[i]
         for f in range(n + 1):
             F[f] = Ft[f]
-            dL[f] = dLt[f]
-            dR[f] = dRt[f]
         if muscl:
             for f in range(n + 1):
                 for k in range(4):
                     D[f, k] = Dt[f, k]
+        else:
+            for f in range(n + 1):
+                dL[f] = dLt[f]
+                dR[f] = dRt[f]
         norm = nt
         last = alpha * step
         if alpha == 1.0 and step <= 1e-12:   # a full step this small: quadratic convergence
@@ -260,7 +262,7 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
         if m <= explicit_upto:
             N, ph, m, phmax, injected = transport_step(N, V_old, V_new, kappa, swept, kappa_in,
                                                        phi_in, dt, cfl, phstar, dqp_max, code,
-                                                       kappa, muscl)
+                                                       kappa)
             return N, ph, m, phmax, injected, m * n, 0
     ph = np.empty(n)
     F = np.empty(n + 1)
@@ -305,7 +307,7 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
                 Va[i] = V_old[i] + theta * (V_new[i] - V_old[i])
                 V[i] = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
             N, _, m, pm, inj = transport_step(N, Va, V, kappa, sw, kappa_in, phi_in, f * dt, cfl,
-                                              phstar, dqp_max, code, kappa, muscl)
+                                              phstar, dqp_max, code, kappa)
             injected += inj
             explicit += m
             work += m * n
