@@ -52,19 +52,27 @@ def run_bench(quick=False, paper=False, out=None, path="outputs/bench.md",
               plug_case=("dense-entry", "table2-midplug", "leakoff-tip")):
     """Print the table (and write it to `path`, atomically); return its rows. plug_case: the
     plugged rays of the fixed-against-bounded t_plug comparison (keys of PLUG_CASES)."""
+    if out is not None:
+        return _bench(quick, paper, out, plug_case)
+    return write_lines(lambda emit: _bench(quick, paper, emit, plug_case), path)
+
+
+def write_lines(measure, path):
+    """Run measure(out) printing each line it emits, then write the lines to `path`
+    (atomically; not when path is None); returns what measure returns."""
     lines = []
 
     def emit(text):
         lines.append(text)
         print(text, flush=True)
 
-    rows = _bench(quick, paper, out or emit, plug_case)
-    if path and out is None:
+    got = measure(emit)
+    if path:
         from sweeps.atomic import atomic_text
         with atomic_text(path) as fh:
             fh.write("\n".join(lines) + "\n")
         print(f"# written to {path}")
-    return rows
+    return got
 
 
 def machine_probe(reps=400):
@@ -129,6 +137,41 @@ def _bench(quick, paper, out, plug_case=("dense-entry",)):
         for case in ((plug_case,) if isinstance(plug_case, str) else plug_case):
             rows += _bench_plug(case, out)
     return rows
+
+
+def plan_ray_walls(plan_name="leakoff", out=print):
+    """Every ray of a plan at the plan's own resolution, one after the other in this process
+    after the kernels are loaded (one core; wall of the simulation alone, as run_ray records
+    it): outcome, plug time, steps, wall; then the plugging rays' walls against issue 12's
+    "a plugging run at the default resolution <= 1 s after JIT". Returns the records."""
+    from sweeps.plan import load
+    from sweeps.rays import ray_spec, run_ray
+    from .cli_maps import PLANS
+    from .plug_ladder import plan_rays
+    plan = load(PLANS / f"{plan_name}.toml")
+    rays = plan_rays(plan)
+    run_ray(ray_spec(plan, rays[-1][1], rays[-1][0], rays[-1][2], what="plug"))   # JIT, tables
+    out(f"# plan '{plan_name}' at its own resolution (n = {plan.n} + tip cells, subcells = "
+        f"{plan.subcells}, transport {plan.transport} {plan.transport_stepping}): every ray to "
+        "its plug or end, one core, after JIT")
+    out("| Phi | lam | C | outcome | t_plug T* | steps | wall s |")
+    out("|---:|---:|---:|---|---:|---:|---:|")
+    recs = []
+    for Phi, lam, C in rays:
+        rec = run_ray(ray_spec(plan, lam, Phi, C, what="plug"))
+        recs.append(rec)
+        t = "-" if rec["t_plug"] is None else f"{rec['t_plug']:.4g}"
+        what = rec["plug"] if rec["t_plug"] is not None else rec["outcome"]
+        out(f"| {Phi:g} | {lam:.4g} | {C:g} | {what} | {t} | {rec['n_steps']} | "
+            f"{rec['wall_s']:.2f} |")
+    walls = np.array([r["wall_s"] for r in recs if r["t_plug"] is not None])
+    if walls.size:
+        out(f"# plugging rays: {walls.size}; wall min / median / max {walls.min():.2f} / "
+            f"{np.median(walls):.2f} / {walls.max():.2f} s; within 1 s: "
+            f"{int(np.sum(walls <= 1.0))}")
+    every = np.array([r["wall_s"] for r in recs])
+    out(f"# all {every.size} rays: {every.sum():.1f} s in all")
+    return recs
 
 
 SUBSTEP_LADDER = ((12, 4), (24, 4), (24, 8), (48, 8), (96, 8), (12, 12), (24, 12), (24, 16),

@@ -176,6 +176,9 @@ def build_parser():
                    "(dx = 0.02 and 0.01 m; each takes more than 25 minutes)")
     b.add_argument("--substeps", action="store_true", help="only the explicit transport "
                    "sub-step ladder behind the --n-tip budget (table 5's ray, about 2.5 min)")
+    b.add_argument("--plan-rays", action="store_true", help="only every ray of the leak-off "
+                   "plan at its own resolution, one core: the plugging runs' walls (about 9 "
+                   "min; written to outputs/bench_plan_rays.md)")
     b.set_defaults(func=cmd_bench)
 
     cs = sub.add_parser("cases", allow_abbrev=False, help="list the named --case parameter sets")
@@ -697,6 +700,9 @@ def cmd_bench(args):
     from . import bench
     if args.substeps:
         bench.substep_ladder()
+        return EXIT_OK
+    if args.plan_rays:
+        bench.write_lines(lambda out: bench.plan_ray_walls(out=out), "outputs/bench_plan_rays.md")
         return EXIT_OK
     bench.run_bench(quick=args.quick, paper=args.paper)
     return EXIT_OK

@@ -106,6 +106,12 @@ def add_parsers(sub):
                        "resolution ladders (both meshes); write outputs/convergence.csv and "
                        "outputs/work_precision.png.")
     c.add_argument("--quick", action="store_true", help="shorter ladders (about a minute)")
+    c.add_argument("--only", metavar="PART", action="append", default=None,
+                   help="run only this part (repeatable; e.g. leakoff_plan): its rows replace "
+                   "theirs in DIR/convergence.csv, the other parts' rows stay. Parts: griffith, "
+                   "kgd, exponential, table4, fig6, table5, table5_200m, plug_phib, frozen_ramp, "
+                   "leakoff, leakoff_muscl, leakoff_plan_resolution, leakoff_plan, lambda_c, paper, "
+                   "paper_lambda_c")
     c.add_argument("--out", metavar="DIR", default="outputs")
     c.set_defaults(func=cmd_convergence)
 
@@ -457,5 +463,5 @@ def cmd_convergence(args):
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError("out", "a directory", args.out)
-    run(quick=args.quick, out=out)
+    run(quick=args.quick, out=out, only=args.only)
     return EXIT_OK

@@ -21,16 +21,19 @@ the finest run with a Richardson estimate where the observed order is clear):
                crossings of phibar = 0.5 ... 0.99 on 50 ... 800 cells, against their Richardson
                limits (how fast a jammed cell can converge when only the transport errs);
   leak-off     the named leak-off plugs (table2-screenout, table2-midplug) on a ladder that
-               halves every cell and the step (24 + 8 -> 96 + 32), Godunov and MUSCL; and
+               halves every cell and the step (24 + 8 -> 96 + 32), Godunov and MUSCL without
+               sub-cells (parts leakoff, leakoff_muscl), and at the leak-off plan's resolution
+               (32 sub-cells, implicit MUSCL) and twice it (leakoff_plan_resolution); and
                every plugged ray of the leak-off plan at its resolution and twice it
-               (phasemap.plug_ladder);
+               (phasemap.plug_ladder; leakoff_plan);
   lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions;
   paper        the paper scheme (solver.simulate.PAPER, a diagnostic) at its element sizes
                0.02 / 0.01 / 0.005 m: table 5 (lam = 2.50 and 4.00) and the rays either side
                of its lam_c(0.6) (lam = 100, 300): plug kind (in the resolution column),
                t_entry, t_plug, l_plug, x_plug against the finest; lam_c(Phi) per element size.
-Writes outputs/convergence.csv, outputs/work_precision.png and outputs/fig6_mesh.png (the
-paper's fig. 6 panels from the fig6 runs); figures are printed, never asserted.
+Writes outputs/convergence.csv (its first column the part: `parts`), outputs/work_precision.png
+and outputs/fig6_mesh.png (the paper's fig. 6 panels from the fig6 runs); figures are printed,
+never asserted. `run(only=...)` recomputes some parts and keeps the other parts' rows.
 """
 import csv
 import math
@@ -40,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from solver.elasticity import influence_matrix, opening_profile, stress_intensity
-from solver.params import Dimensionless, Physical
+from solver.params import Dimensionless, InputError, Physical
 from solver.reference import exponential_growth, griffith_KI, kgd_solution, sneddon_opening
 from solver.simulate import Options, load_kernels, simulate
 from sweeps.atomic import atomic_text
@@ -49,7 +52,7 @@ from . import ramp_jam
 TABLE2 = dict(E=30e9, nu=0.35, KIc=1e6, mu=0.01, Pw=1e6, l0=0.5, inlet="rate", Q0=5e-4)
 TABLE4 = dict(E=50e9, nu=0.2, KIc=2.4e6, mu=0.05, Pw=16e6, l0=0.1)
 TABLE5 = dict(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2)
-COLUMNS = ("quantity", "mesh", "resolution", "value", "reference", "error", "wall_s")
+COLUMNS = ("part", "quantity", "mesh", "resolution", "value", "reference", "error", "wall_s")
 
 
 def _timed(fn, *a, **k):
@@ -297,27 +300,34 @@ def _at(series, t, when):
     return float(np.asarray(series)[max(k, 0)])
 
 
-def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True, base=LEAKOFF_BASE):
+def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True, base=LEAKOFF_BASE,
+                 resolution=None):
     """The named leak-off plugs on a ladder (issue 12: at the default resolution and finer,
     errors against the last rung, in SI): the plug (first cell at phibar >= plug_phib) with its
     kind, time and length; the first arrest after entry; the pile's peak phibar at the case's
     probe time (LEAKOFF_CASES); the plug's kind under other entry/mid/tip thresholds on x_plug/l
-    (plug_entry_max, plug_tip_min), and t_plug against the jamming threshold plug_phib."""
+    (plug_entry_max, plug_tip_min), and t_plug against the jamming threshold plug_phib.
+    resolution: Options of every rung (a dict with subcells and transport_stepping, which the
+    rows' names then carry, and any other), by default none (Godunov implicit, MUSCL explicit)."""
     from . import cases as named
     rows = []
     for name, (horizon, probe) in cases.items():
         ph = named.physical(name)
         got = []
         for f, transport in ladder:
-            opt = _leakoff_options(base, f, horizon / ph.T_star, transport=transport,
-                                   transport_stepping="implicit" if transport == "godunov"
-                                   else "explicit")
+            extra = resolution or dict(transport_stepping="implicit" if transport == "godunov"
+                                       else "explicit")
+            opt = _leakoff_options(base, f, horizon / ph.T_star, transport=transport, **extra)
             r, wall = _timed(simulate, ph, opt)
             res = (f"{transport} n={opt.n}+{opt.n_tip} r={opt.tip_ratio:.3g} growth="
                    f"{opt.growth:g} dphib={opt.dphib_max:g}")
             got.append((f"{res}: {_plug_kind(r)}", r, wall, _leakoff_quantities(r, ph, probe)))
         ref = got[-1][3]
-        tag = "" if ladder[-1][1] == "godunov" else f" [{ladder[-1][1]}]"
+        if resolution:
+            tag = (f" [{ladder[-1][1]} {resolution['transport_stepping']} K="
+                   f"{resolution['subcells']}]")
+        else:
+            tag = "" if ladder[-1][1] == "godunov" else f" [{ladder[-1][1]}]"
         for res, r, wall, qs in got:
             for q, v in qs.items():
                 rv = ref.get(q, np.nan)
@@ -337,12 +347,26 @@ def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True, b
 
 def leakoff_plan_rows():
     """Every plugged ray of the leak-off plan (sweeps/plans/leakoff.toml) at its resolution
-    and at twice it (phasemap.plug_ladder.plan_plug_rows; about 17 min on one core at the
-    plan's 32 particle sub-cells per cell)."""
+    and at twice it (phasemap.plug_ladder.plan_plug_rows, on a 2-worker local dask cluster)."""
+    from sweeps.driver import cluster
     from sweeps.plan import load
     from .cli_maps import PLANS
     from .plug_ladder import plan_plug_rows
-    return plan_plug_rows(load(PLANS / "leakoff.toml"), ladder=(1, 2))
+    with cluster(2, quiet=True) as client:       # the rays are independent: a local cluster
+        return plan_plug_rows(load(PLANS / "leakoff.toml"), ladder=(1, 2), client=client)
+
+
+def leakoff_plan_resolution_rows(ladder=(1, 2)):
+    """The named leak-off plugs at the leak-off plan's particle sub-cells and transport (the
+    resolution its cube runs at: sweeps/plans/leakoff.toml, 32 sub-cells, implicit MUSCL) and
+    at twice it (issue 12's "at the default resolution and at twice it"), the same ladder as
+    leakoff_rows otherwise (to the plug: its quantities after it are not the question here)."""
+    from sweeps.plan import load
+    from .cli_maps import PLANS
+    plan = load(PLANS / "leakoff.toml")
+    return leakoff_rows(ladder=tuple((f, plan.transport) for f in ladder), sensitivity=False,
+                        resolution=dict(subcells=plan.subcells, stop_at_plug=True,
+                                        transport_stepping=plan.transport_stepping))
 
 
 def _leakoff_options(base, f, t_end, **kw):
@@ -475,41 +499,85 @@ def paper_lambda_c_rows(dxs=(0.2, 0.1, 0.05), Phis=(0.2, 0.6)):
     return rows
 
 
-def run(quick=False, out="outputs"):
-    """All ladders; writes the CSV and the plot; returns the rows."""
-    load_kernels()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    fig6 = out / "fig6_mesh.png"
+def parts(out, quick=False):
+    """The ladders of `phasemap convergence` by name, in the CSV's order (quick: the shorter
+    ones of --quick, a subset)."""
+    fig6 = Path(out) / "fig6_mesh.png"
     from .bench import RATIO_LADDER
-    parts = [griffith_rows, kgd_rows, exponential_rows, table4_rows,
-             lambda: fig6_rows(plot_path=fig6), table5_rows,
-             lambda: table5_rows(RATIO_LADDER, l_end=2000.0, start="griffith",
-                                 label="table5 200 m (halving)"),
-             plug_threshold_rows, ramp_jam.rows, leakoff_rows,
-             lambda: leakoff_rows(ladder=LEAKOFF_LADDER_MUSCL, sensitivity=False),
-             leakoff_plan_rows, lambda_c_rows, paper_rows, paper_lambda_c_rows]
     if quick:
-        parts = [griffith_rows, lambda: kgd_rows(ns=(12, 24, 48)),
-                 lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
-                 lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)), dxs=(0.02, 0.01)),
-                 lambda: fig6_rows(dxs=(0.02, 0.01), ladder=((24, 8), (48, 16)), plot_path=fig6),
-                 lambda: table5_rows(ladder=((12, 4, 1.5), (24, 8, 1.5)), l_end=200.0),
-                 plug_threshold_rows,
-                 lambda: leakoff_rows(ladder=LEAKOFF_LADDER[:2]),
-                 lambda: lambda_c_rows(ladder=((8, 2), (12, 4))),
-                 lambda: paper_rows(dxs=(0.02, 0.01)),
-                 lambda: paper_lambda_c_rows(dxs=(0.2, 0.1))]
-    rows = []
-    for part in parts:
-        new = part()
-        for r in new:
-            print(_fmt(r), flush=True)
-        rows += new
+        return {
+            "griffith": griffith_rows, "kgd": lambda: kgd_rows(ns=(12, 24, 48)),
+            "exponential": lambda: exponential_rows(((12, 0.002), (24, 0.002), (48, 0.002))),
+            "table4": lambda: table4_rows(bounded=((12, 0.005), (24, 0.002), (48, 0.002)),
+                                          dxs=(0.02, 0.01)),
+            "fig6": lambda: fig6_rows(dxs=(0.02, 0.01), ladder=((24, 8), (48, 16)),
+                                      plot_path=fig6),
+            "table5": lambda: table5_rows(ladder=((12, 4, 1.5), (24, 8, 1.5)), l_end=200.0),
+            "plug_phib": plug_threshold_rows,
+            "leakoff": lambda: leakoff_rows(ladder=LEAKOFF_LADDER[:2]),
+            "lambda_c": lambda: lambda_c_rows(ladder=((8, 2), (12, 4))),
+            "paper": lambda: paper_rows(dxs=(0.02, 0.01)),
+            "paper_lambda_c": lambda: paper_lambda_c_rows(dxs=(0.2, 0.1))}
+    return {
+        "griffith": griffith_rows, "kgd": kgd_rows, "exponential": exponential_rows,
+        "table4": table4_rows, "fig6": lambda: fig6_rows(plot_path=fig6),
+        "table5": table5_rows,
+        "table5_200m": lambda: table5_rows(RATIO_LADDER, l_end=2000.0, start="griffith",
+                                           label="table5 200 m (halving)"),
+        "plug_phib": plug_threshold_rows, "frozen_ramp": ramp_jam.rows,
+        "leakoff": leakoff_rows,
+        "leakoff_muscl": lambda: leakoff_rows(ladder=LEAKOFF_LADDER_MUSCL, sensitivity=False),
+        "leakoff_plan_resolution": leakoff_plan_resolution_rows,
+        "leakoff_plan": leakoff_plan_rows, "lambda_c": lambda_c_rows, "paper": paper_rows,
+        "paper_lambda_c": paper_lambda_c_rows}
+
+
+PART_NAMES = tuple(parts("outputs"))
+
+
+def run(quick=False, out="outputs", only=None):
+    """All ladders (or the parts named in `only`, whose rows replace theirs in the CSV already
+    in `out` while the other parts' rows stay); writes the CSV and the plot; returns the rows."""
+    out = Path(out)
+    todo = parts(out, quick)
+    kept = {}
+    if only:                            # checked before anything is computed or written
+        unknown = [p for p in only if p not in todo]
+        if unknown:
+            raise InputError("only", "one of " + ", ".join(todo), ",".join(unknown))
+        kept = _read_csv(out / "convergence.csv")
+        todo = {k: v for k, v in todo.items() if k in only}
+    load_kernels()
+    out.mkdir(parents=True, exist_ok=True)
+    got = {}
+    for name, part in todo.items():
+        got[name] = [(name,) + tuple(r) for r in part()]
+        for r in got[name]:
+            print(_fmt(r[1:]), flush=True)
+    order = list(parts(out)) + [p for p in kept if p not in PART_NAMES]
+    rows = [r for p in order for r in got.get(p, kept.get(p, []))]
     _write_csv(rows, out / "convergence.csv")
-    plot(rows, out / "work_precision.png")
-    print(f"# written {out / 'convergence.csv'}, {out / 'work_precision.png'} and {fig6}")
+    plot([r[1:] for r in rows], out / "work_precision.png")
+    print(f"# written {out / 'convergence.csv'}, {out / 'work_precision.png'}"
+          + (f" and {out / 'fig6_mesh.png'}" if "fig6" in todo else ""))
     return rows
+
+
+def _read_csv(path):
+    """The rows of an existing convergence.csv by part (for --only); its numbers as floats."""
+    if not path.exists():
+        raise InputError("only", f"an existing {path} (run `phasemap convergence` once)",
+                         str(path))
+    with open(path, newline="") as f:
+        lines = list(csv.reader(f))
+    if not lines or tuple(lines[0]) != COLUMNS:
+        raise InputError("only", f"a {path} with the columns {','.join(COLUMNS)}",
+                         ",".join(lines[0]) if lines else "an empty file")
+    kept = {}
+    for r in lines[1:]:
+        kept.setdefault(r[0], []).append(
+            tuple(r[:4]) + tuple(float(x) if x != "" else np.nan for x in r[4:]))
+    return kept
 
 
 def _fmt(r):
@@ -523,7 +591,7 @@ def _write_csv(rows, path):
         w = csv.writer(f)
         w.writerow(COLUMNS)
         for r in rows:
-            w.writerow([r[0], r[1], r[2]] + [("" if not np.isfinite(x) else f"{x:.10g}") for x in r[3:]])
+            w.writerow(list(r[:4]) + [("" if not np.isfinite(x) else f"{x:.10g}") for x in r[4:]])
 
 
 def plot(rows, path):

@@ -39,18 +39,6 @@ def plugged_rays(plan, client=None):
             if rec["t_plug"] is not None]
 
 
-def ladder_records(plan, lam, Phi, C, ladder=DEFAULT_LADDER, client=None, base=None):
-    """One ray's records on each rung of the ladder (refine factors; base: the record of
-    refine = 1, when already run)."""
-    spec = ray_spec(plan, lam, Phi, C, what="plug")
-    todo = [f for f in ladder if not (f == 1 and base is not None)]
-    got = dict(zip(todo, _run_all([dict(spec, refine=f) if f != 1 else spec for f in todo],
-                                  client)))
-    if base is not None and 1 in ladder:
-        got[1] = base
-    return [got[f] for f in ladder]
-
-
 def resolution_label(rec):
     """A rung's mesh and step, and the ray's outcome on it."""
     o = ray_options(rec["spec"])
@@ -95,9 +83,15 @@ def plan_plug_rows(plan, ladder=DEFAULT_LADDER, rays=None, client=None):
         todo = [(Phi, lam, C, rec) for Phi, lam, C, rec in plugged_rays(plan, client)]
     else:
         todo = [(Phi, plan_lam(plan, lam), float(C), None) for Phi in plan.Phi for lam, C in rays]
+    # every rung of every ray in one batch (on a client, all at once rather than ray by ray)
+    jobs = [(k, f) for k, (_, _, _, base) in enumerate(todo) for f in ladder
+            if not (f == 1 and base is not None)]
+    specs = [dict(ray_spec(plan, todo[k][1], todo[k][0], todo[k][2], what="plug"),
+                  **({"refine": f} if f != 1 else {})) for k, f in jobs]
+    got = dict(zip(jobs, _run_all(specs, client)))
     rows = []
-    for Phi, lam, C, base in todo:
-        recs = ladder_records(plan, lam, Phi, C, ladder, client, base)
+    for k, (Phi, lam, C, base) in enumerate(todo):
+        recs = [base if f == 1 and base is not None else got[k, f] for f in ladder]
         rows += ray_rows(lam, Phi, C, recs, multi_Phi=len(plan.Phi) > 1)
     return rows
 
@@ -233,6 +227,7 @@ def main(argv=None):
     ap.add_argument("--rays", default=None, help="lam:C pairs, e.g. 53.3484:0.1,4.00056:0.2")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a plan override, e.g. subcells=16 (sweeps.plan)")
+    ap.add_argument("--workers", type=int, default=2, help="local dask workers (default 2)")
     ap.add_argument("--diagnose", action="store_true",
                     help="instead of the rows: `diagnose` per ray and rung (one JSON line each)")
     args = ap.parse_args(argv)
@@ -250,7 +245,9 @@ def main(argv=None):
     load_kernels()
     plan = load(args.plan, overrides=args.set)
     if not args.diagnose:
-        print_rows(plan_plug_rows(plan, ladder, rays))
+        from sweeps.driver import cluster
+        with cluster(args.workers) as client:
+            print_rows(plan_plug_rows(plan, ladder, rays, client))
         return
     todo = ([(Phi, lam, C) for Phi, lam, C, _ in plugged_rays(plan)] if rays is None else
             [(Phi, plan_lam(plan, lam), C) for Phi in plan.Phi for lam, C in rays])

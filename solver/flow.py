@@ -436,14 +436,29 @@ def inlet_flux(w, l, dt, C, xi_f, x_old, V_old, phib, A, loss0):
     return (w[0] * l * (xi_f[1] - xi_f[0]) - V_old[0] + dt * q1 - delta * wf + loss0) / dt
 
 
+# with leak-off, cells thinner than this share of the widest one count their opening change
+# against that share (step_changes): a cell that leak-off drains shut (a static crack closing
+# from its tip) loses a fixed fraction of its opening per step whatever the step, so a purely
+# relative measure shrank the step geometrically while each cell fell to its floor (half the
+# steps of a static-crack leak-off ray, README "Speed"), though such a cell holds < 1e-3 of the
+# widest one's fluid per unit length and its absolute change stays limited to dw_max times
+# that. Without leak-off no cell closes while the crack is open, and the measure is w itself.
+DW_THIN = 1e-3
+
+
 @njit(cache=True, nogil=True)
-def step_changes(w_new, w, loss):
+def step_changes(w_new, w, loss, thin_share):
     """What the step controller and the balance take from a converged step, in one pass:
-    (largest |w_new - w| / w over the old cells, fluid leaked (the positive losses), fluid the
-    floor rule supplied (the negative ones)), per wing."""
+    (largest |w_new - w| / max(w, thin_share max w) over the old cells (thin_share: DW_THIN
+    with leak-off, 0 without), fluid leaked (the positive losses), fluid the floor rule
+    supplied (the negative ones)), per wing."""
+    wmax = 0.0
+    for i in range(w.size):
+        wmax = max(wmax, w[i])
+    thin = thin_share * wmax
     dw = 0.0
     for i in range(w.size):
-        dw = max(dw, abs(w_new[i] - w[i]) / w[i])
+        dw = max(dw, abs(w_new[i] - w[i]) / max(w[i], thin))
     leaked = supplied = 0.0
     for i in range(loss.size):
         if loss[i] > 0.0:

@@ -848,7 +848,8 @@ def simulate(params, options=None):
             part.grow(new_mesh.n)
         if l - 1e-12 * l < l_new < l:    # a front at rest, converged to round-off below l
             l_new = l
-        dw, leaked_step, supplied = flow.step_changes(w_new, w, loss)
+        dw, leaked_step, supplied = flow.step_changes(w_new, w, loss,
+                                                     flow.DW_THIN if prm.C0 > 0.0 else 0.0)
         leaked += 2.0 * leaked_step
         floor_source += 2.0 * supplied
         growth = (l_new - l) / l

@@ -250,3 +250,21 @@ def test_kgd_tends_to_the_leakoff_vertex():
     for s, e in zip(shortfall, eta):
         assert 0.0 < s <= 2.0 * e
     assert shortfall[1] < shortfall[0]
+
+
+def test_step_changes_measures_thin_cells_against_a_share_of_the_widest():
+    """The step controller's opening change (flow.step_changes): relative per cell without
+    leak-off (thin_share = 0); with it, a cell thinner than DW_THIN of the widest counts its
+    change against that share, so a cell leak-off drains to its floor no longer sets the step
+    (README "Speed"), while a cell above the share is measured as before."""
+    from solver.flow import DW_THIN, step_changes
+    w = np.array([2.0, 0.5, 1e-5])
+    loss = np.array([1e-3, -2e-4, 0.0])
+    w_new = np.array([2.0, 0.5, 0.9e-5])                 # the thin cell loses 10 %
+    dw, leaked, supplied = step_changes(w_new, w, loss, 0.0)
+    assert dw == pytest.approx(0.1, rel=1e-12)
+    assert (leaked, supplied) == (1e-3, 2e-4)
+    dw, _, _ = step_changes(w_new, w, loss, DW_THIN)
+    assert dw == pytest.approx(1e-6 / (DW_THIN * 2.0), rel=1e-12)
+    w_new = np.array([2.0, 0.45, 1e-5])                  # a cell above the share: 10 % as before
+    assert step_changes(w_new, w, loss, DW_THIN)[0] == pytest.approx(0.1, rel=1e-12)

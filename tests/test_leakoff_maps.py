@@ -783,3 +783,28 @@ def test_deposit_plug_is_the_first_state_with_the_packed_length():
                      (dict(plug_length=0.01, plug_phib=0.85), "plug_phib")):
         with pytest.raises(InputError, match=name):
             Options(**kw)
+
+
+def test_convergence_only_replaces_its_part_and_keeps_the_others(tmp_path):
+    """`phasemap convergence --only PART` (plumbing): the part's rows are recomputed in place,
+    every other part's rows stay as they were, in the registry's order; a CSV without the
+    part column is refused naming `only`, before anything is written."""
+    import csv
+    from phasemap.convergence import COLUMNS, InputError, run
+    kept = ["kgd", "kgd l", "bounded", "n=12", "1.5", "1.25", "0.2", "0.01"]
+    old = ["griffith", "griffith K_I", "bounded", "n=5", "9", "9", "0", "1"]
+    with open(tmp_path / "convergence.csv", "w", newline="") as f:
+        csv.writer(f).writerows([COLUMNS, kept, old])
+    run(out=tmp_path, only=["griffith"])
+    rows = list(csv.reader(open(tmp_path / "convergence.csv", newline="")))
+    assert tuple(rows[0]) == COLUMNS
+    parts = [r[0] for r in rows[1:]]
+    assert parts == ["griffith"] * 15 + ["kgd"]             # 5 meshes x 3 quantities, then kgd
+    assert rows[-1][:4] == kept[:4] and [float(x) for x in rows[-1][4:]] == [1.5, 1.25, 0.2, 0.01]
+    assert old not in rows
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "convergence.csv").write_text("quantity,mesh\nkgd l,bounded\n")
+    with pytest.raises(InputError) as e:
+        run(out=tmp_path / "old", only=["griffith"])
+    assert e.value.param == "only"
+    assert (tmp_path / "old" / "convergence.csv").read_text() == "quantity,mesh\nkgd l,bounded\n"

@@ -98,6 +98,8 @@ MALFORMED = [
     (["predict", "--lam", "nan", "--Phi", "0.2", "--cube", "{cube}"], "lam"),
     (["stress", "--n", "0"], "n"),
     (["convergence", "--out", "{notcube}"], "out"),
+    (["convergence", "--only", "nosuch", "--out", "cv"], "only"),
+    (["convergence", "--only", "griffith", "--out", "cv"], "only"),   # no CSV there to merge into
 ]
 
 
