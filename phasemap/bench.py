@@ -151,6 +151,9 @@ def plan_ray_walls(plan_name="leakoff", out=print):
     plan = load(PLANS / f"{plan_name}.toml")
     rays = plan_rays(plan)
     run_ray(ray_spec(plan, rays[-1][1], rays[-1][0], rays[-1][2], what="plug"))   # JIT, tables
+    solve_us, matvec_us = machine_probe()
+    out(f"# machine probe (best of 400): 65x65 dense solve {solve_us:.1f} us, matrix-vector "
+        f"{matvec_us:.2f} us (the walls below scale with it)")
     out(f"# plan '{plan_name}' at its own resolution (n = {plan.n} + tip cells, subcells = "
         f"{plan.subcells}, transport {plan.transport} {plan.transport_stepping}): every ray to "
         "its plug or end, one core, after JIT")

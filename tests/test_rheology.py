@@ -276,8 +276,13 @@ def test_derivatives_vs_exact_parametrisation():
 @pytest.mark.parametrize("pb", [1e-5, 0.1, 0.4, 0.8, 0.93, 0.99, 0.9999])
 @pytest.mark.parametrize("x", [0.7, 6.5, 10.0, 50.0])
 def test_hat_partials_vs_fd(pb, x):
-    """Partials of eq. (2.8) (and of mobility_s) for a Newton Jacobian, central FD, rel 1e-6."""
-    hp = 1e-5 * min(pb, 1.0 - pb)
+    """Partials of eq. (2.8) (and of mobility_s) for a Newton Jacobian, central FD, rel 1e-6.
+
+    The FD step in phibar: 1e-5 of the distance to the jamming singularity at phibar = 1 (the
+    scale on which Q^s, Q^p vary), at most half the distance to phibar = 0 (the domain's edge,
+    where they are smooth). A step of 1e-5 phibar at phibar = 1e-5 (1e-10) put the quotient's
+    own round-off, eps |Q^s| / h ~ 2e-6, above the tolerance (it failed in the fresh environment of 2026-12-23)."""
+    hp = min(1e-5 * (1.0 - pb), 0.5 * pb)
     hx = 1e-6 * x
     for fun in (rh.Qs_hat_d, rh.Qp_hat_d):
         v, dp, dx = fun(pb, x)
