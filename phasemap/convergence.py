@@ -554,7 +554,7 @@ def run(quick=False, out="outputs", only=None):
         got[name] = [(name,) + tuple(r) for r in part()]
         for r in got[name]:
             print(_fmt(r[1:]), flush=True)
-    order = list(parts(out)) + [p for p in kept if p not in PART_NAMES]
+    order = list(PART_NAMES) + [p for p in kept if p not in PART_NAMES]
     rows = [r for p in order for r in got.get(p, kept.get(p, []))]
     _write_csv(rows, out / "convergence.csv")
     plot([r[1:] for r in rows], out / "work_precision.png")

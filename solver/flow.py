@@ -452,10 +452,11 @@ def step_changes(w_new, w, loss, thin_share):
     (largest |w_new - w| / max(w, thin_share max w) over the old cells (thin_share: DW_THIN
     with leak-off, 0 without), fluid leaked (the positive losses), fluid the floor rule
     supplied (the negative ones)), per wing."""
-    wmax = 0.0
-    for i in range(w.size):
-        wmax = max(wmax, w[i])
-    thin = thin_share * wmax
+    thin = 0.0
+    if thin_share > 0.0:                 # (without leak-off no pass for the widest cell)
+        for i in range(w.size):
+            thin = max(thin, w[i])
+        thin *= thin_share
     dw = 0.0
     for i in range(w.size):
         dw = max(dw, abs(w_new[i] - w[i]) / max(w[i], thin))

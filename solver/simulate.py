@@ -761,6 +761,7 @@ def simulate(params, options=None):
     # the leak-off tip asymptote's tables are built (once per process) only when they are used
     tables = tip_leakoff.tables() if prm.C0 > 0.0 else tip_leakoff.NO_TABLES
     predictor = _Predictor()
+    thin_share = flow.DW_THIN if prm.C0 > 0.0 else 0.0   # the step measure's thin cells (flow)
 
     def record(q_in, propagating):
         rec["t"].append(t)
@@ -848,8 +849,7 @@ def simulate(params, options=None):
             part.grow(new_mesh.n)
         if l - 1e-12 * l < l_new < l:    # a front at rest, converged to round-off below l
             l_new = l
-        dw, leaked_step, supplied = flow.step_changes(w_new, w, loss,
-                                                     flow.DW_THIN if prm.C0 > 0.0 else 0.0)
+        dw, leaked_step, supplied = flow.step_changes(w_new, w, loss, thin_share)
         leaked += 2.0 * leaked_step
         floor_source += 2.0 * supplied
         growth = (l_new - l) / l

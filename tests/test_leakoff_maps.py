@@ -808,3 +808,15 @@ def test_convergence_only_replaces_its_part_and_keeps_the_others(tmp_path):
         run(out=tmp_path / "old", only=["griffith"])
     assert e.value.param == "only"
     assert (tmp_path / "old" / "convergence.csv").read_text() == "quantity,mesh\nkgd l,bounded\n"
+
+
+def test_convergence_help_lists_every_part():
+    """The CLI's --only help names the parts by hand (the CLI does not import the solver to
+    build its parser): it must list exactly convergence.PART_NAMES, in order."""
+    import re
+    from phasemap import cli_maps
+    from phasemap.convergence import PART_NAMES
+    src = Path(cli_maps.__file__).read_text()
+    text = re.search(r'Parts: (.*?)"\)', src, re.S).group(1)
+    names = [n.strip() for n in re.sub(r'"\s*"', "", text).split(",")]
+    assert tuple(names) == PART_NAMES
