@@ -117,6 +117,14 @@ class Options:
     per iteration.
     stop_at_arrest: end the run at the first arrest that follows a plug or that leak-off
     causes (a caller that needs the outcome, not the relaxation after it).
+    dphib_sub_max: 0 (default): dphib_max limits the change of every transport cell's phibar
+    (the sub-cells' with subcells > 1); > 0: dphib_max limits the change of the concentration
+    the fluid sees (the cells' subgrid.flow_phib) and dphib_sub_max that of the sub-cells, for
+    the study of what the sub-cell limit buys (README "Time steps of the transport"; with
+    subcells = 1 the two are the same).
+    explicit_upto: with implicit transport stepping, a step that the explicit kernel covers in
+    at most this many CFL sub-steps is left to it (IMPLICIT_EXPLICIT_UPTO, the default); 0:
+    every step implicit.
     """
     mesh: str = "bounded"
     n: int = 48
@@ -148,6 +156,8 @@ class Options:
     stop_at_arrest: bool = False
     scheme: str = "converged"
     subcells: int = 1
+    dphib_sub_max: float = 0.0
+    explicit_upto: int = IMPLICIT_EXPLICIT_UPTO
 
     @classmethod
     def paper(cls, **overrides):
@@ -198,6 +208,11 @@ class Options:
         positive("growth", self.growth)
         positive("dw_max", self.dw_max)
         positive("dphib_max", self.dphib_max)
+        if not (math.isfinite(self.dphib_sub_max) and self.dphib_sub_max >= 0.0):
+            raise InputError("dphib_sub_max", ">= 0 and finite (0: dphib_max on the sub-cells)",
+                             self.dphib_sub_max)
+        if not (isinstance(self.explicit_upto, (int, np.integer)) and self.explicit_upto >= 0):
+            raise InputError("explicit_upto", "an integer >= 0", self.explicit_upto)
         if any(not (math.isfinite(float(t)) and t >= 0) for t in self.profile_times):
             raise InputError("profile_times", "finite times >= 0", self.profile_times)
         if self.transport not in TRANSPORTS:
@@ -686,7 +701,7 @@ class _Particles:
             self.Nf, self.phf, m, phmax, injected, work, fallback = transport_implicit(
                 self.Nf, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
                 IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX,
-                IMPLICIT_EXPLICIT_UPTO, self.opt.transport == "muscl")
+                self.opt.explicit_upto, self.opt.transport == "muscl")
             self.fallbacks += fallback
         else:
             self.Nf, self.phf, m, phmax, injected = transport_step(
@@ -856,10 +871,15 @@ def simulate(params, options=None):
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
         phib_before = part.phf[: part.k * w.size].copy() if part.on else None
+        split_limit = part.on and opt.dphib_sub_max > 0.0
+        flow_before = part.phib_flow[: w.size].copy() if split_limit else None
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0,
                             loss, leak, l)
         dphib = (float(np.max(np.abs(part.phf[: part.k * w.size] - phib_before)))
                  if part.on else 0.0)
+        if split_limit:                 # the sub-cells' change against its own limit
+            dphib_sub = dphib / opt.dphib_sub_max * opt.dphib_max
+            dphib = max(dphib_sub, float(np.max(np.abs(part.phib_flow[: w.size] - flow_before))))
         history.advance(l, t, l_new, t + dt_new)
         w, l, t = w_new, l_new, t + dt_new
         if not fixed:                   # (the fixed mesh's Newton starts from its own guess)

@@ -134,7 +134,9 @@ def ray_kind(rec):
 
 # the step limiters that `refine` divides (Options.growth, dphib_max, dw_max): together they set
 # every fluid step, so dividing all three divides the time step wherever it is controlled
-REFINED_STEP = ("growth", "dphib_max", "dw_max")
+REFINED_STEP = ("growth", "dphib_max", "dw_max", "dphib_sub_max")
+# solver Options a ladder's spec may set (phasemap.time_ladder); ray_spec never writes them
+LADDER_OPTIONS = ("dphib_sub_max", "explicit_upto")
 
 
 def refine_options(opt, f):
@@ -155,12 +157,25 @@ def refine_options(opt, f):
                                **{k: getattr(opt, k) / f for k in REFINED_STEP})
 
 
+def refine_step(opt, f):
+    """Options with the time step alone divided by the integer f >= 1: the step limiters
+    REFINED_STEP over f and max_steps times f, the mesh unchanged (the time half of
+    refine_options)."""
+    if not (isinstance(f, (int, np.integer)) and f >= 1):
+        raise InputError("refine_step", "an integer >= 1", f)
+    if f == 1:
+        return opt
+    return dataclasses.replace(opt, max_steps=opt.max_steps * f,
+                               **{k: getattr(opt, k) / f for k in REFINED_STEP})
+
+
 def ray_options(spec):
     """The solver Options of the run of a spec (a spec from before leak-off: SPEC_DEFAULTS).
     Options check the explicit transport sub-step budget (solver.simulate.check_substep_budget),
     so sweeps.plan builds its finest ray's Options here, as the run will. A spec with the key
     `refine` (a resolution ladder's, phasemap.plug_ladder; ray_spec never writes it, so no plan
-    changes) runs on `refine_options(..., refine)`."""
+    changes) runs on `refine_options(..., refine)`; a ladder's keys `refine_step` (the step
+    alone, `refine_step`) and LADDER_OPTIONS (solver Options) likewise."""
     s = {**SPEC_DEFAULTS, **spec}
     mesh = (dict(dx=s["dx"]) if s["scheme"] == "paper" else
             dict(n=s["n"], n_tip=s["n_tip"], tip_ratio=s["tip_ratio"], subcells=s["subcells"]))
@@ -169,8 +184,9 @@ def ray_options(spec):
                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],
                          transport=s["transport"], blocking_at=s["blocking_at"],
                          transport_stepping=s["transport_stepping"], stop_at_plug=True,
-                         stop_at_arrest=s["stop_at_arrest"], max_steps=400_000, **mesh)
-    return refine_options(opt, spec.get("refine", 1))
+                         stop_at_arrest=s["stop_at_arrest"], max_steps=400_000, **mesh,
+                         **{k: spec[k] for k in LADDER_OPTIONS if k in spec})
+    return refine_options(refine_step(opt, spec.get("refine_step", 1)), spec.get("refine", 1))
 
 
 def ray_params(spec):

@@ -1,0 +1,92 @@
+"""The transport's time stepping (Options.explicit_upto, Options.dphib_sub_max,
+sweeps.rays.refine_step; README "Time steps of the transport"): the knobs validate, the step
+ladder divides only the step, and the two steppings of the plan's MUSCL transport converge to
+one another as the step shrinks."""
+import dataclasses
+
+import pytest
+
+from solver.params import InputError
+from solver.simulate import Options, simulate
+from sweeps.plan import load
+from sweeps.rays import ray_options, ray_params, ray_spec, refine_options, refine_step
+from phasemap.cli_maps import PLANS
+from phasemap.plug_ladder import plan_lam
+from phasemap.time_ladder import richardson
+
+
+@pytest.mark.parametrize("key,bad", [("dphib_sub_max", -0.1), ("dphib_sub_max", float("nan")),
+                                     ("dphib_sub_max", float("inf")), ("explicit_upto", -1),
+                                     ("explicit_upto", 1.5)])
+def test_step_knobs_refuse_bad_values_naming_them(key, bad):
+    with pytest.raises(InputError) as e:
+        Options(**{key: bad})
+    assert e.value.param == key
+
+
+def test_refine_step_divides_the_step_limits_and_keeps_the_mesh():
+    opt = Options(n=24, n_tip=8, subcells=4, dphib_sub_max=0.04, l_end=2.0)
+    got = refine_step(opt, 4)
+    assert (got.n, got.n_tip, got.tip_ratio, got.subcells) == (24, 8, opt.tip_ratio, 4)
+    for k in ("growth", "dphib_max", "dw_max", "dphib_sub_max"):
+        assert getattr(got, k) == getattr(opt, k) / 4
+    assert got.max_steps == 4 * opt.max_steps
+    assert refine_step(opt, 1) is opt
+    # the space-and-time ladder divides the sub-cell limit with the others
+    assert refine_options(opt, 2).dphib_sub_max == 0.02
+    with pytest.raises(InputError) as e:
+        refine_step(opt, 0)
+    assert e.value.param == "refine_step"
+
+
+def _ray(lam, C, **kw):
+    """A leak-off plan ray (a static-crack plug: cheap) on a coarse mesh, 12 + 4 cells of 8
+    particle sub-cells."""
+    plan = load(PLANS / "leakoff.toml")
+    spec = ray_spec(plan, plan_lam(plan, lam), 0.2, C, what="plug")
+    return ray_params(spec), dataclasses.replace(ray_options(spec), n=12, n_tip=4, subcells=8,
+                                                 **kw)
+
+
+def _t_plug(prm, opt):
+    res = simulate(prm, opt)
+    assert res.success and res.plug == "tip"
+    return res.event("plug")["t"], res.n_steps
+
+
+def test_mixed_and_implicit_stepping_converge_to_one_another():
+    """Both are first-order consistent time discretizations of the same semi-discrete balance
+    (backward Euler; explicit MUSCL sub-steps inside a frozen-phibar fluid step), so their plug
+    times must approach each other in proportion to the step: dividing the step by 4 shrinks
+    the gap 4x in the asymptotic range (measured 5.7x on this ray, 0.0216 -> 0.0038 T*);
+    at least 2x is asked, for a pre-asymptotic start. A kernel that solved another balance
+    would keep a gap."""
+    prm, opt = _ray(300.0, 0.1)
+    gaps = []
+    for f in (1, 4):
+        mixed, _ = _t_plug(prm, refine_step(opt, f))
+        implicit, _ = _t_plug(prm, refine_step(dataclasses.replace(opt, explicit_upto=0), f))
+        gaps.append(abs(implicit - mixed))
+    assert gaps[0] > 0.0 and gaps[1] < 0.5 * gaps[0], gaps
+
+
+def test_relaxing_the_subcell_limit_takes_fewer_steps():
+    """dphib_sub_max > 0 moves dphib_max to the concentration the fluid sees and limits the
+    sub-cells by dphib_sub_max: relaxed, the run takes fewer steps than the default (where
+    dphib_max limits every sub-cell); at dphib_sub_max = dphib_max both limits act, so it takes
+    at least as many."""
+    prm, opt = _ray(300.0, 0.1)
+    _, default = _t_plug(prm, opt)
+    _, relaxed = _t_plug(prm, dataclasses.replace(opt, dphib_sub_max=0.2))
+    _, both = _t_plug(prm, dataclasses.replace(opt, dphib_sub_max=opt.dphib_max))
+    assert relaxed < default <= both
+
+
+def test_richardson_limit_of_a_first_order_sequence():
+    """t(h) = 1 + h, h = 1, 1/2, 1/4: order 1, limit 1 exactly, the coarsest 100 % off; a
+    settled sequence takes its finest; a non-monotone one has none."""
+    p, lim, err = richardson(2.0, 1.5, 1.25)
+    assert p == pytest.approx(1.0) and lim == pytest.approx(1.0) and err == pytest.approx(1.0)
+    assert richardson(1.0, 1.0001, 1.0002)[1:] == (1.0002, pytest.approx(2e-4, rel=1e-3))
+    assert richardson(1.0, 1.1, 1.0)[1] is None
+    assert richardson(None, 1.0, 1.0) == (None, None, None)
