@@ -472,11 +472,12 @@ def _si_events(events, phys):
 
 
 def _plug_report(res, phys):
-    """plug, t_plug, l_plug, x_plug, t_entry, l_entry, t_arrest (SI; null when absent); how the
-    jam was approached: t_near_jam (first time the largest phibar came within 0.01 of
+    """plug, t_plug, l_plug, x_plug, t_entry, l_entry, t_arrest (SI; null when absent); what
+    holds the jammed cell's particles, plug_mechanism (solver.simulate.jam_mechanism) and its
+    opening over the particle size, w_plug_over_a; how the jam was approached: t_near_jam (first time the largest phibar came within 0.01 of
     plug_phib) and near_jam_releases (falls back below that before the plug; Result.near_jam)."""
-    out = dict(plug="none", t_plug=None, l_plug=None, x_plug=None, t_entry=None, l_entry=None,
-               t_arrest=None, particle_mass_error=None, phib_max=None, t_near_jam=None,
+    out = dict(plug="none", t_plug=None, l_plug=None, x_plug=None, plug_mechanism=None,
+               w_plug_over_a=None, t_entry=None, l_entry=None, t_arrest=None, particle_mass_error=None, phib_max=None, t_near_jam=None,
                near_jam_releases=0)
     if res is None or res.status == 1:
         return out
@@ -489,6 +490,10 @@ def _plug_report(res, phys):
         vals = dict(t=e["t"] * phys.T_star, l=e["l"] * phys.l0, x=e.get("x", 0.0) * phys.l0)
         for k in keys:
             out[k] = _finite_or_none(vals[k.split("_")[0]])
+    plug = res.event("plug")
+    if plug is not None and "mechanism" in plug:
+        out["plug_mechanism"] = plug["mechanism"]
+        out["w_plug_over_a"] = _finite_or_none(plug["w_over_a"])
     out["particle_mass_error"] = _finite_or_none(res.particle_mass_error)
     out["phib_max"] = _finite_or_none(res.phib_max)
     t_near, releases = res.near_jam()
@@ -644,7 +649,9 @@ def human_summary(rep):
         plug = ("none" if rep["plug"] == "none" and rep["status"] != "failed" else
                 "none before the failure" if rep["plug"] == "none" else
                 f"{rep['plug']} at t = {_fmt(rep['t_plug'], 's')}, l = {_fmt(rep['l_plug'], 'm')}, "
-                f"x = {_fmt(rep['x_plug'], 'm')}")
+                f"x = {_fmt(rep['x_plug'], 'm')}"
+                + (f" ({rep['plug_mechanism']}, w = {_fmt(rep['w_plug_over_a'])} a)"
+                   if rep["plug_mechanism"] else ""))
         lines.append(f"particles: plug {plug}; peak phibar {_fmt(rep['phib_max'])}; "
                      f"particle mass error {_fmt(rep['particle_mass_error'])}")
         opts = rep["options"]

@@ -386,8 +386,10 @@ def cmd_predict(args):
     if out.get("ray"):
         r = out["ray"]
         if r["t_plug_Tstar"] is not None:
+            held = (f" ({r['plug_mechanism']}, w = {r['w_plug_over_a']:.3g} a at the jam)"
+                    if r.get("w_plug_over_a") is not None else "")
             print(f"  cube ray lam = {r['lam']:.4g}: plug at t = {r['t_plug_Tstar']:.4g} T*, "
-                  f"l = {r['l_plug_over_Lk']:.4g} L_k")
+                  f"l = {r['l_plug_over_Lk']:.4g} L_k{held}")
     res = out.get("cube_resolution")
     if res and "n" in res:
         tc = res.get("tip_cell")

@@ -301,9 +301,25 @@ def fig14(ds, out, name="fig14"):
     return paths
 
 
+MECHANISM_LETTERS = {"stranded": "S", "bridging": "B", "free": "F"}
+
+
+def mechanism_marks(ds, P):
+    """(lam, row of C, letter) for every jammed ray of the cube at Phi = P: what holds its
+    particles (solver.simulate.jam_mechanism); [] for a cube from before it was recorded."""
+    if "jam_mechanism" not in ds:
+        return []
+    jam = decode(ds["jam_mechanism"])
+    J = ds["jam_mechanism"].sel(Phi=P).values
+    return [(float(lam), c, MECHANISM_LETTERS[jam[int(J[c, j])]])
+            for c in range(ds["C"].size) for j, lam in enumerate(ds["lam"].values)
+            if jam[int(J[c, j])] in MECHANISM_LETTERS]
+
+
 def plugmap(ds, out, Phi, name=None):
     """What every ray ends in over (lam, C) at one Phi: entry / mid / tip plug, no plug, leak-off
-    arrest (and failed / not run), one cell per ray; lam_c(Phi, C) where it was bisected. C is
+    arrest (and failed / not run), one cell per ray, a jam's cell lettered by what holds its
+    particles (`mechanism_marks`); lam_c(Phi, C) where it was bisected. C is
     drawn as evenly spaced rows labelled with their values (C = 0 has no place on a log axis)."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
@@ -326,11 +342,18 @@ def plugmap(ds, out, Phi, name=None):
         ax.pcolormesh(xe, ye, grid, cmap=ListedColormap([c for _, _, c in entries]),
                       vmin=-0.5, vmax=len(entries) - 0.5, edgecolors="0.85", linewidth=0.5)
         ax.set_xscale("log")
+        marks = mechanism_marks(ds, P)
+        for lam, row, letter in marks:          # above the centre, where lam_c's marker sits
+            ax.text(lam, row + 0.27, letter, ha="center", va="center", fontsize=7, color="k")
         ax.set_yticks(np.arange(Cs.size), [f"{c:g}" for c in Cs])
         ax.set_xlabel(r"$\lambda = K^2/A$")
         ax.set_ylabel(r"leak-off number $\mathcal{C} = C_0/K_0^2$")
         ax.set_title(rf"Plug map over ($\lambda$, $\mathcal{{C}}$), $\bar\phi_0$ = {P:g}")
         handles = [Patch(facecolor=c, edgecolor="0.5", label=lab) for _, lab, c in entries]
+        if marks:
+            handles.append(Patch(facecolor="none", edgecolor="none",
+                                 label="S / B / F: the jam stranded (w $\\leq$ 6a),\n"
+                                       "bridging (6a-8a) or free (w $\\geq$ 8a)"))
         if "Phi_c" in ds.coords and np.isclose(ds["Phi_c"].values, P).any():
             i = int(np.nonzero(np.isclose(ds["Phi_c"].values, P))[0][0])
             lc = ds["lambda_c"].values[i]

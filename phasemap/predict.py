@@ -262,6 +262,9 @@ def _predict_slice(ds, *, lam=None, Phi=None, K=None, A=None, physical=None):
                           l_plug_over_Lk=_num(ray["l_plug"] / K0 ** 2),
                           l_plug_over_l0=_num(ray["l_plug"]),
                           t_entry_Tstar=_num(ray["t_entry"]))
+        if "jam_mechanism" in ds:        # cubes since 2026-12-23: what holds the jam
+            out["ray"]["plug_mechanism"] = decode(ds["jam_mechanism"])[int(ray["jam_mechanism"])]
+            out["ray"]["w_plug_over_a"] = _num(ray["plug_w_over_a"])
         if physical is not None and out["ray"]["t_plug_Tstar"] is not None:
             out["t_plug_s"] = out["ray"]["t_plug_Tstar"] * physical.T_star
             out["l_plug_m"] = out["ray"]["l_plug_over_Lk"] * physical.L_k

@@ -16,7 +16,7 @@ from .elasticity import (_gauss_legendre, blend_columns, griffith_cell_means, in
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
-from .subgrid import cell_sums, flow_phib, share_losses, sub_faces, sub_step
+from .subgrid import cell_sums, flow_phib, share_losses, sub_faces, sub_openings, sub_step
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
                         deposit_shares, pile_summary, transport_step)
 from .transport_implicit import transport_implicit
@@ -590,6 +590,20 @@ def _inflow(mesh, w, l, dt, x_old, V_old, inlet, inlet_value, phib, A, loss0):
     return flow.inlet_flux(w, l, dt, mesh.C, mesh.xi_f, x_old, V_old, phib, A, loss0)
 
 
+JAM_MECHANISMS = ("stranded", "bridging", "free")
+
+
+def jam_mechanism(w_over_a):
+    """What holds the particles of a jammed cell, from its opening over the particle size and the
+    blocking function B (eq. 2.7): "stranded" where B = 0 (w <= 6a: the walls hold them, as in a
+    crack that leak-off drains shut around the slurry it holds), "bridging" in the blocking ramp
+    0 < B < 1 (6a < w < 8a: particles slowed by the walls pile up), "free" where B = 1 (w >= 8a:
+    nothing holds them; the slurry jammed by concentrating, with leak-off because it lost its
+    fluid)."""
+    B = blocking(w_over_a)[0]
+    return JAM_MECHANISMS[0] if B == 0.0 else JAM_MECHANISMS[1] if B < 1.0 else JAM_MECHANISMS[2]
+
+
 class _Particles:
     """Particle state (content N per cell, solver.transport) and its per-step update."""
 
@@ -623,10 +637,12 @@ class _Particles:
             self._geometry = (mesh, 0.5 * (xi[:-1] + xi[1:]), np.diff(xi))
         return self.phf, self._geometry[1], self._geometry[2]
 
-    def plug_event(self, t, l, mesh, arrested):
+    def plug_event(self, t, l, mesh, arrested, w):
         """The plug (Result.plug): a jammed cell, or the deposit's packed length reaching
         plug_length l when that is set (Options), or (arrested) an arrest once particles are
-        inside, which the caller passes only where no leak-off could have caused it."""
+        inside, which the caller passes only where no leak-off could have caused it. It records
+        the most concentrated (sub-)cell's opening over the particle size and what holds its
+        particles there (`jam_mechanism`); w: the cells' mean openings."""
         if self.event_entry is None or self.event_plug is not None:
             return None
         phib, xi_c, _ = self.finest(mesh)
@@ -645,8 +661,11 @@ class _Particles:
             by = "jam"
         where = ("entry" if x < self.opt.plug_entry_max * l else
                  "tip" if x > self.opt.plug_tip_min * l else "mid")
+        w_i = w[i] if self.k == 1 else sub_openings(w, mesh.xi_f, self.k)[0][i]
         self.event_plug = dict(kind="plug", t=t, l=l, x=x, where=where,
-                               phib=float(phib[i]), by="arrest" if arrested else by)
+                               phib=float(phib[i]), by="arrest" if arrested else by,
+                               w_over_a=float(w_i / self.A),
+                               mechanism=jam_mechanism(w_i / self.A))
         return self.event_plug
 
     def packed_share(self, mesh):
@@ -895,7 +914,7 @@ def simulate(params, options=None):
         arrested = was and not propagating
         # without leak-off only a plug can arrest a fracture under a constant inlet (§6.2);
         # with it, an arrest without a jammed cell is leak-off's, not a plug
-        plug = part.plug_event(t, l, mesh, arrested=arrested and prm.C0 == 0.0)
+        plug = part.plug_event(t, l, mesh, arrested=arrested and prm.C0 == 0.0, w=w)
         cause = None
         if arrested:
             cause = ("plug" if part.event_plug is not None else

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_path
-from .rays import PLUG_CODES, STATE_CODES, ray_kind
+from .rays import JAM_CODES, PLUG_CODES, STATE_CODES, ray_kind
 from .store import solver_version
 
 OUTCOME_CODES = {"not_run": 0, "found": 1, "no_switch": 2, "failed": 3}
@@ -68,6 +68,7 @@ RAY_VARS = {
     "t_plug": ("T*", "time of the plug"),
     "l_plug": ("l0", "half-length at the plug"),
     "x_plug": ("l0", "place of the plug"),
+    "plug_w_over_a": ("1", "opening over the particle size, w/a, at the jammed (sub-)cell"),
     "t_entry": ("T*", "time of particle entry"),
     "l_entry": ("l0", "half-length at particle entry"),
     "t_arrest": ("T*", "time of the arrest the ray ends in (a plug or leak-off)"),
@@ -106,6 +107,7 @@ def build(plan, records, lambda_c=()):
     state = np.zeros(shape4, np.int8)
     lp, tt, qq, pp = (np.full(shape4, np.nan) for _ in range(4))
     plug = np.zeros(shape4[:3], np.int8)
+    jam = np.zeros(shape4[:3], np.int8)
     scal = {k: np.full(shape4[:3], np.nan) for k in RAY_VARS}
     by = {_key(r["spec"]["Phi"], r["spec"].get("C", 0.0), r["spec"]["lam"]): r for r in records}
     for i, Phi in enumerate(Phis):
@@ -115,6 +117,8 @@ def build(plan, records, lambda_c=()):
                 if r is None:
                     continue
                 plug[i, c, j] = PLUG_CODES.get(ray_kind(r), PLUG_CODES["failed"])
+                jam[i, c, j] = (JAM_CODES["no_jam"] if r.get("t_plug") is None else
+                                JAM_CODES.get(r.get("plug_mechanism"), JAM_CODES["not_recorded"]))
                 for k in scal:
                     v = r.get(k)
                     scal[k][i, c, j] = np.nan if v is None else v
@@ -148,6 +152,10 @@ def build(plan, records, lambda_c=()):
                                   "while the pump limit holds the inflow)")),
             plug=(dims3, plug, dict(long_name="what the ray ends in: plug kind, or a leak-off "
                                     "arrest (no jammed cell: not a plug)", **_flags(PLUG_CODES))),
+            jam_mechanism=(dims3, jam, dict(long_name="what holds the jammed cell's particles: "
+                                            "stranded (w <= 6a), bridging (6a < w < 8a), free "
+                                            "(w >= 8a; solver.simulate.jam_mechanism)",
+                                            **_flags(JAM_CODES))),
             **{k: (dims3, scal[k], dict(units=u, long_name=n)) for k, (u, n) in RAY_VARS.items()},
         ),
         attrs=dict(Conventions="CF-1.8", title="phasemap cube: plug kind and state along rays (K0, lam, Phi, C)"

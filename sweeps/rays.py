@@ -11,7 +11,8 @@ import time
 import numpy as np
 
 from solver.params import Dimensionless, InputError
-from solver.simulate import FAILED, n_tip_max, scheme_options, simulate, tip_graded_faces
+from solver.simulate import (FAILED, JAM_MECHANISMS, n_tip_max, scheme_options, simulate,
+                             tip_graded_faces)
 
 # state along a ray (cube variable `state`): integer codes with a not_run code 0, each name one
 # CF flag_meanings word; new codes only ever go at the end, so old cubes decode
@@ -20,6 +21,10 @@ STATE_CODES = {"not_run": 0, "O": 1, "H": 2, "transport": 3, "entry_plugged": 4,
 # what a ray ends in (cube variable `plug`): a plug kind, or a leak-off arrest (not a plug)
 PLUG_CODES = {"not_run": 0, "none": 1, "entry": 2, "tip": 3, "failed": 4, "mid": 5,
               "leakoff_arrest": 6}
+# what holds the jammed cell's particles (solver.simulate.jam_mechanism); not_recorded: a plug
+# of a record written before the mechanism was
+JAM_CODES = {"not_run": 0, "no_jam": 1, **{m: k + 2 for k, m in enumerate(JAM_MECHANISMS)},
+             "not_recorded": 2 + len(JAM_MECHANISMS)}
 STATUS_NAMES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 
 
@@ -212,6 +217,8 @@ def run_ray(spec):
                plug_by=plug["by"] if plug else None,
                t_plug=plug["t"] if plug else None, l_plug=plug["l"] if plug else None,
                x_plug=plug["x"] if plug else None,
+               plug_w_over_a=plug.get("w_over_a") if plug else None,
+               plug_mechanism=plug.get("mechanism") if plug else None,
                t_entry=entry["t"] if entry else None, l_entry=entry["l"] if entry else None,
                t_arrest=arrest["t"] if arrest else None, l_arrest=arrest["l"] if arrest else None,
                arrest_cause=arrest.get("cause") if arrest else None,

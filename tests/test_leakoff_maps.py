@@ -26,6 +26,7 @@ from sweeps import cube as _cube
 from sweeps import jobs
 from sweeps.bisect import Bracket, search
 from sweeps.plan import Plan, load
+from solver.simulate import JAM_MECHANISMS
 from sweeps.rays import (PLUG_CODES, SPEC_DEFAULTS, STATE_CODES, positions, ray_kind, ray_spec,
                          run_ray)
 
@@ -623,6 +624,13 @@ def test_tiny_leakoff_sweep_on_dask(real_lk):
     assert kind_at(ds, 0.2, 0.01, 10.0) == ray_kind(rec)
     assert float(ds["efficiency"].sel(Phi=0.2, C=0.01, lam=10.0)) == rec["efficiency"]
     assert ds["state"].sel(Phi=0.2, C=0.01, lam=10.0).values.tolist() == rec["series"]["state"]
+    # what holds each jam (sweeps.rays.JAM_CODES): recorded for every plugged ray, no_jam else
+    jam = _cube.decode(ds["jam_mechanism"])
+    for v, kind in zip(ds["jam_mechanism"].values.ravel(), ds["plug"].values.ravel()):
+        plugged = _cube.decode(ds["plug"])[int(kind)] in ("entry", "mid", "tip")
+        assert (jam[int(v)] in JAM_MECHANISMS) if plugged else jam[int(v)] == "no_jam"
+    got = jam[int(ds["jam_mechanism"].sel(Phi=0.2, C=0.01, lam=10.0))]
+    assert got == (rec["plug_mechanism"] or "no_jam")
 
 
 def test_cli_bisect_with_C_into_the_cube(real_lk, tmp_path):
@@ -820,3 +828,17 @@ def test_convergence_help_lists_every_part():
     text = re.search(r'Parts: (.*?)"\)', src, re.S).group(1)
     names = [n.strip() for n in re.sub(r'"\s*"', "", text).split(",")]
     assert tuple(names) == PART_NAMES
+
+
+def test_plugmap_letters_every_jam_by_its_mechanism(real_lk):
+    """The plug map letters each jammed ray (S / B / F, figures.mechanism_marks) and no other;
+    a cube from before the mechanism was recorded has no letters."""
+    ds = real_lk[1]
+    marks = figures.mechanism_marks(ds, 0.2)
+    plugs = _cube.decode(ds["plug"])
+    jammed = [(float(lam), c) for c in range(ds["C"].size)
+              for j, lam in enumerate(ds["lam"].values)
+              if plugs[int(ds["plug"].values[0, c, j])] in ("entry", "mid", "tip")]
+    assert [(lam, c) for lam, c, _ in marks] == jammed
+    assert {m for _, _, m in marks} <= set(figures.MECHANISM_LETTERS.values())
+    assert figures.mechanism_marks(ds.drop_vars("jam_mechanism"), 0.2) == []
