@@ -23,7 +23,8 @@ the finest run with a Richardson estimate where the observed order is clear):
   leak-off     the named leak-off plugs (table2-screenout, table2-midplug) on a ladder that
                halves every cell and the step (24 + 8 -> 96 + 32), Godunov and MUSCL without
                sub-cells (parts leakoff, leakoff_muscl), and at the leak-off plan's resolution
-               (32 sub-cells, implicit MUSCL) and twice it (leakoff_plan_resolution); and
+               (32 sub-cells, implicit MUSCL) and twice it, with table5-leakoff too
+               (leakoff_plan_resolution); and
                every plugged ray of the leak-off plan at its resolution and twice it
                (phasemap.plug_ladder; leakoff_plan);
   lambda_c     lam_c(Phi = 0.2) by bisection at three resolutions;
@@ -258,6 +259,9 @@ def plug_threshold_rows(thresholds=(0.95, 0.99, 0.999)):
 # arrest at every rung; the screen-out jams, releases and re-jams: a stick-slip) and when the
 # tip pile's peak phibar is compared (while it grows, before any rung jams)
 LEAKOFF_CASES = {"table2-screenout": (25.0, 5.0), "table2-midplug": (12.0, 7.0)}
+# at the plan's resolution also table 5 with leak-off (pressure inlet, pump limit, Griffith
+# start; its tip plug near 1266 s at 1x, 30 s per run there)
+LEAKOFF_PLAN_CASES = {**LEAKOFF_CASES, "table5-leakoff": (4000.0, 1000.0)}
 # the default resolution of a run with particles, then every cell and the step divided by
 # 2 and 4 (sweeps.rays.refine_options, as the plan ladder: n, n_tip doubled, tip_ratio -> its
 # square root, growth, dphib_max, dw_max halved; refining space alone leaves backward Euler's
@@ -313,10 +317,12 @@ def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True, b
     rows = []
     for name, (horizon, probe) in cases.items():
         ph = named.physical(name)
+        start = named.get(name).get("start", "closed")     # the case's own start
         got = []
         for f, transport in ladder:
             extra = resolution or dict(transport_stepping="implicit" if transport == "godunov"
                                        else "explicit")
+            extra = dict(extra, start=start)
             opt = _leakoff_options(base, f, horizon / ph.T_star, transport=transport, **extra)
             r, wall = _timed(simulate, ph, opt)
             res = (f"{transport} n={opt.n}+{opt.n_tip} r={opt.tip_ratio:.3g} growth="
@@ -356,7 +362,7 @@ def leakoff_plan_rows():
         return plan_plug_rows(load(PLANS / "leakoff.toml"), ladder=(1, 2), client=client)
 
 
-def leakoff_plan_resolution_rows(ladder=(1, 2)):
+def leakoff_plan_resolution_rows(ladder=(1, 2), cases=LEAKOFF_PLAN_CASES):
     """The named leak-off plugs at the leak-off plan's particle sub-cells and transport (the
     resolution its cube runs at: sweeps/plans/leakoff.toml, 32 sub-cells, implicit MUSCL) and
     at twice it (issue 12's "at the default resolution and at twice it"), the same ladder as
@@ -364,7 +370,7 @@ def leakoff_plan_resolution_rows(ladder=(1, 2)):
     from sweeps.plan import load
     from .cli_maps import PLANS
     plan = load(PLANS / "leakoff.toml")
-    return leakoff_rows(ladder=tuple((f, plan.transport) for f in ladder), sensitivity=False,
+    return leakoff_rows(cases, ladder=tuple((f, plan.transport) for f in ladder), sensitivity=False,
                         resolution=dict(subcells=plan.subcells, stop_at_plug=True,
                                         transport_stepping=plan.transport_stepping))
 

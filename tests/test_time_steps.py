@@ -90,3 +90,32 @@ def test_richardson_limit_of_a_first_order_sequence():
     assert richardson(1.0, 1.0001, 1.0002)[1:] == (1.0002, pytest.approx(2e-4, rel=1e-3))
     assert richardson(1.0, 1.1, 1.0)[1] is None
     assert richardson(None, 1.0, 1.0) == (None, None, None)
+
+
+def test_time_ladder_table_from_records():
+    """time_ladder.jobs covers every stepping, step factor and relaxed sub-cell limit of each
+    ray; rows/print_table turn their records into one table line per ray with the orders and
+    limits of `richardson` (records made up: t = 1 + 0.1 / f for the mixed stepping, settled for
+    the implicit one)."""
+    from phasemap import time_ladder as T
+    plan = load(PLANS / "leakoff.toml")
+    todo = T.jobs(plan, ((300.0, 0.3),))
+    keys = [k for k, _ in todo]
+    assert len(keys) == len(T.STEPPINGS) * len(T.STEPS) + len(T.SUB_LIMITS)
+    specs = dict(todo)
+    lam = keys[0][0]
+    assert specs[(lam, 0.3, "implicit", 4)]["explicit_upto"] == 0
+    assert specs[(lam, 0.3, "mixed", 2)]["refine_step"] == 2
+    assert specs[(lam, 0.3, "sub", 0.2)]["dphib_sub_max"] == 0.2
+    recs = {}
+    for k in keys:
+        t = (1.0 + 0.1 / k[3] if k[2] == "mixed" else 2.0) if k[2] != "sub" else 1.3
+        recs[k] = dict(t_plug=t, n_steps=100, plug="entry")
+    (row,) = T.rows(recs)
+    p, lim, err = row["mixed"]["order_limit_error"]
+    assert p == pytest.approx(1.0) and lim == pytest.approx(1.0) and err == pytest.approx(0.1)
+    assert row["implicit"]["order_limit_error"][1:] == (2.0, 0.0)
+    lines = []
+    T.print_table([row], plan, out=lines.append)
+    assert len(lines) == 4 and lines[-1].startswith("| 300 | 0.3 | entry |")
+    assert "10.00%" in lines[-1] and "1.3 (100)" in lines[-1]
