@@ -473,12 +473,13 @@ def _si_events(events, phys):
 
 def _plug_report(res, phys):
     """plug, t_plug, l_plug, x_plug, t_entry, l_entry, t_arrest (SI; null when absent); what
-    holds the jammed cell's particles, plug_mechanism (solver.simulate.jam_mechanism) and its
-    opening over the particle size, w_plug_over_a; how the jam was approached: t_near_jam (first time the largest phibar came within 0.01 of
-    plug_phib) and near_jam_releases (falls back below that before the plug; Result.near_jam)."""
+    holds the jammed cell's particles, plug_mechanism (solver.simulate.jam_mechanism), and its
+    opening over the particle size, w_plug_over_a; how the jam was approached: t_near_jam
+    (first time the largest phibar came within 0.01 of plug_phib) and near_jam_releases (falls
+    back below that before the plug; Result.near_jam)."""
     out = dict(plug="none", t_plug=None, l_plug=None, x_plug=None, plug_mechanism=None,
-               w_plug_over_a=None, t_entry=None, l_entry=None, t_arrest=None, particle_mass_error=None, phib_max=None, t_near_jam=None,
-               near_jam_releases=0)
+               w_plug_over_a=None, t_entry=None, l_entry=None, t_arrest=None,
+               particle_mass_error=None, phib_max=None, t_near_jam=None, near_jam_releases=0)
     if res is None or res.status == 1:
         return out
     out["plug"] = res.plug

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from sweeps.cube import decode, switch_sides
+from sweeps.rays import JAM_MECHANISMS
 
 from .regimes import H_THRESHOLD, O_THRESHOLD, S_LAMBDA
 
@@ -301,7 +302,7 @@ def fig14(ds, out, name="fig14"):
     return paths
 
 
-MECHANISM_LETTERS = {"stranded": "S", "bridging": "B", "free": "F"}
+MECHANISM_LETTERS = {m: m[0].upper() for m in JAM_MECHANISMS}     # S, B, F
 
 
 def mechanism_marks(ds, P):

@@ -896,9 +896,9 @@ def simulate(params, options=None):
                             loss, leak, l)
         dphib = (float(np.max(np.abs(part.phf[: part.k * w.size] - phib_before)))
                  if part.on else 0.0)
-        if split_limit:                 # the sub-cells' change against its own limit
-            dphib_sub = dphib / opt.dphib_sub_max * opt.dphib_max
-            dphib = max(dphib_sub, float(np.max(np.abs(part.phib_flow[: w.size] - flow_before))))
+        if split_limit:     # dphib_max on the fluid's phibar, dphib_sub_max on the sub-cells'
+            dphib = max(dphib * opt.dphib_max / opt.dphib_sub_max,
+                        float(np.max(np.abs(part.phib_flow[: w.size] - flow_before))))
         history.advance(l, t, l_new, t + dt_new)
         w, l, t = w_new, l_new, t + dt_new
         if not fixed:                   # (the fixed mesh's Newton starts from its own guess)

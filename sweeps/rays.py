@@ -149,23 +149,21 @@ def refine_options(opt, f):
     times f, tip_ratio -> tip_ratio^(1/f) (the graded zone keeps its span, as
     phasemap.bench.halving_ladder), and the step limiters REFINED_STEP over f (refining space
     alone leaves the backward-Euler transport's time error), and max_steps times f (the step
-    budget, not a resolution). The bounded mesh only."""
+    budget, not a resolution): `refine_step` for the time half. The bounded mesh only."""
     if not (isinstance(f, (int, np.integer)) and f >= 1):
         raise InputError("refine", "an integer >= 1", f)
     if f == 1:
         return opt
     if opt.mesh != "bounded":
         raise InputError("refine", "1 on the paper scheme's fixed mesh", f)
-    return dataclasses.replace(opt, n=opt.n * f, n_tip=opt.n_tip * f,
-                               tip_ratio=opt.tip_ratio ** (1.0 / f),
-                               max_steps=opt.max_steps * f,
-                               **{k: getattr(opt, k) / f for k in REFINED_STEP})
+    return dataclasses.replace(refine_step(opt, f), n=opt.n * f, n_tip=opt.n_tip * f,
+                               tip_ratio=opt.tip_ratio ** (1.0 / f))
 
 
 def refine_step(opt, f):
     """Options with the time step alone divided by the integer f >= 1: the step limiters
     REFINED_STEP over f and max_steps times f, the mesh unchanged (the time half of
-    refine_options)."""
+    refine_options, which calls it)."""
     if not (isinstance(f, (int, np.integer)) and f >= 1):
         raise InputError("refine_step", "an integer >= 1", f)
     if f == 1:
