@@ -47,8 +47,11 @@ projected onto phibar >= 0 (the solution lies there), with backtracking on the L
 the flux is only piecewise smooth, so a full Newton step can overshoot across a min/max
 switch. If Newton does not converge in max_newton iterations the step is split in two
 (recursively, down to min_fraction of dt; below that the explicit kernel finishes the piece:
-never a failure). The work is counted as cells x residual evaluations, the measure bench
-compares with explicit sub-steps x cells.
+never a failure). Newton solves only the cells up to the first face past the particles that
+nothing crosses (`window`: the blocked tip past the particles, often a third of the sub-cells,
+is exactly empty and stays so; the arithmetic is the whole mesh's, bit for bit). The work is
+counted as cells solved x residual evaluations, the measure bench compares with explicit
+sub-steps x cells.
 
 With muscl=True (transport "muscl", stepping "implicit") the same driver and Newton solve the
 balance with MUSCL face states instead of the cells' means (solver.muscl_implicit: its bounds
@@ -133,11 +136,13 @@ def thomas(lo, di, up, rhs, x, c):
 
 @njit(cache=True, nogil=True)
 def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton, F,
-                   muscl=False):
+                   muscl=False, scale=-1.0):
     """Newton solve of H(phibar) = 0 from the guess in ph (overwritten with the last iterate);
     F receives the face fluxes of that iterate. Returns (converged, residual evaluations).
     muscl: the balance with MUSCL face states (solver.muscl_implicit: pentadiagonal Jacobian,
-    banded elimination with pivoting) instead of the cells' means (tridiagonal, Thomas)."""
+    banded elimination with pivoting) instead of the cells' means (tridiagonal, Thomas).
+    scale: the totals sum(V + N_old) the stopping rule compares the residual with (computed
+    here when negative; the caller passes the whole mesh's when it solves a `window`)."""
     n = ph.size
     dL = np.empty(n + 1)
     dR = np.empty(n + 1)
@@ -156,9 +161,10 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
     trial = np.empty(n)
     Ft = np.empty(n + 1)
     Ht = np.empty(n)
-    scale = 0.0
-    for i in range(n):
-        scale += V[i] + N_old[i]
+    if scale < 0.0:
+        scale = 0.0
+        for i in range(n):
+            scale += V[i] + N_old[i]
     if muscl:
         norm = residual_muscl(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H)
     else:
@@ -238,8 +244,34 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
 
 
 @njit(cache=True, nogil=True)
+def window(N, kappa, swept):
+    """The cells the step's solve needs: 0 ... f, f the first face past the last cell holding
+    particles that particles cannot cross (kappa_f = 0: blocked, B(w_f/a) = 0; swept_f >= 0: its
+    ALE term takes content backwards only), or all n cells.
+
+    Why it is exact, not an approximation: every cell past f starts empty and nothing enters it
+    (face f passes nothing forward), so it stays at phibar = 0; its balance row then holds no
+    entry in the columns before it (a zero state has a zero minmod slope and face f's
+    derivatives in the cells behind it vanish with kappa_f), so Newton's update there is exactly
+    0 and the rows before f are solved with the same arithmetic as on the whole mesh. Cell f
+    itself is kept (empty) so that the last occupied cell's minmod slope sees its empty
+    neighbour, as on the whole mesh. Compute only what the step needs: the tip's blocked
+    sub-cells, where the front's grading puts many, cost nothing."""
+    n = N.size
+    last = -1
+    for i in range(n - 1, -1, -1):
+        if N[i] > 0.0:
+            last = i
+            break
+    for f in range(max(last + 1, 1), n):      # face 0 is the inlet's (kappa_in)
+        if kappa[f] == 0.0 and swept[f] >= 0.0:
+            return f + 1
+    return n
+
+
+@njit(cache=True, nogil=True)
 def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton,
-                       min_fraction, cfl, dqp_max, explicit_upto=0, muscl=False):
+                       min_fraction, cfl, dqp_max, explicit_upto=0, muscl=False, windowed=True):
     """Advance the particle contents N over one implicit fluid step of length dt by backward
     Euler (module docstring); the arguments are those of solver.transport.transport_step.
     explicit_upto: a step that the explicit kernel covers in at most this many CFL sub-steps
@@ -254,6 +286,8 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
     Newton could not converge at min_fraction).
     muscl: the MUSCL face states in the balance (solver.muscl_implicit), and the explicit MUSCL
     kernel where the explicit one takes over.
+    windowed: Newton solves only the cells of `window` (the same arithmetic as on the whole
+    mesh, tested bit for bit); False solves every cell (the reference the test compares with).
     """
     n = N.size
     code = MUSCL if muscl else GODUNOV
@@ -290,11 +324,17 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
                 V[i] = 0.0
             ph[i] = N[i] / V[i] if V[i] > 0.0 else 0.0
             N0[i] = N[i]
+        scale = 0.0
+        for i in range(n):
+            scale += V[i] + N0[i]
         for fc in range(n + 1):
             sw[fc] = f * swept[fc]
-        ok, evals = backward_euler(ph, N0, V, kappa, sw, kappa_in, phi_in, f * dt, phstar,
-                                   max_newton, F, muscl)
-        work += evals * n
+        m = window(N0, kappa, sw) if windowed else n
+        ok, evals = backward_euler(ph[:m], N0[:m], V[:m], kappa[:m + 1], sw[:m + 1], kappa_in,
+                                   phi_in, f * dt, phstar, max_newton, F[:m + 1], muscl, scale)
+        for fc in range(m + 1, n + 1):
+            F[fc] = 0.0                  # the faces past the window carry nothing
+        work += evals * m
         if ok:
             for i in range(n):
                 N[i] = max(N0[i] + F[i] - F[i + 1], 0.0)   # telescoping; max only at round-off

@@ -154,3 +154,34 @@ def test_riemann_converges_at_large_courant_and_smears_less(uL, uR):
     assert min(order) > 0.4, (errs, order)
     first = _riemann(uL, uR, 1200, 2.0, 4.0, False)
     assert errs[-1] < first, (errs[-1], first)
+
+
+@pytest.mark.parametrize("muscl", [False, True])
+def test_window_solves_the_whole_mesh_bit_for_bit(muscl):
+    """Newton on the cells of `window` (those up to the first face past the particles that
+    nothing crosses) gives the whole mesh's update bit for bit: contents, concentrations,
+    injected volume and largest phibar equal exactly, on 200 hard random steps whose tail past a
+    blocked face (kappa = 0, swept >= 0) starts empty (a fifth of them empty throughout, the
+    particles only entering at the inlet); and the window is smaller than the mesh
+    in most of them (else the test would compare the whole mesh with itself)."""
+    rng = np.random.default_rng(11)
+    smaller = 0
+    for _ in range(200):
+        M = int(rng.integers(6, 60))
+        N, V_old, V_new, kap, swept, kin, phi_in = _hard_case(rng, M)
+        cut = int(rng.integers(1, M - 1))     # particles only before face `cut`, blocked there
+        N[cut:] = 0.0
+        if rng.random() < 0.2:
+            N[:] = 0.0                        # particles only coming in at the inlet
+        kap[cut] = 0.0
+        swept[cut] = abs(swept[cut])
+        dt = 10.0 ** rng.uniform(-3, 1)
+        args = (V_old, V_new, kap, swept, kin, phi_in, dt, PHIB_STAR, IMPLICIT_MAX_NEWTON,
+                IMPLICIT_MIN_FRACTION, 0.5, DQP_MAX, 0, muscl)
+        win = transport_implicit(N.copy(), *args, True)
+        full = transport_implicit(N.copy(), *args, False)
+        for a, b in zip(win[:2], full[:2]):
+            assert np.array_equal(a, b)
+        assert win[3] == full[3] and win[4] == full[4] and win[6] == full[6]
+        smaller += win[5] < full[5]
+    assert smaller >= 150, smaller
