@@ -205,6 +205,15 @@ def cfl_substeps(V_old, V_new, kappa, swept, kappa_in, dt, cfl, dqp_max):
 
 
 @njit(cache=True, nogil=True)
+def last_occupied(N):
+    """The last cell holding particles (N > 0), -1 for none."""
+    for i in range(N.size - 1, -1, -1):
+        if N[i] > 0.0:
+            return i
+    return -1
+
+
+@njit(cache=True, nogil=True)
 def reach_substeps(N, rate, cfl, stages):
     """(sub-steps m, cells u) of a step of a monotone explicit scheme whose fluxes vanish between
     two empty cells (Godunov, MUSCL): content moves at most one cell per stage, so over m
@@ -213,11 +222,7 @@ def reach_substeps(N, rate, cfl, stages):
     exactly empty whatever their Courant number, so only cells before u set m. m and u grow
     together to their fixed point (at most the whole crack's m)."""
     n = N.size
-    j = -1
-    for i in range(n - 1, -1, -1):
-        if N[i] > 0.0:
-            j = i
-            break
+    j = last_occupied(N)
     u = min(n, j + 2)
     peak = 0.0
     done = 0

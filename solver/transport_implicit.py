@@ -79,7 +79,7 @@ from .rheology import Qp, Qp_d
 from .muscl_implicit import WIDTH, band_solve, jacobian
 from .muscl_implicit import residual as residual_muscl
 from .transport import (GODUNOV, MUSCL, cell_balances, cfl_substeps, godunov_d,  # noqa: F401
-                        godunov_q, squeeze, transport_step)
+                        godunov_q, last_occupied, squeeze, transport_step)
 
 V_PINCH = 1e-12          # of the largest cell volume: a cell this small counts as pinched shut
 
@@ -258,12 +258,7 @@ def window(N, kappa, swept):
     neighbour, as on the whole mesh. Compute only what the step needs: the tip's blocked
     sub-cells, where the front's grading puts many, cost nothing."""
     n = N.size
-    last = -1
-    for i in range(n - 1, -1, -1):
-        if N[i] > 0.0:
-            last = i
-            break
-    for f in range(max(last + 1, 1), n):      # face 0 is the inlet's (kappa_in)
+    for f in range(max(last_occupied(N) + 1, 1), n):      # face 0 is the inlet's (kappa_in)
         if kappa[f] == 0.0 and swept[f] >= 0.0:
             return f + 1
     return n
