@@ -275,7 +275,7 @@ def test_case_table4h_short():
     assert r["l_end"] >= 0.3 and r["l_end"] < 0.31
     assert r["inputs"]["Pw"] == 16e6 and r["inputs"]["E"] == 50e9
     assert r["l_end_requested"] == pytest.approx(0.3) and r["t_end_requested"] is None
-    assert r["mass_error"] < 1e-6
+    assert r["mass_error"] < 1e-10            # the Newton tolerance (measured ~1e-14)
 
 
 def test_case_table2_kgd_and_table5h_short():

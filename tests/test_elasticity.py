@@ -15,19 +15,20 @@ def _solve(n, pressure):
 
 def test_griffith_table1_twenty_elements():
     """Table 1 (E = 20 GPa, nu = 0.2, p0 = 1 MPa, L = 5 m), 20 elements: opening vs Sneddon (6.1)
-    within 1 % away from the tip element (the paper's figure 3 claim) and K_I (6.2) within 0.5 %.
-    The Griffith-weighted elements represent this solution exactly, so both errors must be at
-    round-off; the stated tolerances are the issue's."""
+    away from the tip element and K_I (6.2). The Griffith-weighted elements represent this
+    solution exactly, so both errors are at round-off (measured 1.2e-15 and 2.2e-16), and the test
+    holds them there (1e-12: a thousand times round-off of a 20 x 20 dense solve); the issue's
+    acceptance figures (1 % and 0.5 %, the paper's figure 3 claim) are far looser."""
     E, nu, p0, L = 20e9, 0.2, 1e6, 5.0
     Ep = E / (1 - nu ** 2)
     xi_f, xc, w = _solve(20, lambda x: np.ones_like(x))        # units: w in p0 L / E'
     x = np.linspace(0.0, 0.95, 200) * L
     w_si = opening_profile(x, xi_f, w, L) * p0 * L / Ep
     ref = sneddon_opening(x, L, p0, Ep)
-    assert np.max(np.abs(w_si / ref - 1.0)) < 0.01
+    assert np.max(np.abs(w_si / ref - 1.0)) < 1e-12
     K = stress_intensity(w[-1], xi_f, 1.0)                   # K' / (p0 L^{1/2})
     KIc = K / (4 * np.sqrt(2 / np.pi)) * p0 * np.sqrt(L)
-    assert abs(KIc / griffith_KI(p0, L) - 1.0) < 0.005
+    assert abs(KIc / griffith_KI(p0, L) - 1.0) < 1e-12
 
 
 def test_cell_means_are_exact_integrals():

@@ -9,7 +9,7 @@ from scipy.integrate import quad
 
 from solver.leakoff import FrontHistory, carter_losses, exposure_integrals
 from solver.params import Dimensionless, InputError, Physical
-from solver.simulate import Options, simulate
+from solver.simulate import SUCCESS, Options, simulate
 
 TABLE5 = dict(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1)
 
@@ -127,7 +127,8 @@ def test_extreme_tip_grading_with_leakoff_starts_the_front():
     from phasemap import cases
     prm = cases.physical("table2-midplug").dimensionless()
     r = simulate(prm, Options(n=24, n_tip=26, tip_ratio=1.5, t_end=0.0042))
-    assert r.status >= 0, r.message
+    assert r.status == SUCCESS, r.message
+    assert r.t[-1] == pytest.approx(0.0042, rel=1e-12)
     assert any(e["kind"] == "propagation" for e in r.events)
     assert r.mass_error < 1e-10
 
@@ -158,7 +159,8 @@ def test_particle_mass_with_leakoff():
 
 def test_ray_is_one_dimensionless_run():
     """Two physical sets with the same (K0, lam, Phi, Cn, Qn): the same dimensionless inputs
-    and the same run, bit for bit."""
+    (1e-12) and, simulated from the SI sets themselves, the same run to round-off (the same
+    steps; l and w(0) to 1e-12, measured 3e-14 and 8e-14: K0, A0 differ in their last digits)."""
     a = Physical(**TABLE5, a=1.183e-4, Phi=0.2, CL=2e-7, Qmax=1e-3)
     # the same groups from other rock, fluid and wellbore values: scale E', mu' and P_w, then
     # pick KIc, a, CL, Qmax and l0 that restore K0, A0, C0 and Qmax in solver units
@@ -176,11 +178,14 @@ def test_ray_is_one_dimensionless_run():
     assert (a.groups()["Cn"], a.groups()["Qn"]) == pytest.approx((b.groups()["Cn"],
                                                                   b.groups()["Qn"]), rel=1e-12)
     opt = Options(n=12, n_tip=2, start="griffith", l_end=4.0)
-    ra = simulate(Dimensionless.from_ray(da.K0, da.lam, 0.2, da.Cn, da.Qn), opt)
-    rb = simulate(Dimensionless.from_ray(db.K0, db.lam, 0.2, db.Cn, db.Qn), opt)
+    ra, rb = simulate(a, opt), simulate(b, opt)
     assert ra.n_steps == rb.n_steps
-    np.testing.assert_allclose(rb.l, ra.l, rtol=1e-9)
-    np.testing.assert_allclose(rb.w0, ra.w0, rtol=1e-9)
+    np.testing.assert_allclose(rb.l, ra.l, rtol=1e-12)
+    np.testing.assert_allclose(rb.w0, ra.w0, rtol=1e-12)
+    # and a ray's own constructor gives that run (to round-off: from_ray rebuilds A0, C0, Qmax)
+    rr = simulate(Dimensionless.from_ray(da.K0, da.lam, 0.2, da.Cn, da.Qn), opt)
+    assert rr.n_steps == ra.n_steps
+    np.testing.assert_allclose(rr.l, ra.l, rtol=1e-12)
 
 
 def test_pump_limit_switches_and_holds_the_inflow():
@@ -220,25 +225,35 @@ def _kgd_leak(CL, t_end, n=24):
 
 def test_kgd_with_leakoff_starts_as_table2():
     """Early on, while the efficiency is still ~1, leak-off changes nothing to first order: at
-    10 s with C_L = 1e-7 m/s^0.5 (efficiency 0.99...) l, w(0) lie within 1.5 (1 - efficiency)
+    10 s with C_L = 1e-7 m/s^0.5 (efficiency 0.998) l, w(0) lie within 1.5 (1 - efficiency)
     + 0.1 % of the no-leak-off self-similar solution of table 2 (the 0.1 % is the solver's
-    measured accuracy on table 2, the rest the first-order volume deficit)."""
+    measured accuracy on table 2, the rest the first-order volume deficit). That alone cannot
+    tell leak-off from none (the mesh's own error is of the deficit's size), so the same run
+    without leak-off on the same mesh takes the mesh error out: the stored volume ~ l w(0) at a
+    nearly unchanged profile shape, so dl/l + dw(0)/w(0) = -(1 - efficiency) to first order,
+    required within 10 % (measured -1.02 (1 - efficiency): the shape's own change is second
+    order), with both l and w(0) below the run without leak-off."""
     from solver.reference import kgd_solution
     ph, r = _kgd_leak(1e-7, 10.0)
+    _, r0 = _kgd_leak(0.0, 10.0)
     lr, wr, _pr = kgd_solution(10.0, ph.Ep, ph.mup, ph.Kp, ph.Q0)
     deficit = 1.0 - r.efficiency
     assert 0.0 < deficit < 0.02
     assert abs(r.l[-1] * ph.l0 / lr - 1.0) < 1.5 * deficit + 1e-3
     assert abs(r.w0[-1] * ph.W_scale / wr - 1.0) < 1.5 * deficit + 1e-3
+    dl, dw = r.l[-1] / r0.l[-1] - 1.0, r.w0[-1] / r0.w0[-1] - 1.0
+    assert dl < 0.0 and dw < 0.0
+    assert (dl + dw) / -deficit == pytest.approx(1.0, abs=0.1)
 
 
 def test_kgd_tends_to_the_leakoff_vertex():
     """Late, leak-off dominates: the global balance Q0 t = stored + pi C' l t^{1/2} (Carter over
     an exposure history t0 = t (x/l)^2) gives l_mt = Q0 t^{1/2}/(pi C'). The shortfall of l
     below l_mt is the stored fraction (efficiency eta) to first order; the rest is the
-    exposure history, which lags the t^{1/2} law by a relative O(eta) too: required
-    0 < 1 - l/l_mt <= 2 eta at 500 and 2000 s, and the shortfall shrinks as eta does (measured:
-    0.101 at eta = 0.111, 0.074 at eta = 0.082)."""
+    exposure history, which lags the t^{1/2} law by a relative O(eta) too, so the shortfall is
+    c eta with c constant to first order: measured 0.101 at eta = 0.111 and 0.074 at eta =
+    0.082 (500 and 2000 s), c = 0.91 at both; required 0.8 eta <= 1 - l/l_mt <= eta at each time
+    and the two c within 5 % of each other (the first-order law), eta falling."""
     shortfall, eta = [], []
     for t_end in (500.0, 2000.0):
         ph, r = _kgd_leak(1e-4, t_end)
@@ -247,8 +262,9 @@ def test_kgd_tends_to_the_leakoff_vertex():
         eta.append(r.efficiency)
         assert r.mass_error < 1e-10
     assert eta[1] < eta[0] < 0.2
-    for s, e in zip(shortfall, eta):
-        assert 0.0 < s <= 2.0 * e
+    c = [s / e for s, e in zip(shortfall, eta)]
+    assert all(0.8 <= ci <= 1.0 for ci in c), c
+    assert c[1] == pytest.approx(c[0], rel=0.05)
     assert shortfall[1] < shortfall[0]
 
 

@@ -16,13 +16,14 @@ def table5_run():
 
 
 def test_particle_mass_balance(table5_run):
-    """Particles injected = particles in the fracture to 1e-8 relative (measured ~1e-16: the
-    update is conservative face by face), and the fluid balance still holds."""
+    """Particles injected = particles in the fracture to 1e-12 relative (measured 1e-15: the
+    update is conservative face by face, so round-off), and the fluid balance to 1e-10
+    (measured 4e-12, the Newton tolerance)."""
     ph, r = table5_run
     assert r.status == SUCCESS
     assert r.particles_injected > 0
-    assert r.particle_mass_error < 1e-8
-    assert r.mass_error < 1e-8
+    assert r.particle_mass_error < 1e-12
+    assert r.mass_error < 1e-10
 
 
 def test_concentration_bounds(table5_run):
@@ -36,13 +37,14 @@ def test_entry_when_the_mouth_reaches_six_radii(table5_run):
     """With inlet blocking, particles enter when w(0) = 6a (eq. 2.7). In the viscous regime
     w(0) = Omega(0) P_w l / E' with Omega(0) = 3.2903 (the exponential self-similar solution),
     so l_entry / L_a = 6 / Omega(0) = 1.824 (the paper's 1.875 corresponds to Omega(0) = 3.2).
-    Measured 1.825 at n = 48 (K = 0.58 at entry, near enough to the viscous limit); required
-    within 1.5 %."""
+    Measured 1.8186 at n = 48, 0.27 % below (K = 0.58 at entry: near the viscous limit, not at
+    it, and the mesh's own error in the exponential rate is 0.16 %, tests/test_validation.py);
+    required within 0.5 %."""
     ph, r = table5_run
     e = r.event("entry")
     assert e is not None
     ratio = e["l"] * ph.l0 / ph.L_a
-    assert ratio == pytest.approx(6.0 / exponential_Omega0(), rel=0.015)
+    assert ratio == pytest.approx(6.0 / exponential_Omega0(), rel=5e-3)
 
 
 def test_no_particle_work_before_entry():
@@ -53,16 +55,19 @@ def test_no_particle_work_before_entry():
 
 
 def test_dimensionless_invariance_with_particles():
-    """Two SI sets with the same (K0, A0, Phi) give the same run in T* and l0, bit for bit."""
+    """Two SI sets with the same (K0, A0, Phi) give the same run in T* and l0, to round-off
+    (K0 and A0 differ in their last digits, so not bit for bit): the entry time to 1e-12, the
+    final concentrations to 1e-10."""
     a = Physical(**TABLE5)
     b = Physical(E=40e9 * (1 - 0.3 ** 2) / (1 - 0.2 ** 2), nu=0.3, KIc=1.1e6 * 2 * 2 ** 0.5,
                  mu=0.2, Pw=4e6, l0=0.2, a=1.183e-4 * 2 * 0.5 * 2, Phi=0.2)
     da, db = a.dimensionless(), b.dimensionless()
     assert da.K0 == pytest.approx(db.K0, rel=1e-13) and da.A0 == pytest.approx(db.A0, rel=1e-13)
-    ra = simulate(Dimensionless(K0=da.K0, A0=da.A0, Phi=0.2), Options(n=24, start="griffith", t_end=2.0))
-    rb = simulate(Dimensionless(K0=db.K0, A0=db.A0, Phi=0.2), Options(n=24, start="griffith", t_end=2.0))
-    assert ra.event("entry")["t"] == pytest.approx(rb.event("entry")["t"], rel=1e-9)
-    assert np.allclose(ra.phib, rb.phib, rtol=1e-7, atol=1e-12)
+    ra = simulate(a, Options(n=24, start="griffith", t_end=2.0))
+    rb = simulate(b, Options(n=24, start="griffith", t_end=2.0))
+    assert ra.n_steps == rb.n_steps
+    assert ra.event("entry")["t"] == pytest.approx(rb.event("entry")["t"], rel=1e-12)
+    assert np.allclose(ra.phib, rb.phib, rtol=1e-10, atol=1e-14)
 
 
 def test_profiles_only_at_requested_times():
@@ -88,13 +93,14 @@ def plugging_runs():
 
 
 def test_particle_mass_over_whole_plugging_runs(plugging_runs):
-    """Injected = in the fracture to 1e-8 relative over runs that go through their plug (the
-    Godunov one goes on past it to its end; the compaction flux returns what a squeezed inlet
-    cell cannot hold to the wellbore and counts it). Fluid mass to 1e-8 as well."""
+    """Injected = in the fracture to 1e-12 relative (round-off) over runs that go through their
+    plug (the Godunov one goes on past it to its end; the compaction flux returns what a
+    squeezed inlet cell cannot hold to the wellbore and counts it). Fluid mass to 1e-10 (the
+    Newton tolerance)."""
     for r in plugging_runs:
         assert r.plug in ("entry", "tip")
-        assert r.particle_mass_error < 1e-8, r.particle_mass_error
-        assert r.mass_error < 1e-8
+        assert r.particle_mass_error < 1e-12, r.particle_mass_error
+        assert r.mass_error < 1e-10, r.mass_error
 
 
 def test_plug_event_kind_place_and_states(plugging_runs):
@@ -113,8 +119,9 @@ def test_plug_event_kind_place_and_states(plugging_runs):
 
 def test_plug_is_dimensionless_invariant():
     """Two physical sets with the same (K0, lam, Phi): the same plug kind, and t_plug/T* and
-    l_plug/L_k within 1 % (the issue's tolerance; measured: equal to ~1e-12, since the solver
-    works in these variables and the two sets differ only at round-off)."""
+    l_plug/L_k equal to round-off (1e-9 asked, measured 1.4e-13 and 2.4e-13: the solver works in
+    these variables and the two sets differ only in the last digits of K0, A0; the issue asks
+    1 %)."""
     a = Physical(**TABLE5)
     b = Physical(E=40e9 * (1 - 0.3 ** 2) / (1 - 0.2 ** 2), nu=0.3, KIc=1.1e6 * 2 * 2 ** 0.5,
                  mu=0.2, Pw=4e6, l0=0.2, a=1.183e-4 * 2, Phi=0.2)
@@ -128,8 +135,8 @@ def test_plug_is_dimensionless_invariant():
         assert p is not None
         out.append((p["where"], p["t"], p["l"] * ph.l0 / ph.L_k))
     assert out[0][0] == out[1][0]
-    assert out[0][1] == pytest.approx(out[1][1], rel=1e-2)
-    assert out[0][2] == pytest.approx(out[1][2], rel=1e-2)
+    assert out[0][1] == pytest.approx(out[1][1], rel=1e-9)
+    assert out[0][2] == pytest.approx(out[1][2], rel=1e-9)
 
 
 def _co_moving_phib(x):
@@ -188,7 +195,7 @@ def test_transport_stepping_implicit_against_explicit():
     ray to 40 m (n = 24 + 8, Griffith start): the same entry (the fluid step is the same
     before particles enter: 1e-12), the peak phibar within 0.005 (the issue's tolerance;
     measured 5.3e-4, since the pile is near-steady in the mesh's frame, where backward Euler is
-    exact), particle mass to 1e-8 in both, and less transport work implicitly. The donor flux
+    exact), particle mass to 1e-12 in both (round-off), and less transport work implicitly. The donor flux
     is not monotone, so it always steps explicitly: the same run whichever stepping is asked.
     A bad value is an InputError naming transport_stepping."""
     from solver.params import InputError
@@ -200,7 +207,7 @@ def test_transport_stepping_implicit_against_explicit():
     imp, exp = runs["implicit"], runs["explicit"]
     assert imp.event("entry")["t"] == pytest.approx(exp.event("entry")["t"], rel=1e-12)
     assert abs(imp.phib_max - exp.phib_max) < 0.005
-    assert imp.particle_mass_error < 1e-8 and exp.particle_mass_error < 1e-8
+    assert imp.particle_mass_error < 1e-12 and exp.particle_mass_error < 1e-12
     assert imp.transport_work < exp.transport_work
     assert imp.transport_fallbacks == 0               # every Newton solve converged
     donor = [simulate(ph, Options(n=16, n_tip=4, start="griffith", transport="donor",

@@ -164,12 +164,13 @@ def _balances_kgd(s):
 
 
 def test_kgd_balances_table2():
-    """Volume balance to 1e-6 (enforced by the scheme, checks the profile interpolation);
-    energy balance (not enforced) to 1e-4 at N = 800 (observed 9e-6, converging ~N^-1.7)."""
+    """Volume balance (enforced by the scheme; checks the profile interpolation): measured
+    4.5e-11, required 1e-9; energy balance (not enforced, converging ~N^-1.7): measured 5.4e-6 at
+    N = 800, required 2e-5."""
     s = R._KGD(0.4561, 800)
     vol, en = _balances_kgd(s)
-    assert abs(vol) < 1e-6
-    assert abs(en) < 1e-4
+    assert abs(vol) < 1e-9
+    assert abs(en) < 2e-5
 
 
 def test_kgd_table2_si():
@@ -214,11 +215,13 @@ def test_exponential_profile_and_balances():
     assert Om[0] == pytest.approx(REF_EXP["Omega0"], rel=1e-4)
     # volume balance 2 c int_0^1 Omega = -Omega(0)^3 Pi'(0+), both sides from the returned
     # node arrays (trapezoid of Omega; slope of the quadratic through the first three
-    # pressure nodes): 1e-3 covers these O(h^2) quadrature / difference errors at N = 800
+    # pressure nodes): these O(h^2) quadrature / difference errors measure 8.9e-5 at N = 800,
+    # required 3e-4
     vol = 2 * c * np.trapezoid(np.append(Om, 0.0), np.append(xi, 1.0))
     dP0 = np.polyfit(xi[:3], Pi[:3], 2)[1]
-    assert -Om[0] ** 3 * dP0 == pytest.approx(vol, rel=1e-3)
-    # energy balance (not enforced): 2c int Omega = c int Pi Omega + int Omega^3 Pi'^2
+    assert -Om[0] ** 3 * dP0 == pytest.approx(vol, rel=3e-4)
+    # energy balance (not enforced): 2c int Omega = c int Pi Omega + int Omega^3 Pi'^2;
+    # measured 4.1e-5 (the truncated tip and the quadrature), required 1.5e-4
     eta = np.linspace(0, 1 - 1e-3, 200001)
     x, dx = 1 - (1 - eta) ** 4, 4 * (1 - eta) ** 3
     W, P = s.opening(x), s.pressure(x)
@@ -226,7 +229,7 @@ def test_exponential_profile_and_balances():
     G = x * W + 2 * (cum[-1] - cum)
     lhs = 2 * s.lam * np.trapezoid(W * dx, eta)
     rhs = s.lam * np.trapezoid(W * P * dx, eta) + np.trapezoid(s.lam ** 2 * G ** 2 / W ** 3 * dx, eta)
-    assert rhs / lhs - 1 == pytest.approx(0.0, abs=2e-4)
+    assert rhs / lhs - 1 == pytest.approx(0.0, abs=1.5e-4)
     # viscous tip Omega ~ beta_m c^{1/3} (1-xi)^{2/3} (slow approach, cf. KGD test)
     t = np.array([0.999, 0.9999])
     ratio = s.opening(t) / (R.BETA_M * s.lam ** (1 / 3) * (1 - t) ** (2 / 3))

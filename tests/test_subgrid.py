@@ -154,6 +154,12 @@ def test_sub_fluxes_close_every_sub_cell_balance():
     q2[3] += 0.01                   # a cell balance that misses: faces kept, sub-faces adjusted
     qs2 = sub_fluxes(q2, dt, Vo, Vn, sw, share, k)
     assert np.array_equal(qs2[::k], q2)
+    bal2 = (Vo - share + dt * (qs2[:-1] - qs2[1:]) + sw[1:] - sw[:-1] - Vn).reshape(n, k)
+    scale = 1e-13 * np.max(np.abs(Vo))
+    assert np.max(np.abs(np.delete(bal2, [2, 3], axis=0))) < scale    # the other cells close
+    for i, sign in ((2, 1.0), (3, -1.0)):   # face 3 carries 0.01 more: out of 2, into 3
+        assert np.allclose(bal2[i], bal2[i].mean(), rtol=0.0, atol=scale)  # equal shares
+        assert bal2[i].sum() == pytest.approx(-sign * dt * 0.01, rel=1e-10)
 
 
 def test_subcells_count_in_the_explicit_substep_budget():

@@ -346,7 +346,10 @@ def test_fd_derivatives_and_inverse(h, V, K, C, T):
 
 def test_front_speed_arrest_and_limits(T):
     """V = 0 at or below the LEFM mean (K_I <= K_Ic); just above it V grows like the square of
-    the excess (leak-off: excess ~ 4 pi C' h^2 V^{1/2}/K'^3, so dV/dwbar -> 0)."""
+    the excess (leak-off: excess ~ 4 pi C' h^2 V^{1/2}/K'^3, so dV/dwbar -> 0). The next term of
+    that expansion is relative O(d) at an excess d (measured 1.4e-3, 2.0e-5 at d = 1e-4, 1e-6:
+    14-20 d); below d ~ 1e-7 the speed's inversion tolerance takes over (1.7e-6 at d = 1e-8):
+    required 30 d + 5e-6."""
     h, K, C = 0.5, 1.0, 0.2
     wk = 2 / 3 * K * np.sqrt(h)
     assert front_speed_leak(h, wk, K, C, T) == (0.0, 0.0, 0.0)
@@ -355,7 +358,7 @@ def test_front_speed_arrest_and_limits(T):
     for d in (1e-4, 1e-6, 1e-8):
         V = front_speed_leak(h, wk * (1 + d), K, C, T)[0]
         pred = (wk * d * h * K ** 3 / (4 * np.pi * C * h ** 2)) ** 2
-        assert V == pytest.approx(pred, rel=0.05 if d == 1e-4 else 0.01)
+        assert V == pytest.approx(pred, rel=30 * d + 5e-6)
     # K' = 0: any wbar > 0 moves the front; vol ~ V^{1/8} in the mtilde region
     V = front_speed_leak(1e-6, 1e-3, 0.0, 1.0, T)[0]
     assert tip_volume_leak(1e-6, V, 0.0, 1.0, T)[0] == pytest.approx(1e-9, rel=1e-12)
@@ -431,6 +434,7 @@ def test_one_blas_thread_restores():
             if hasattr(lib, nm):
                 getters.append(getattr(lib, nm))
                 break
+    assert getters, "no OpenBLAS thread getter found: the test would check nothing"
     before = [g() for g in getters]
     with L._one_blas_thread():
         assert all(g() == 1 for g in getters)

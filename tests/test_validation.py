@@ -49,8 +49,9 @@ def test_exponential_growth_rate(exp_ladder):
 
 
 def test_exponential_profile_is_self_similar(exp_ladder):
-    """w(0)/l -> Omega(0) = 3.2903 and the profile w/l against Omega(xi) at n = 96 (measured
-    max deviation of cell means 1.5 % of Omega(0)); the profile also stops changing shape."""
+    """w(0)/l -> Omega(0) = 3.2903 and the profile w/l against the cell means of Omega(xi) at
+    n = 96, l = 1000 l0: measured largest deviation 0.098 % of Omega(0) (0.12 % at n = 48) and
+    w(0)/l -0.069 %; required 0.15 % and 0.1 % (the file's 1.5x margin)."""
     from solver.reference import exponential_profile
     _, r = exp_ladder[96]
     l = r.l[-1]
@@ -58,15 +59,17 @@ def test_exponential_profile_is_self_similar(exp_ladder):
     means = np.array([np.mean(exponential_profile(np.linspace(a, b, 201)[1:-1])[0])
                       for a, b in zip(xi_f[:-1], xi_f[1:])])
     dev = np.max(np.abs(r.w / l - means)) / means[0]
-    assert dev < 0.03
-    assert abs(r.w0[-1] / l / means[0] - 1.0) < 0.03
+    assert dev < 1.5e-3
+    assert abs(r.w0[-1] / l / means[0] - 1.0) < 1e-3
 
 
 def test_kgd_constant_rate_against_self_similar_solution():
     """Table 2 (K_m = 0.456), l0 = 0.5 m closed at t = 0, constant total rate Q0: at t = 10,
     50, 100 s, l, w(0), p(0) against solver.reference.kgd_solution (an independent enriched
-    collocation solution, ~1e-5 accurate). Measured at n = 48: l +0.03 %, w(0) -0.02 %,
-    p(0) 0.00 %; required 0.1 % each. The start is forgotten by t = 10 s."""
+    collocation solution, ~1e-5 accurate). Measured at n = 48 (largest over the three times):
+    l +0.039 %, w(0) -0.024 %, p(0) -0.012 %; required 0.1 % each (the same at n = 24, +0.043 %
+    in l: the error is the tip asymptote's next term, not the mesh). The start is forgotten by
+    t = 10 s."""
     ph = Physical(**TABLE2)
     ts = np.array([10.0, 50.0, 100.0])
     lr, wr, pr = kgd_solution(ts, ph.Ep, ph.mup, ph.Kp, ph.Q0)
@@ -118,12 +121,13 @@ def test_toughness_to_viscosity_transition():
 @pytest.mark.parametrize("mesh", ["bounded", "fixed"])
 @pytest.mark.parametrize("start", ["closed", "griffith"])
 def test_mass_balance(mesh, start):
-    """Injected volume equals fracture volume to 1e-8 relative (the ALE balance telescopes;
-    measured ~1e-14)."""
+    """Injected volume equals fracture volume to 1e-10 relative, the leak-off balance's
+    tolerance (the ALE balance telescopes; measured 1e-14 to 2e-13 on the four runs: the
+    Newton tolerance, not a discretisation error)."""
     opt = Options(mesh=mesh, n=32, dx=0.1, start=start, l_end=5.0, closed_eps=1e-2)
     r = simulate(Physical(**TABLE4), opt)
     assert r.status == SUCCESS
-    assert r.mass_error < 1e-8
+    assert r.mass_error < 1e-10
 
 
 def test_fixed_mesh_converges_to_the_bounded_mesh():
@@ -194,11 +198,18 @@ def test_dimensionless_invariance():
     assert np.array_equal(ra.l, rb.l) and np.array_equal(ra.t, rb.t)
 
 
-def test_arrest_and_restart_under_rate_inlet():
-    """A closed crack under a pressure inlet is arrested (K_I < K_Ic) until the pressure has
-    spread; the events record the propagation onset, and l never decreases."""
+def test_arrest_and_restart_under_pressure_inlet():
+    """A closed crack under a pressure inlet (table 4) starts at once, is arrested (K_I < K_Ic)
+    while the pressure spreads into it, and restarts: the events are propagation, arrest,
+    propagation in that order and at increasing times (measured 5.5e-6, 1.0e-5, 0.63 T*), the
+    run reaches l_end, and l never decreases."""
     r = simulate(Physical(**TABLE4), Options(n=24, l_end=2.0, closed_eps=1e-2))
-    assert r.events and r.events[0]["kind"] == "propagation" and r.events[0]["t"] > 0
+    assert r.status == SUCCESS
+    kinds = [e["kind"] for e in r.events if e["kind"] in ("propagation", "arrest")]
+    times = [e["t"] for e in r.events if e["kind"] in ("propagation", "arrest")]
+    assert kinds[:3] == ["propagation", "arrest", "propagation"], kinds
+    assert 0.0 < times[0] < times[1] < times[2]
+    assert r.l[-1] >= 2.0
     assert np.all(np.diff(r.l) >= 0)
 
 
