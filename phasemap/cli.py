@@ -52,11 +52,11 @@ VALID = {
     "Qmax": "> 0 [m^2/s, pump limit on the total inflow; pressure inlet only]",
     "t-end": "> 0 [s]",
     "l-end": "> l0 [m]",
-    "n": "an integer >= 4",
+    "n": "an integer in [4, 2000]",
     "n-tip": "an integer >= 0 (the smallest tip cell must stay >= 1e-9 of l, about 40 cells; "
              "with --transport-stepping explicit at most 27 at n = 24, 24 at n = 96, the "
              "sub-step budget solver.simulate.SUBSTEP_BUDGET)",
-    "dx": "> 0 [m], with l0/dx an integer",
+    "dx": "> 0 [m], with l0/dx an integer in [4, 2000]",
     "subcells": "an integer in [1, 256] (bounded mesh only)",
 }
 REQUIRED = ("E", "nu", "KIc", "mu", "Pw", "l0")
@@ -77,7 +77,11 @@ class _Parser(argparse.ArgumentParser):
     """argparse, but its errors are ONE line on stderr (they already name the argument)."""
 
     def error(self, message):
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(str(message).split())}\n")
+        text = " ".join(str(message).split())
+        if text.startswith("unrecognized arguments") and "=" in text:
+            text += (" (plan overrides key=value go right after the plan, before the options: "
+                     "phasemap sweep PLAN key=value ... --out CUBE.nc)")
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {text}\n")
 
 
 def flag_name(param):
@@ -319,12 +323,16 @@ def resolve_inputs(args):
 def make_physical(values):
     from solver.params import InputError, Physical
     try:
-        return Physical(E=values["E"], nu=values["nu"], KIc=values["KIc"], mu=values["mu"],
+        phys = Physical(E=values["E"], nu=values["nu"], KIc=values["KIc"], mu=values["mu"],
                         Pw=values["Pw"], l0=values["l0"], a=values.get("a"),
                         Phi=values.get("Phi", 0.0), inlet=values["inlet"], Q0=values.get("Q0"),
                         CL=values.get("CL", 0.0), Qmax=values.get("Qmax", math.inf))
     except InputError as e:
         raise UsageError(_input_error_text(e)) from None
+    if phys.Phi > 0.0 and phys.a is None:       # else the report shows a Phi that never ran
+        raise UsageError(f"invalid Phi={phys.Phi!r}: Phi > 0 needs --a (the particle radius, "
+                         f"{VALID['a']}); without it the fluid is clean (Phi 0)")
+    return phys
 
 
 def _input_error_text(e):
@@ -382,7 +390,7 @@ def make_options(values, phys):
             raise UsageError("invalid dx: dx sets the fixed mesh; with --mesh bounded give --n "
                              f"({VALID['n']})")
         if n is not None:
-            if n < 4:
+            if not 4 <= n <= 2000:
                 raise UsageError(f"invalid n={n!r}: n must be {VALID['n']}")
             kw["n"] = n
         kw.update(_tip_cells(values, kw, phys))
@@ -397,7 +405,7 @@ def make_options(values, phys):
             if not dx > 0:
                 raise UsageError(f"invalid dx={dx!r}: dx must be {VALID['dx']}")
             k = l0 / dx
-            if abs(round(k) - k) > 1e-9 * max(1.0, k) or round(k) < 1:
+            if abs(round(k) - k) > 1e-9 * max(1.0, k) or not 4 <= round(k) <= 2000:
                 raise UsageError(f"invalid dx={dx!r}: dx must be {VALID['dx']} "
                                  f"(l0/dx = {k:.6g})")
             kw["dx"] = 1.0 / round(k)
@@ -409,6 +417,9 @@ def make_options(values, phys):
     if values.get("transport_stepping") is not None:
         kw["transport_stepping"] = values["transport_stepping"]
     if values.get("transport") is not None:
+        if scheme == "paper":
+            raise UsageError(f"invalid transport={values['transport']!r}: --scheme paper runs "
+                             "the paper's own element flux (leave out --transport)")
         kw["transport"] = values["transport"]
     if values.get("stop_at_plug"):
         kw["stop_at_plug"] = True
@@ -417,9 +428,14 @@ def make_options(values, phys):
     if values.get("subcells") is not None:      # its range and mesh: Options checks them
         kw["subcells"] = values["subcells"]
     try:
-        return scheme_options(scheme, **kw)
+        opt = scheme_options(scheme, **kw)
     except InputError as e:
         raise UsageError(_input_error_text(e)) from None
+    if kw.get("transport_stepping") == "implicit" and opt.transport_stepping != "implicit":
+        raise UsageError(f"invalid transport-stepping='implicit': the {opt.transport} flux has "
+                         "no implicit update (transport-stepping implicit needs --transport "
+                         "godunov or muscl, scheme converged); it steps explicitly")
+    return opt
 
 
 def _check_series_path(path):
@@ -600,13 +616,15 @@ def build_report(phys, opt, res, values, case, error=None):
 
 
 def write_series_csv(path, series):
-    """Write the SI series with a header line, atomically (sweeps.atomic)."""
+    """Write the SI series with a header line, atomically (sweeps.atomic); a value the run did
+    not produce (None in the report: a failed step's non-finite state) is an empty field,
+    never the text nan."""
     from sweeps.atomic import atomic_text
     with atomic_text(path, newline="") as f:
         f.write(SERIES_HEADER + "\n")
         cols = [series[k] for k in ("t", "l", "w0", "p0", "q0", "lp")]
         for row in zip(*cols):
-            f.write(",".join("nan" if v is None else repr(float(v)) for v in row) + "\n")
+            f.write(",".join("" if v is None else repr(float(v)) for v in row) + "\n")
 
 
 def _fmt(v, unit="", none="n/a"):
@@ -706,6 +724,14 @@ def cmd_run(args):
 
 def cmd_bench(args):
     from . import bench
+    only = [f for f, on in (("substeps", args.substeps), ("plan-rays", args.plan_rays)) if on]
+    if len(only) > 1 or (only and (args.quick or args.paper)):
+        rest = [f for f, on in (("quick", args.quick), ("paper", args.paper)) if on]
+        raise UsageError(f"invalid {only[0]}: --{only[0]} runs alone (not with --"
+                         + " --".join(only[1:] + rest) + ")")
+    if args.quick and args.paper:
+        raise UsageError("invalid paper: --paper adds the fixed elements that --quick leaves "
+                         "out; give one of them")
     if args.substeps:
         bench.substep_ladder()
         return EXIT_OK

@@ -145,6 +145,17 @@ def plan_of(path, overrides):
     return load(path, overrides)
 
 
+def _plan_as(flag, path, overrides):
+    """plan_of, with a bad plan file reported under the flag that named it."""
+    from solver.params import InputError
+    try:
+        return plan_of(path, overrides)
+    except InputError as e:
+        if e.param != "plan":
+            raise
+        raise InputError(flag, str(e).split(" must be ", 1)[-1], path) from None
+
+
 def _out_path(text, flag="out"):
     from solver.params import InputError
     p = Path(text)
@@ -301,6 +312,9 @@ def _read_cube(text):
         ds["plug"], ds["state"]
     except Exception as e:
         raise InputError("cube", f"a phasemap netCDF cube ({type(e).__name__})", text) from None
+    if any(ds.sizes.get(d, 0) == 0 for d in ("Phi", "C", "lam")):
+        raise InputError("cube", "a cube with at least one ray (this one has " + ", ".join(
+            f"{d} {ds.sizes.get(d, 0)}" for d in ("Phi", "C", "lam")) + ")", text)
     return ds
 
 
@@ -320,7 +334,7 @@ def cmd_figures(args):
     return EXIT_OK
 
 
-def _float_flag(args, name, lo=None, hi=None):
+def _float_flag(args, name, lo=None, hi=None, valid=None):
     from solver.params import InputError
     raw = getattr(args, name)
     if raw is None:
@@ -329,8 +343,11 @@ def _float_flag(args, name, lo=None, hi=None):
         v = float(raw)
     except ValueError:
         raise InputError(name, "a number", raw) from None
-    if not math.isfinite(v) or (lo is not None and v <= lo) or (hi is not None and v >= hi):
-        rng = f"in ({lo}, {hi})" if hi is not None else f"> {lo}"
+    bounded = lo is not None and math.isfinite(lo)
+    rng = (f"in ({lo}, {hi})" if hi is not None else f"> {lo}") if bounded else ""
+    if not math.isfinite(v):           # the physical flags' own ranges are Physical's to check
+        raise InputError(name, valid or f"a finite number {rng}".strip(), raw)
+    if (bounded and v <= lo) or (hi is not None and v >= hi):
         raise InputError(name, rng, raw)
     return v
 
@@ -352,10 +369,12 @@ def cmd_predict(args):
         if missing:
             raise InputError(missing[0], "given (a physical query needs --" +
                              " --".join(phys_flags) + " and --Phi or --phi0)", None)
-        vals = {f: _float_flag(args, f, -math.inf) for f in phys_flags}
+        from .cli import VALID                     # the run command's ranges, one place
+        vals = {f: _float_flag(args, f, -math.inf, valid=f"a finite number {VALID[f]}")
+                for f in phys_flags}
         if Phi is None:
             raise InputError("Phi", "given (or --phi0)", None)
-        CL = _float_flag(args, "CL", -math.inf)
+        CL = _float_flag(args, "CL", -math.inf, valid=">= 0 [m/s^0.5] and finite")
         if CL is not None and args.C is not None:
             raise InputError("CL", "not given together with --C (--CL gives C)", args.CL)
         kw["physical"] = Physical(**vals, Phi=Phi, CL=0.0 if CL is None else CL)
@@ -365,7 +384,8 @@ def cmd_predict(args):
                              + " (or give the leak-off number --C)", args.CL)
         kw.update(lam=_float_flag(args, "lam", 0.0), K=_float_flag(args, "K", 0.0),
                   A=_float_flag(args, "A", 0.0))
-    C = _float_flag(args, "C", -math.inf)
+    C = _float_flag(args, "C", -math.inf, valid=">= 0 and finite (the leak-off number "
+                    "C0/K0^2)")
     if C is not None and C < 0.0:
         raise InputError("C", ">= 0 (the leak-off number C0/K0^2)", args.C)
     kw["Phi"], kw["C"] = Phi, C
@@ -427,8 +447,9 @@ def cmd_reproduce(args):
     n = workers_of(args)
     jobs = dict(converged=(plan_of(args.plan, args.overrides), out),
                 paper=(plan_of(str(PLANS / "paper.toml"), args.overrides), out / "paper"),
-                leakoff=(plan_of(str(args.leakoff_plan or PLANS / "leakoff.toml"),
-                                 args.overrides), out / "leakoff"))
+                leakoff=(_plan_as("leakoff-plan", str(args.leakoff_plan or
+                                                       PLANS / "leakoff.toml"), args.overrides),
+                         out / "leakoff"))
     failed = 0
     for part in parts:                  # every plan is checked before any run starts
         plan, where = jobs[part]

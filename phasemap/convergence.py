@@ -572,12 +572,13 @@ def run(quick=False, out="outputs", only=None):
 def _read_csv(path):
     """The rows of an existing convergence.csv by part (for --only); its numbers as floats."""
     if not path.exists():
-        raise InputError("only", f"an existing {path} (run `phasemap convergence` once)",
-                         str(path))
+        raise InputError("out", f"a directory holding {path.name} for --only to update (run "
+                         "`phasemap convergence` once, or give --out where it is)", str(path.parent))
     with open(path, newline="") as f:
         lines = list(csv.reader(f))
     if not lines or tuple(lines[0]) != COLUMNS:
-        raise InputError("only", f"a {path} with the columns {','.join(COLUMNS)}",
+        raise InputError("out", f"a directory whose {path.name} has the columns "
+                         f"{','.join(COLUMNS)} (for --only to update)",
                          ",".join(lines[0]) if lines else "an empty file")
     kept = {}
     for r in lines[1:]:

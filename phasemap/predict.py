@@ -95,6 +95,9 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
                              "(or left out)", C)
         C = Cp
         d = physical.dimensionless()
+        if not d.K0 > 0.0:
+            raise InputError("KIc", "> 0 for a prediction (a ray is labelled by lam = K0^2/A0 "
+                             "and starts at K0 > 0)", physical.KIc)
         K, A, Phi = d.K0, d.A0, physical.Phi
     C = 0.0 if C is None else C
     if not (isinstance(C, (int, float)) and math.isfinite(C) and C >= 0.0):

@@ -453,7 +453,7 @@ def run_stress(n=500, seed=0, workers=1, worst=5, records=False):
     worst (the `worst` worst violating cases, with params, options and what failed), slowest,
     wall_s and case-time quantiles. records=True also returns every record."""
     n = _count("n", n)
-    workers = _count("workers", workers)
+    workers = _count("workers", workers, hi=256)        # as sweep and bisect
     t0 = time.perf_counter()
     cs = cases(n, seed)
     recs = _map(run_case, cs, workers)
@@ -489,9 +489,10 @@ def _brief(rec):
 
 
 # ---------------------------------------------------------------------------------- CLI
-def _count(name, value, lo=1):
-    """An integer >= lo from an int or its text; InputError(name, 'an integer >= lo') else."""
-    valid = f"an integer >= {lo}"
+def _count(name, value, lo=1, hi=None):
+    """An integer in [lo, hi] (hi None: no bound) from an int or its text; InputError(name,
+    the range) else."""
+    valid = f"an integer >= {lo}" if hi is None else f"an integer in [{lo}, {hi}]"
     if isinstance(value, bool):
         raise InputError(name, valid, value)
     if isinstance(value, (int, np.integer)):
@@ -501,7 +502,7 @@ def _count(name, value, lo=1):
             v = int(str(value).strip())
         except (TypeError, ValueError):
             raise InputError(name, valid, value) from None
-    if v < lo:
+    if v < lo or (hi is not None and v > hi):
         raise InputError(name, valid, value)
     return v
 

@@ -110,14 +110,16 @@ class Dimensionless:
         """The leak-off number C0/K0^2 = C' E' T*^{1/2}/(P_w L_k), constant along a ray."""
         if self.C0 == 0.0:
             return 0.0
-        return math.inf if self.K0 == 0.0 else self.C0 / self.K0 ** 2
+        k2 = self.K0 ** 2
+        return math.inf if k2 == 0.0 else self.C0 / k2      # K0 = 0 or K0^2 below the range
 
     @property
     def Qn(self):
         """The pump-limit number Qmax/K0^4 = Qmax mu' E'^3/(P_w^4 L_k^2), constant along a ray."""
         if self.Qmax == math.inf:
             return math.inf
-        return math.inf if self.K0 == 0.0 else self.Qmax / self.K0 ** 4
+        k4 = self.K0 ** 4
+        return math.inf if k4 == 0.0 else self.Qmax / k4    # K0 = 0 or K0^4 below the range
 
     @property
     def lam(self):
@@ -161,6 +163,39 @@ class Physical:
         if self.a is not None:
             positive("a", self.a)
         _check_injection(self.Phi, self.inlet, self.Q0, self.CL, self.Qmax)
+        self._check_scales()
+
+    def _check_scales(self):
+        """Each input is in range, but together they must leave the scales of eqs. 3.12-3.14
+        and the solver's groups inside the floating-point range (E = 1e300 or Pw = 1e-300 do
+        not): an InputError naming the scale and the inputs it is made of, never an overflow."""
+        K0 = lambda: self.Kp / (self.Pw * math.sqrt(self.l0))           # noqa: E731
+        checks = [("T*", "12 mu E'^2/Pw^3, from mu, E, nu, Pw", lambda: self.T_star, True),
+                  ("opening scale", "Pw l0/E', from Pw, l0, E, nu", lambda: self.W_scale, True),
+                  ("flux scale", "Pw^4 l0^2/(E'^3 mu'), from Pw, l0, E, nu, mu",
+                   lambda: self.Q_scale, True),
+                  ("K0", "K'/(Pw l0^1/2), from KIc, Pw, l0; its 4th power too",
+                   lambda: K0() ** 4, False),
+                  ("L_k", "K'^2/Pw^2, from KIc, Pw", lambda: self.L_k, False),
+                  ("C0", "2 CL E' T*^1/2/(Pw l0), from CL, E, nu, mu, Pw, l0",
+                   lambda: self.C0, False)]
+        if self.a is not None:
+            checks.append(("A0", "E' a/(Pw l0), from a, E, nu, Pw, l0",
+                           lambda: self.Ep * self.a / (self.Pw * self.l0), True))
+        if self.inlet == "rate":
+            checks.append(("Q", "Q0/(2 flux scale), from Q0, Pw, l0, E, nu, mu",
+                           lambda: 0.5 * self.Q0 / self.Q_scale, True))
+        if self.Qmax != math.inf:
+            checks.append(("Qmax (solver units)", "Qmax/(2 flux scale), from Qmax, Pw, l0, E, "
+                           "nu, mu", lambda: 0.5 * self.Qmax / self.Q_scale, True))
+        for scale, made_of, value, strict in checks:
+            try:
+                v = value()
+            except (OverflowError, ZeroDivisionError):
+                v = math.inf
+            if not (math.isfinite(v) and (v > 0.0 if strict else v >= 0.0)):
+                raise InputError(scale, f"finite and {'> 0' if strict else '>= 0'} ({scale} = "
+                                 f"{made_of}: these values leave the floating-point range)", v)
 
     # material groups, eq. 3.2
     @property

@@ -27,6 +27,7 @@ SUCCESS = 0          # reached the requested end (t_end or l_end)
 STATIC = 1           # O-regime: K0 >= 4 sqrt 2, Griffith solution returned without stepping
 MAX_STEPS = 2        # step budget exhausted before the end was reached
 FAILED = -1          # the implicit step could not be converged (dt collapsed)
+N_MAX = 2000         # the most cells of the bounded mesh, or initial elements of the fixed one
 DEPOSIT_PHIB = 0.9   # a cell starts to count in the deposit's packed length (Options.plug_length)
 
 MESHES = ("bounded", "fixed")
@@ -184,8 +185,9 @@ class Options:
             raise InputError("mesh", "one of " + ", ".join(MESHES), self.mesh)
         if self.start not in STARTS:
             raise InputError("start", "one of " + ", ".join(STARTS), self.start)
-        if not (isinstance(self.n, (int, np.integer)) and self.n >= 4):
-            raise InputError("n", "an integer >= 4", self.n)
+        if not (isinstance(self.n, (int, np.integer)) and 4 <= self.n <= N_MAX):
+            raise InputError("n", f"an integer in [4, {N_MAX}] (the elasticity matrix is dense: "
+                             f"n = {N_MAX} takes 32 MB)", self.n)
         if not (math.isfinite(self.tip_ratio) and 1.0 <= self.tip_ratio <= 3.0):
             raise InputError("tip_ratio", "in [1, 3]", self.tip_ratio)
         k_max = n_tip_max(self.n, self.tip_ratio)
@@ -205,6 +207,9 @@ class Options:
             raise InputError("dx", "a divisor of l0 (l0/dx an integer)", self.dx)
         if self.mesh == "fixed" and round(1.0 / self.dx) < 4:
             raise InputError("dx", "at most l0/4 (four elements on the initial crack)", self.dx)
+        if self.mesh == "fixed" and round(1.0 / self.dx) > N_MAX:
+            raise InputError("dx", f"at least l0/{N_MAX} (at most {N_MAX} elements on the "
+                             "initial crack: the elasticity matrix is dense)", self.dx)
         positive("growth", self.growth)
         positive("dw_max", self.dw_max)
         positive("dphib_max", self.dphib_max)
@@ -361,9 +366,13 @@ class Result:
     @property
     def efficiency(self):
         """Fluid in the fracture / all fluid that entered it (the initial crack's included, so
-        that an open start that leak-off drains reads in [0, 1]); 1 without leak-off."""
+        that an open start that leak-off drains reads in [0, 1]); 1 without leak-off. Stored
+        exceeds entered only by the volume balance's round-off (mass_error, ~1e-13), which is
+        not reported as an efficiency above 1; a larger excess would be a balance error and is
+        left visible."""
         total = self.injected + self.volume0
-        return (self.volume + self.volume0) / total if total > 0.0 else 1.0
+        e = (self.volume + self.volume0) / total if total > 0.0 else 1.0
+        return 1.0 if 1.0 < e <= 1.0 + 1e-9 else e
 
     @property
     def particle_mass_error(self):

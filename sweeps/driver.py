@@ -10,13 +10,17 @@ completion never matters because records are keyed by content.
 import contextlib
 import logging
 import os
+import re
 import sys
 import time
+
+from solver.params import InputError
 
 from .rays import ray_kind, run_ray
 from .store import run_key
 
 THREAD_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+SCHEDULER_ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx|ws|wss)://[^\s/:]+(:\d+)?$")
 
 
 def _worker_setup():
@@ -37,7 +41,15 @@ def cluster(workers=2, scheduler=None, quiet=False):
     from distributed import Client, LocalCluster
     if scheduler:
         kw = dict(scheduler_file=scheduler) if os.path.isfile(scheduler) else dict(address=scheduler)
-        client = Client(timeout="30s", **kw)
+        if "address" in kw and not SCHEDULER_ADDRESS.match(scheduler):
+            raise InputError("scheduler", "a dask scheduler address PROTOCOL://HOST:PORT (e.g. "
+                             "tcp://10.0.0.5:8786) or an existing scheduler JSON file", scheduler)
+        try:
+            client = Client(timeout="30s", **kw)
+        except (OSError, TimeoutError, ValueError, KeyError) as e:
+            raise InputError("scheduler", "a dask scheduler that answers within 30 s (" +
+                             " ".join(f"{type(e).__name__}: {e}".split())[:200] + ")",
+                             scheduler) from None
         local = None
     else:
         local = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,

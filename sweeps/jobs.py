@@ -82,10 +82,12 @@ def sweep(plan, out, workers=2, scheduler=None, quiet=False, bisect=True):
     """Run every ray of the plan (resuming from the store), bisect plan.bisect_Phi, write the
     cube atomically; returns (dataset, summary)."""
     t0 = time.perf_counter()
-    store = store_for(out)
-    write_plan(plan, out)
     specs = sweep_specs(plan)
     with cluster(workers, scheduler, quiet=quiet) as client:
+        # written only once the cluster is there: a scheduler that cannot be reached leaves
+        # nothing behind
+        store = store_for(out)
+        write_plan(plan, out)
         n_workers = len(client.scheduler_info()["workers"])
         records, computed = run_specs(client, specs, store, quiet=quiet)
         reports = []

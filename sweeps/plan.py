@@ -200,6 +200,9 @@ def _check(p):
         if getattr(p, k) is None:
             object.__setattr__(p, k, v)
     object.__setattr__(p, "Phi", _floats("Phi", p.Phi, 0.0, 1.0))
+    if not p.Phi:
+        raise InputError("Phi", "a non-empty list of numbers in (0, 1) (a plan maps at least one "
+                         "Phi)", list(p.Phi))
     object.__setattr__(p, "lam", _floats("lam", p.lam, 0.0, math.inf))
     object.__setattr__(p, "K", _floats("K", p.K, 0.0, math.inf))
     object.__setattr__(p, "A", _floats("A", p.A, 0.0, math.inf))
@@ -336,8 +339,9 @@ def load(path=None, overrides=()):
         try:
             with open(path, "rb") as f:
                 data = tomllib.load(f)
-        except FileNotFoundError:
-            raise InputError("plan", "an existing TOML file", str(path)) from None
+        except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError):
+            raise InputError("plan", "an existing, readable TOML file (not a directory)",
+                             str(path)) from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
             raise InputError("plan", f"valid TOML ({e})", str(path)) from None
         data = data.get("plan", data)

@@ -358,7 +358,10 @@ def test_failed_run_is_json_with_nulls(fake_simulate, capsys, tmp_path):
     r = _no_nan(out)
     assert r["status"] == "failed" and r["series"]["w0"][-1] is None
     assert "null" in r["message"]
-    assert (tmp_path / "s.csv").read_text().splitlines()[0] == HEADER
+    lines = (tmp_path / "s.csv").read_text().splitlines()
+    assert lines[0] == HEADER
+    assert "nan" not in "".join(lines).lower()          # a missing value is an empty field
+    assert lines[-1].split(",")[HEADER.split(",").index("w0_m")] == ""
 
 
 def test_nan_in_a_successful_run_becomes_failed(fake_simulate, capsys):
@@ -408,7 +411,7 @@ def test_csv_replaces_atomically(tmp_path):
     cli.write_series_csv(str(path), series)
     lines = path.read_text().splitlines()
     assert lines == [HEADER, "1.0,1.0,1.0,1.0,1.0,1.0", "2.0,2.0,2.0,2.0,2.0,2.0",
-                     "nan,nan,nan,nan,nan,nan"]
+                     ",,,,,"]                            # missing values: empty fields
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.csv"]
 
 
@@ -536,3 +539,16 @@ def test_subcells_reach_the_options_and_the_json(capsys):
     assert code == 0, err
     d = json.loads(out)
     assert d["options"]["subcells"] == 4 and d["status"] == "success"
+
+
+def test_efficiency_at_most_one_up_to_the_balance_round_off():
+    """Stored fluid exceeds what entered only by the volume balance's round-off (measured
+    2.5e-13 on table5-tip): the efficiency then reads 1, not 1.0000000000002; a real excess
+    (a broken balance) stays visible."""
+    r = _fake_result(0)
+    r.volume, r.injected = 1.0 + 2.5e-13, 1.0
+    assert r.efficiency == 1.0
+    r.volume = 1.1
+    assert r.efficiency == pytest.approx(1.1)
+    r.volume = 0.8
+    assert r.efficiency == pytest.approx(0.8)

@@ -814,7 +814,7 @@ def test_convergence_only_replaces_its_part_and_keeps_the_others(tmp_path):
     (tmp_path / "old" / "convergence.csv").write_text("quantity,mesh\nkgd l,bounded\n")
     with pytest.raises(InputError) as e:
         run(out=tmp_path / "old", only=["griffith"])
-    assert e.value.param == "only"
+    assert e.value.param == "out"                # the directory whose CSV does not fit
     assert (tmp_path / "old" / "convergence.csv").read_text() == "quantity,mesh\nkgd l,bounded\n"
 
 

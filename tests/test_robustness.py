@@ -99,7 +99,28 @@ MALFORMED = [
     (["stress", "--n", "0"], "n"),
     (["convergence", "--out", "{notcube}"], "out"),
     (["convergence", "--only", "nosuch", "--out", "cv"], "only"),
-    (["convergence", "--only", "griffith", "--out", "cv"], "only"),   # no CSV there to merge into
+    (["convergence", "--only", "griffith", "--out", "cv"], "out"),    # no CSV there to merge into
+    # each value in range, the scales they make not (2026-12-24 review: these were tracebacks)
+    (RUN + ["--E", "1e300", "--t-end", "1"], "T*"),
+    (RUN + ["--Pw", "1e-300", "--t-end", "1"], "T*"),
+    (RUN + ["--KIc", "1e300", "--t-end", "1"], "KIc"),
+    (RUN + ["--CL", "1e300", "--t-end", "1"], "CL"),
+    (RUN + ["--n", "100000", "--t-end", "1"], "n"),                 # a dense 80 GB matrix
+    (RUN + ["--dx", "1e-7", "--t-end", "1"], "dx"),
+    (RUN + ["--Phi", "0.2", "--t-end", "1"], "Phi"),                # particles without a size
+    (["run", "--case", "table5-entry", "--scheme", "paper", "--transport-stepping", "implicit"],
+     "transport-stepping"),                                          # was dropped silently
+    (["run", "--case", "table5-entry", "--scheme", "paper", "--transport", "muscl"], "transport"),
+    (["sweep", ".", "--out", "o.nc"], "plan"),                       # a directory
+    (["sweep", "default", "--out", "o.nc", "--scheduler", "bogus"], "scheduler"),
+    (["sweep", "default", "Phi=[]", "--out", "o.nc"], "Phi"),
+    (["predict", "--E", "20e9", "--nu", "nan", "--KIc", "1e6", "--mu", "0.05", "--Pw", "2e6", "--l0", "0.1", "--a", "1e-4", "--Phi", "0.2", "--cube", "{cube}"], "nu"),
+    (["predict", "--E", "20e9", "--nu", "0.2", "--KIc", "0", "--mu", "0.05", "--Pw", "2e6", "--l0", "0.1", "--a", "1e-4", "--Phi", "0.2", "--cube", "{cube}"], "KIc"),
+    (["predict", "--lam", "3", "--Phi", "0.2", "--C", "nan", "--cube", "{cube}"], "C"),
+    (["reproduce", "--leakoff-plan", "{plan:syntax}", "--only", "leakoff", "--out", "rp"],
+     "leakoff-plan"),
+    (["bench", "--quick", "--paper"], "paper"),
+    (["stress", "--n", "1", "--workers", "1000"], "workers"),
 ]
 
 
