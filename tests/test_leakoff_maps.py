@@ -244,14 +244,23 @@ def test_old_cube_without_C_reads_as_C0(syn, tmp_path):
 
 
 def test_committed_cube_reads(tmp_path):
-    """The cube in outputs/ (whichever layout it has) reads with a C axis and predicts."""
+    """The cube in outputs/ (whichever layout it has) reads with a C axis and predicts what its
+    own rays say: where the two rays of the cube's lam grid around lam = 3 (Phi = 0.2, C = 0)
+    end alike, the prediction is that outcome."""
     path = ROOT / "outputs" / "cube.nc"
     if not path.exists():
         pytest.skip("no committed cube")
     ds = _cube.read(path)
     assert ds["plug"].dims == ("Phi", "C", "lam") and 0.0 in ds["C"].values
     out = predict(ds, lam=3.0, Phi=0.2)
-    assert out["plug"] in ("entry", "mid", "tip", "none", "leakoff_arrest", "uncertain")
+    names = dict(zip(ds["plug"].attrs["flag_values"], ds["plug"].attrs["flag_meanings"].split()))
+    lams = ds["lam"].values
+    k = int(np.searchsorted(lams, 3.0))
+    codes = ds["plug"].sel(Phi=0.2, C=0.0).values[[k - 1, k]]
+    if codes[0] == codes[1]:
+        assert out["plug"] == names[int(codes[0])], (out["plug"], names[int(codes[0])])
+    else:
+        assert out["plug"] in ("entry", "mid", "tip", "none", "leakoff_arrest", "uncertain")
 
 
 def test_cube_refuses_lambda_c_off_its_C_axis(syn):
