@@ -48,6 +48,9 @@ m expansion above is used, with d and A fitted to the end nodes (C1 joins).  Dim
     dvol/dV = (2 h w(h) - 3 vol) / V = (h^2/K'^2) D(x)/x^2 = V^{-2/3} h^{5/3} D(x)/x^{5/3},
         D = 2 x w_hat - 3 Phi = 2 x e - 3 E  (no cancellation as V -> 0: D/x^2 -> 2 pi).
 """
+import contextlib
+import ctypes
+
 import numpy as np
 from numba import njit
 from scipy.linalg import lu_factor, lu_solve
@@ -270,7 +273,42 @@ def _build_table(lo=-8.0, hi=10.0):
     return dict(xs=xs, ws=ws, x=x, w=w, e=e, E=E, d=d, A=A, cphi=cphi)
 
 
-TABLE = _build_table()
+@contextlib.contextmanager
+def _one_blas_thread():
+    """Run a table build's dense algebra (n ~ 850: too small to gain from threads) on one
+    OpenBLAS thread. Two reasons: on a loaded 2-core machine the threaded BLAS made the leak-off
+    table 10x slower (25 s instead of 2.6 s wall); and a threaded LU sums in another order, so
+    the table's last digits depended on the thread count of the process that built it, and
+    numba freezes such a table into the kernels it compiles: a kernel cached by a dask worker
+    (one thread) and one cached by a plain process (two) gave results 1e-13 apart for the same
+    sources. Uses the OpenBLAS libraries numpy and scipy have loaded, if any; else no-op."""
+    names = [(p + "_get_num_threads" + q, p + "_set_num_threads" + q)
+             for p, q in (("openblas", ""), ("scipy_openblas", ""), ("scipy_openblas", "64_"))]
+    done = []
+    try:
+        paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln.lower()})
+    except OSError:
+        paths = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for get_name, set_name in names:
+            get, set_ = getattr(lib, get_name, None), getattr(lib, set_name, None)
+            if get is not None and set_ is not None:
+                done.append((set_, get()))
+                set_(1)
+                break
+    try:
+        yield
+    finally:
+        for set_, n in done:
+            set_(n)
+
+
+with _one_blas_thread():       # the table's digits independent of the process's BLAS threads
+    TABLE = _build_table()
 _X, _EX, _EE = TABLE["x"], TABLE["e"], TABLE["E"]
 _PHI = 2.0 / 3.0 * _X ** 1.5 + _EE
 _GK, _GKP = np.log(_EE), _X * _EX / _EE                        # ln E, d ln E / du   (x <= 1)

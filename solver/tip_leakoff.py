@@ -58,8 +58,6 @@ Accuracy (tests/test_tip_leakoff.py): w_hat within 2e-7 of a 24 nodes/decade sol
 (x, chi); excess E within 1e-6 (4e-6 below x = 1e-24); residual of (U') by adaptive quadrature
 on the interpolated table < 1e-6; Dontsov & Peirce's closed form within 1.4e-3 of ours.
 """
-import contextlib
-import ctypes
 import functools
 
 import numpy as np
@@ -67,7 +65,8 @@ from numba import njit
 from scipy.linalg import lu_factor, lu_solve
 
 from . import tip as _tip
-from .tip import BETA_M, KAP_M, LAM_M, _tail_far, _tail_near, hat_matrix, richardson_rel
+from .tip import (BETA_M, KAP_M, LAM_M, _one_blas_thread, _tail_far, _tail_near, hat_matrix,
+                  richardson_rel)
 
 BETA_MT = 4.0 / (15.0 * (np.sqrt(2.0) - 1.0)) ** 0.25
 CHI_MAX = 1.0e6
@@ -341,36 +340,6 @@ def build(chi_max=CHI_MAX, dzeta=DZETA, lo=LO, hi=HI, per_decade=PER_DECADE):
 # what the kernels take when there is no leak-off (Cp = 0 never reads it): the same types
 NO_TABLES = (np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)),
              np.zeros(13))
-
-
-@contextlib.contextmanager
-def _one_blas_thread():
-    """Run the build's dense algebra (n ~ 850: too small to gain from threads) on one OpenBLAS
-    thread: on a loaded 2-core machine the threaded BLAS made it 10x slower (25 s instead of
-    2.6 s wall).  Uses the OpenBLAS libraries numpy and scipy have loaded, if any; else no-op."""
-    names = [(p + "_get_num_threads" + q, p + "_set_num_threads" + q)
-             for p, q in (("openblas", ""), ("scipy_openblas", ""), ("scipy_openblas", "64_"))]
-    done = []
-    try:
-        paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln.lower()})
-    except OSError:
-        paths = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for get_name, set_name in names:
-            get, set_ = getattr(lib, get_name, None), getattr(lib, set_name, None)
-            if get is not None and set_ is not None:
-                done.append((set_, get()))
-                set_(1)
-                break
-    try:
-        yield
-    finally:
-        for set_, n in done:
-            set_(n)
 
 
 @functools.lru_cache(maxsize=1)

@@ -264,11 +264,14 @@ def test_never_nan():
 
 
 def test_table_build_is_reproducible():
-    """The table built at import is what a rebuild gives, bit for bit (it is deterministic, so
-    every worker process has the same one). Its cost (~0.1 s single-threaded) is printed, not
-    asserted: a timed assertion would depend on the machine's speed."""
+    """The table built at import is what a rebuild gives, bit for bit, under the import's own
+    condition, one BLAS thread (deterministic, so every process has the same one; a rebuild on
+    more threads may differ in the last digits, which is why the import pins one: the next
+    test). Its cost (~0.1 s single-threaded) is printed, not asserted: a timed assertion would
+    depend on the machine's speed."""
     t = time.perf_counter()
-    again = T._build_table()
+    with T._one_blas_thread():
+        again = T._build_table()
     print(f"tip table build: {time.perf_counter() - t:.3f} s")
     assert again.keys() == T.TABLE.keys()
     for k, v in T.TABLE.items():
@@ -304,3 +307,23 @@ def test_crossover_and_mk_interpolant():
     s = np.logspace(-10, 10, 4001)
     mk = np.sqrt(s) * np.cbrt(1 + BETA_M ** 3 * np.sqrt(s))
     assert np.max(np.abs(mk / W(s) - 1)) < 0.012
+
+
+def test_table_digits_do_not_depend_on_blas_threads():
+    """The universal-asymptote table is built at import and numba freezes it into every kernel
+    it compiles, so its digits must not depend on the process that built it: built with one and
+    with two OpenBLAS threads (a dask worker pins one, a plain process takes the cores) it is
+    the same bit for bit (before the build ran on one thread, a threaded LU changed its last
+    digits, and cached kernels gave results 1e-13 apart for the same sources)."""
+    import os
+    import subprocess
+    import sys
+    code = ("import hashlib, solver.tip as T; print(hashlib.sha256(b''.join(v.tobytes() "
+            "for v in T.TABLE.values() if hasattr(v, 'tobytes'))).hexdigest())")
+    digests = set()
+    for threads in ("1", "2"):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads)
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=env, cwd=os.path.dirname(os.path.dirname(__file__)), check=True)
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1, digests
