@@ -89,8 +89,9 @@ class Options:
     (solver.muscl_implicit: backward Euler preserves the bounds of any spatial operator that
     keeps them under forward Euler), except in steps that
     the explicit kernel covers in <= IMPLICIT_EXPLICIT_UPTO sub-steps (with the fluid step
-    limited by dphib_max, its time error on a dehydrating pile is that of the explicit
-    kernel: table2-screenout's tip plug at 16.97 s implicit, 16.38 s explicit); "explicit": CFL
+    limited by dphib_max; without that limit backward Euler moved table2-screenout's plug
+    from 12.1 s, explicit, to 20.5 s; with it 16.7 / 12.3 s, on a stick-slip whose jamming
+    cycle is ill-conditioned, README "Second-order transport on the sub-cells"); "explicit": CFL
     sub-steps (solver.transport.transport_step, work ~ 1/(smallest cell)); with MUSCL of only
     the cells the particles can reach in the step (solver.transport.reach_substeps; the
     Godunov kernel keeps the whole crack's count, which its implicit update shares). The
