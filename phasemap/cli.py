@@ -175,14 +175,15 @@ def build_parser():
 
     b = sub.add_parser("bench", allow_abbrev=False, help="time the table 4 fracture, bounded vs "
                        "the paper's fixed elements, at measured error in l(t)")
-    b.add_argument("--quick", action="store_true", help="skip the fixed-element runs")
-    b.add_argument("--paper", action="store_true", help="also run the fixed elements to 100 l0 "
-                   "(dx = 0.02 and 0.01 m; each takes more than 25 minutes)")
-    b.add_argument("--substeps", action="store_true", help="only the explicit transport "
-                   "sub-step ladder behind the --n-tip budget (table 5's ray, about 2.5 min)")
-    b.add_argument("--plan-rays", action="store_true", help="only every ray of the leak-off "
-                   "plan at its own resolution, one core: the plugging runs' walls (about 9 "
-                   "min; written to outputs/bench_plan_rays.md)")
+    one = b.add_mutually_exclusive_group()       # each flag picks one bench: at most one of them
+    one.add_argument("--quick", action="store_true", help="skip the fixed-element runs")
+    one.add_argument("--paper", action="store_true", help="also run the fixed elements to 100 l0 "
+                     "(dx = 0.02 and 0.01 m; each takes more than 25 minutes)")
+    one.add_argument("--substeps", action="store_true", help="only the explicit transport "
+                     "sub-step ladder behind the --n-tip budget (table 5's ray, about 2.5 min)")
+    one.add_argument("--plan-rays", action="store_true", help="only every ray of the leak-off "
+                     "plan at its own resolution, one core: the plugging runs' walls (about 9 "
+                     "min; written to outputs/bench_plan_rays.md)")
     b.set_defaults(func=cmd_bench)
 
     cs = sub.add_parser("cases", allow_abbrev=False, help="list the named --case parameter sets")
@@ -389,9 +390,7 @@ def make_options(values, phys):
         if dx is not None:
             raise UsageError("invalid dx: dx sets the fixed mesh; with --mesh bounded give --n "
                              f"({VALID['n']})")
-        if n is not None:
-            if not 4 <= n <= 2000:
-                raise UsageError(f"invalid n={n!r}: n must be {VALID['n']}")
+        if n is not None:                       # its range: Options checks it
             kw["n"] = n
         kw.update(_tip_cells(values, kw, phys))
     else:
@@ -724,14 +723,6 @@ def cmd_run(args):
 
 def cmd_bench(args):
     from . import bench
-    only = [f for f, on in (("substeps", args.substeps), ("plan-rays", args.plan_rays)) if on]
-    if len(only) > 1 or (only and (args.quick or args.paper)):
-        rest = [f for f, on in (("quick", args.quick), ("paper", args.paper)) if on]
-        raise UsageError(f"invalid {only[0]}: --{only[0]} runs alone (not with --"
-                         + " --".join(only[1:] + rest) + ")")
-    if args.quick and args.paper:
-        raise UsageError("invalid paper: --paper adds the fixed elements that --quick leaves "
-                         "out; give one of them")
     if args.substeps:
         bench.substep_ladder()
         return EXIT_OK

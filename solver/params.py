@@ -169,25 +169,24 @@ class Physical:
         """Each input is in range, but together they must leave the scales of eqs. 3.12-3.14
         and the solver's groups inside the floating-point range (E = 1e300 or Pw = 1e-300 do
         not): an InputError naming the scale and the inputs it is made of, never an overflow."""
-        K0 = lambda: self.Kp / (self.Pw * math.sqrt(self.l0))           # noqa: E731
         checks = [("T*", "12 mu E'^2/Pw^3, from mu, E, nu, Pw", lambda: self.T_star, True),
                   ("opening scale", "Pw l0/E', from Pw, l0, E, nu", lambda: self.W_scale, True),
                   ("flux scale", "Pw^4 l0^2/(E'^3 mu'), from Pw, l0, E, nu, mu",
                    lambda: self.Q_scale, True),
                   ("K0", "K'/(Pw l0^1/2), from KIc, Pw, l0; its 4th power too",
-                   lambda: K0() ** 4, False),
+                   lambda: self._solver_units()["K0"] ** 4, False),
                   ("L_k", "K'^2/Pw^2, from KIc, Pw", lambda: self.L_k, False),
                   ("C0", "2 CL E' T*^1/2/(Pw l0), from CL, E, nu, mu, Pw, l0",
                    lambda: self.C0, False)]
         if self.a is not None:
             checks.append(("A0", "E' a/(Pw l0), from a, E, nu, Pw, l0",
-                           lambda: self.Ep * self.a / (self.Pw * self.l0), True))
+                           lambda: self._solver_units()["A0"], True))
         if self.inlet == "rate":
             checks.append(("Q", "Q0/(2 flux scale), from Q0, Pw, l0, E, nu, mu",
-                           lambda: 0.5 * self.Q0 / self.Q_scale, True))
+                           lambda: self._solver_units()["Q"], True))
         if self.Qmax != math.inf:
             checks.append(("Qmax (solver units)", "Qmax/(2 flux scale), from Qmax, Pw, l0, E, "
-                           "nu, mu", lambda: 0.5 * self.Qmax / self.Q_scale, True))
+                           "nu, mu", lambda: self._solver_units()["Qmax"], True))
         for scale, made_of, value, strict in checks:
             try:
                 v = value()
@@ -232,13 +231,18 @@ class Physical:
         """Flux per wing: P_w^4 l0^2 / (E'^3 mu')."""
         return self.Pw ** 4 * self.l0 ** 2 / (self.Ep ** 3 * self.mup)
 
+    def _solver_units(self):
+        """K0, A0 (eq. 3.13), Q and Qmax per wing in the solver's units, unchecked (what
+        `dimensionless` wraps and `_check_scales` checks)."""
+        return dict(K0=self.Kp / (self.Pw * math.sqrt(self.l0)),
+                    A0=math.inf if self.a is None else self.Ep * self.a / (self.Pw * self.l0),
+                    Q=0.0 if self.inlet == "pressure" else 0.5 * self.Q0 / self.Q_scale,
+                    Qmax=math.inf if self.Qmax == math.inf else 0.5 * self.Qmax / self.Q_scale)
+
     def dimensionless(self):
-        K0 = self.Kp / (self.Pw * math.sqrt(self.l0))
-        A0 = math.inf if self.a is None else self.Ep * self.a / (self.Pw * self.l0)
-        Q = 0.0 if self.inlet == "pressure" else 0.5 * self.Q0 / self.Q_scale
-        Qmax = math.inf if self.Qmax == math.inf else 0.5 * self.Qmax / self.Q_scale
-        return Dimensionless(K0=K0, A0=A0, Phi=self.Phi, inlet=self.inlet, Q=Q,
-                             C0=self.C0, Qmax=Qmax)
+        u = self._solver_units()
+        return Dimensionless(K0=u["K0"], A0=u["A0"], Phi=self.Phi, inlet=self.inlet, Q=u["Q"],
+                             C0=self.C0, Qmax=u["Qmax"])
 
     @property
     def Cp(self):

@@ -136,13 +136,13 @@ def thomas(lo, di, up, rhs, x, c):
 
 @njit(cache=True, nogil=True)
 def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max_newton, F,
-                   muscl=False, scale=-1.0):
+                   muscl, scale):
     """Newton solve of H(phibar) = 0 from the guess in ph (overwritten with the last iterate);
     F receives the face fluxes of that iterate. Returns (converged, residual evaluations).
     muscl: the balance with MUSCL face states (solver.muscl_implicit: pentadiagonal Jacobian,
     banded elimination with pivoting) instead of the cells' means (tridiagonal, Thomas).
-    scale: the totals sum(V + N_old) the stopping rule compares the residual with (computed
-    here when negative; the caller passes the whole mesh's when it solves a `window`)."""
+    scale: the totals sum(V + N_old) of the whole mesh, which the stopping rule compares the
+    residual with (the caller's: it may solve only a `window` of the mesh)."""
     n = ph.size
     dL = np.empty(n + 1)
     dR = np.empty(n + 1)
@@ -161,10 +161,6 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
     trial = np.empty(n)
     Ft = np.empty(n + 1)
     Ht = np.empty(n)
-    if scale < 0.0:
-        scale = 0.0
-        for i in range(n):
-            scale += V[i] + N_old[i]
     if muscl:
         norm = residual_muscl(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H)
     else:
@@ -314,13 +310,12 @@ def transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, phi_in, dt, phst
         for i in range(n):
             V[i] = V_new[i] if tb == 1.0 else V_old[i] + tb * (V_new[i] - V_old[i])
             vmax = max(vmax, V[i])
+        scale = 0.0
         for i in range(n):
             if V[i] <= V_PINCH * vmax:
                 V[i] = 0.0
             ph[i] = N[i] / V[i] if V[i] > 0.0 else 0.0
             N0[i] = N[i]
-        scale = 0.0
-        for i in range(n):
             scale += V[i] + N0[i]
         for fc in range(n + 1):
             sw[fc] = f * swept[fc]
