@@ -691,10 +691,27 @@ def human_summary(rep):
 
 
 # ---------------------------------------------------------------------------------- commands
+PARTICLE_FLAGS = ("subcells", "transport", "transport_stepping", "particle_inlet", "stop_at_plug")
+
+
+def unused_particle_flags(values, phys):
+    """The particle-only flags given to a run without particles (Phi 0 or no --a): they change
+    nothing, which the user is told (a note on stderr) rather than left to find out."""
+    if phys.a is not None and phys.Phi > 0.0:
+        return []
+    return ["--" + flag_name(k).replace("_", "-") for k in PARTICLE_FLAGS
+            if values.get(k) not in (None, False)]
+
+
 def cmd_run(args):
     values, case = resolve_inputs(args)
     phys = make_physical(values)
     opt = make_options(values, phys)
+    unused = unused_particle_flags(values, phys)
+    if unused:
+        verb = "acts" if len(unused) == 1 else "act"
+        print(f"phasemap run: note: {', '.join(unused)} {verb} on particles; this run has none "
+              "(Phi 0 or no --a), so nothing changes", file=sys.stderr)
     series_path = _check_series_path(args.series)
     from solver.params import InputError
     from solver.simulate import simulate

@@ -541,6 +541,21 @@ def test_subcells_reach_the_options_and_the_json(capsys):
     assert d["options"]["subcells"] == 4 and d["status"] == "success"
 
 
+def test_particle_flags_without_particles_are_named_on_stderr(capsys):
+    """A particle-only flag on a clean fluid changes nothing: the run goes ahead (exit 0) and
+    stderr names the flags; with particles, or without such flags, no note."""
+    code, out, err = main_io(capsys, "run", "--case", "table5-h", "--subcells", "4",
+                             "--stop-at-plug", "--t-end", "0.01", "--json")
+    assert code == 0, err
+    assert "--subcells, --stop-at-plug act on particles; this run has none" in err
+    assert json.loads(out)["status"] == "success"
+    code, out, err = main_io(capsys, "run", "--case", "table5-h", "--t-end", "0.01", "--json")
+    assert code == 0 and "note" not in err
+    code, out, err = main_io(capsys, "run", "--case", "table2-midplug", "--subcells", "4",
+                             "--t-end", "0.5", "--json")
+    assert code == 0 and "act on particles" not in err and "acts on particles" not in err
+
+
 def test_efficiency_at_most_one_up_to_the_balance_round_off():
     """Stored fluid exceeds what entered only by the volume balance's round-off (measured
     2.5e-13 on table5-tip): the efficiency then reads 1, not 1.0000000000002; a real excess
