@@ -35,10 +35,13 @@ def add_parsers(sub):
     s.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     s.set_defaults(func=cmd_sweep)
 
-    b = sub.add_parser("bisect", allow_abbrev=False, help="lam_c for one Phi (entry below, tip above)",
-                       description="Bisect the critical slope lam_c where the plug kind switches "
-                       "from entry to tip at this Phi, with a resolution error bar (the same "
-                       "bisection at the next coarser mesh).")
+    b = sub.add_parser("bisect", allow_abbrev=False,
+                       help="lam_c for one (Phi, C): where the plug kind switches",
+                       description="Bisect the critical slope lam_c at this Phi and leak-off "
+                       "number C where the plug kind switches from the plan's bisect_below "
+                       "kinds (default entry, the paper's lam_c) to any other, with a resolution "
+                       "error bar (the same bisection at the next coarser mesh); no_switch "
+                       "with the reason when the plan's lam range holds none.")
     b.add_argument("--Phi", required=True, metavar="PHI", help="injected concentration, in (0, 1)")
     b.add_argument("--C", metavar="C", default="0", help="leak-off number Cn = C0/K0^2 >= 0 "
                    "(default 0; with --cube, one of the cube's C values)")
