@@ -163,6 +163,12 @@ def build_parser():
                    "transport and the jammed cell on K equal parts of every cell, the fluid on "
                    "the cells (solver.subgrid); resolves the deposit's onset in the blocking "
                    "ramp (README, 'Particle sub-cells')")
+    g.add_argument("--coupling", choices=("split", "midpoint"),
+                   help="with --subcells K > 1: the particle flux coefficient at the step's "
+                   "start (split, default; first order in the step) or at its midpoint from a "
+                   "predictor transport (midpoint: twice the transport work, plug times' step "
+                   "error 0.02-0.7 %% where split has 0.5-5 %%, README 'Time steps of the "
+                   "transport')")
     g.add_argument("--stop-at-plug", dest="stop_at_plug", action="store_true",
                    help="end the run at the plug (only the plug kind is needed)")
     g.add_argument("--stop-at-arrest", dest="stop_at_arrest", action="store_true",
@@ -295,6 +301,8 @@ def resolve_inputs(args):
         values["transport_stepping"] = args.transport_stepping
     if getattr(args, "transport", None) is not None:
         values["transport"] = args.transport
+    if getattr(args, "coupling", None) is not None:
+        values["coupling"] = args.coupling
     for k in ("stop_at_plug", "stop_at_arrest"):
         if getattr(args, k, False):
             values[k] = True
@@ -426,6 +434,8 @@ def make_options(values, phys):
         kw["stop_at_arrest"] = True
     if values.get("subcells") is not None:      # its range and mesh: Options checks them
         kw["subcells"] = values["subcells"]
+    if values.get("coupling") is not None:      # needs subcells > 1: Options checks it
+        kw["coupling"] = values["coupling"]
     try:
         opt = scheme_options(scheme, **kw)
     except InputError as e:
@@ -609,7 +619,7 @@ def build_report(phys, opt, res, values, case, error=None):
                     "start": opt.start, "scheme": opt.scheme, "transport": opt.transport,
                     "transport_stepping": opt.transport_stepping,
                     "blocking_at": opt.blocking_at, "inlet_blocking": opt.inlet_blocking,
-                    "plug_phib": opt.plug_phib, "subcells": int(opt.subcells)},
+                    "plug_phib": opt.plug_phib, "subcells": int(opt.subcells), "coupling": opt.coupling},
         "series": series,
     }
 
@@ -691,7 +701,8 @@ def human_summary(rep):
 
 
 # ---------------------------------------------------------------------------------- commands
-PARTICLE_FLAGS = ("subcells", "transport", "transport_stepping", "particle_inlet", "stop_at_plug")
+PARTICLE_FLAGS = ("subcells", "transport", "transport_stepping", "coupling", "particle_inlet",
+                  "stop_at_plug")
 
 
 def unused_particle_flags(values, phys):

@@ -134,6 +134,7 @@ def cube_resolution(ds):
         out["transport"] = (plan.get("transport")
                             or SCHEME_DEFAULTS[plan.get("scheme", "converged")]["transport"])
         out["transport_stepping"] = plan.get("transport_stepping") or Plan.transport_stepping
+        out["coupling"] = plan.get("coupling") or Plan.coupling
     return out
 
 

@@ -6,7 +6,8 @@ limiters growth, dphib_max, dw_max divided by 1, 2, 4 (sweeps.rays.refine_step),
 transport steppings:
 - "mixed", the plan's: backward-Euler MUSCL, except a step that the explicit MUSCL kernel covers
   in at most IMPLICIT_EXPLICIT_UPTO CFL sub-steps, which that kernel takes (Options.explicit_upto);
-- "implicit": every step backward Euler (explicit_upto = 0).
+- "implicit": every step backward Euler (explicit_upto = 0);
+- "midpoint": the plan's stepping with kappa at the step's midpoint (Options.coupling).
 From the three rungs: the observed order p = log2(|t1 - t2| / |t2 - t4|), and where the
 differences shrink (p >= P_MIN) the Richardson limit t4 + (t4 - t2) / (2^p - 1) and the default
 step's distance from it (rungs within SETTLED of each other: the finest is the limit). Then the sub-cell limit relaxed at the default step (dphib_max on the
@@ -20,7 +21,8 @@ import math
 from .plug_ladder import _run_all, plan_lam
 
 STEPS = (1, 2, 4)
-STEPPINGS = (("mixed", {}), ("implicit", {"explicit_upto": 0}))
+STEPPINGS = (("mixed", {}), ("implicit", {"explicit_upto": 0}),
+             ("midpoint", {"coupling": "midpoint"}))
 SUB_LIMITS = (0.05, 0.2)     # the sub-cells' phibar change per step, relaxed from dphib_max
 P_MIN = 0.5                  # an observed order below this: no Richardson limit
 SETTLED = 1e-3               # rungs within this of each other: the finest taken as the limit
@@ -83,13 +85,15 @@ def print_table(table, plan, out=print):
         f"transport {plan.transport} {plan.transport_stepping}); t_plug in T* at the step "
         f"limiters / {', '.join(map(str, STEPS))}; order p and Richardson limit from the three; "
         "'error' = the default step's distance from that limit")
-    out("| lam | C | kind | mixed (the plan's): t_plug | p | limit | error | steps | "
-        "implicit: t_plug | p | limit | error | steps | relaxed sub-cell limit "
-        + " / ".join(f"{s:g}" for s in SUB_LIMITS) + ": t_plug (steps) |")
-    out("|---:|---:|---|---|---:|---:|---:|---|---|---:|---:|---:|---|---|")
+    label = {"mixed": "mixed (the plan's)"}
+    out("| lam | C | kind | " + "".join(f"{label.get(name, name)}: t_plug | p | limit | error | "
+                                        "steps | " for name, _ in STEPPINGS)
+        + "relaxed sub-cell limit " + " / ".join(f"{s:g}" for s in SUB_LIMITS)
+        + ": t_plug (steps) |")
+    out("|---:|---:|---|" + "---|---:|---:|---:|---|" * len(STEPPINGS) + "---|")
     for r in table:
-        cells = [f"{r['lam']:.4g}", f"{r['C']:g}", "/".join(sorted(set(r["mixed"]["kinds"]
-                                                                    + r["implicit"]["kinds"])))]
+        kinds = sorted(set(k for name, _ in STEPPINGS for k in r[name]["kinds"]))
+        cells = [f"{r['lam']:.4g}", f"{r['C']:g}", "/".join(kinds)]
         for name, _ in STEPPINGS:
             s = r[name]
             p, lim, err = s["order_limit_error"]

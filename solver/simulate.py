@@ -16,7 +16,8 @@ from .elasticity import (_gauss_legendre, blend_columns, griffith_cell_means, in
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
-from .subgrid import cell_sums, flow_phib, share_losses, sub_faces, sub_openings, sub_step
+from .subgrid import (cell_sums, flow_phib, share_losses, sub_coefficients, sub_faces,
+                      sub_openings, sub_step)
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
                         deposit_shares, pile_summary, transport_step)
 from .transport_implicit import transport_implicit
@@ -43,6 +44,9 @@ SCHEMES = ("converged", "paper")
 PAPER = dict(scheme="paper", mesh="fixed", dx=0.1, start="closed", transport="paper",
              blocking_at="element", plug_phib=1.0)
 TRANSPORT_STEPPING = ("implicit", "explicit")
+# the sub-cells' particle flux coefficient kappa at the step's start ("split", first order) or
+# at the mean of the start and a predictor's end ("midpoint"): Options.coupling
+COUPLINGS = ("split", "midpoint")
 IMPLICIT_TRANSPORTS = ("godunov", "muscl")    # the fluxes with a backward-Euler update
 IMPLICIT_MAX_NEWTON = 30     # Newton iterations of one backward-Euler transport piece before
 IMPLICIT_MIN_FRACTION = 1.0 / 1024   # it is split; below this fraction of dt: explicit
@@ -127,6 +131,14 @@ class Options:
     explicit_upto: with implicit transport stepping, a step that the explicit kernel covers in
     at most this many CFL sub-steps is left to it (IMPLICIT_EXPLICIT_UPTO, the default); 0:
     every step implicit.
+    coupling: on the particle sub-cells (subcells > 1) the particle flux coefficient kappa =
+    B q^s / (phi_m Qhat^s(phibar)) (subgrid.sub_coefficients) depends on the sub-cells'
+    phibar. "split" (the default) takes phibar at the step's start, so the flux kappa Q^p(phibar)
+    pairs the start's Qhat^s with the end's Q^p: first order in the step, and the plug times'
+    step error (0.5-5 % at the plan's step) follows the phibar limit dphib_max. "midpoint" runs
+    a predictor transport from the same start, takes kappa at the mean of the start's phibar and
+    the predictor's end, and transports again: twice the transport work per step, the plug
+    times' step error 0.02-0.7 % at the same step (README "Time steps of the transport").
     """
     mesh: str = "bounded"
     n: int = 48
@@ -160,6 +172,7 @@ class Options:
     subcells: int = 1
     dphib_sub_max: float = 0.0
     explicit_upto: int = IMPLICIT_EXPLICIT_UPTO
+    coupling: str = "split"
 
     @classmethod
     def paper(cls, **overrides):
@@ -219,6 +232,11 @@ class Options:
                              self.dphib_sub_max)
         if not (isinstance(self.explicit_upto, (int, np.integer)) and self.explicit_upto >= 0):
             raise InputError("explicit_upto", "an integer >= 0", self.explicit_upto)
+        if self.coupling not in COUPLINGS:
+            raise InputError("coupling", " or ".join(COUPLINGS), self.coupling)
+        if self.coupling == "midpoint" and self.subcells == 1:
+            raise InputError("coupling", "split unless subcells > 1 (with one sub-cell kappa "
+                             "does not depend on phibar: nothing lags)", self.coupling)
         if any(not (math.isfinite(float(t)) and t >= 0) for t in self.profile_times):
             raise InputError("profile_times", "finite times >= 0", self.profile_times)
         if self.transport not in TRANSPORTS:
@@ -715,9 +733,17 @@ class _Particles:
                 loss = share_losses(carter, loss, self.k)
             else:
                 loss = np.zeros(self.k * w.size)
-            kappa, swept, V_old, V_new = sub_step(w, p, l, dt, mesh.xi_f, x_old, V_old, q_in,
-                                                  loss, self.phib_flow, self.phf, self.A,
-                                                  self.k)
+            qs, wf, swept, V_old, V_new = sub_step(w, p, l, dt, mesh.xi_f, x_old, V_old, q_in,
+                                                   loss, self.phib_flow, self.A, self.k)
+            kappa = sub_coefficients(qs, wf, self.phf, self.A)
+            if self.opt.coupling == "midpoint":
+                # kappa = B q^s / (phi_m Qhat^s(phibar)) carries the sub-cells' phibar: a
+                # predictor transport from the same start gives phibar at the step's end, and
+                # kappa at the mean of the two is the step's (second order in the coupling)
+                pred = self._transport(self.Nf.copy(), V_old, V_new, kappa, swept, kappa_in,
+                                       dt, kappa)
+                self._count(pred)
+                kappa = sub_coefficients(qs, wf, 0.5 * (self.phf + pred[1]), self.A)
             kappa_r = kappa
         else:
             kappa, swept = face_coefficients(w, p, l, mesh.xi_f, x_old, self.A,
@@ -726,17 +752,9 @@ class _Particles:
             if self.opt.blocking_at == "element":       # the paper flux, each element's own B
                 kappa, kappa_r = element_coefficients(w, p, l, mesh.xi_f, self.A)
             V_new = w * l * mesh.dxi
-        if self.implicit:
-            self.Nf, self.phf, m, phmax, injected, work, fallback = transport_implicit(
-                self.Nf, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, PHIB_STAR,
-                IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION, self.opt.cfl, DQP_MAX,
-                self.opt.explicit_upto, self.opt.transport == "muscl")
-            self.fallbacks += fallback
-        else:
-            self.Nf, self.phf, m, phmax, injected = transport_step(
-                self.Nf, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl,
-                PHIB_STAR, DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r)
-            work = m * self.Nf.size
+        out = self._transport(self.Nf, V_old, V_new, kappa, swept, kappa_in, dt, kappa_r)
+        self.Nf, self.phf, _, phmax, injected, _, _ = out
+        self._count(out)
         if self.k > 1:              # the fluid cells hold their sub-cells' sums
             self.N = cell_sums(self.Nf, self.k)
             Vc = cell_sums(V_new, self.k)
@@ -746,10 +764,27 @@ class _Particles:
             self.N, self.phib = self.Nf, self.phf
             self.phib_flow = self.phib
         self.injected += injected
-        self.substeps += m
-        self.work += work
         self.phib_max = max(self.phib_max, phmax)
         return injected
+
+    def _transport(self, N, V_old, V_new, kappa, swept, kappa_in, dt, kappa_r):
+        """One transport of the contents N (overwritten) over the step: (N, phibar, updates,
+        max phibar, injected, work, fallback sub-steps), implicit or explicit (Options)."""
+        if self.implicit:
+            return transport_implicit(N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt,
+                                      PHIB_STAR, IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION,
+                                      self.opt.cfl, DQP_MAX, self.opt.explicit_upto,
+                                      self.opt.transport == "muscl")
+        N, ph, m, phmax, injected = transport_step(
+            N, V_old, V_new, kappa, swept, kappa_in, self.Phi, dt, self.opt.cfl, PHIB_STAR,
+            DQP_MAX, FLUX_CODES[self.opt.transport], kappa_r)
+        return N, ph, m, phmax, injected, m * N.size, 0
+
+    def _count(self, out):
+        """A transport's cost in the run's counters (a predictor's as well as the step's)."""
+        self.substeps += out[2]
+        self.work += out[5]
+        self.fallbacks += out[6]
 
     def summary(self, l, mesh):
         """(l_p, the farthest (sub-)cell centre holding particles (phibar > 1e-3 Phi), 0 when

@@ -170,12 +170,13 @@ def flow_phib(phf, w, A, k):
 
 
 @njit(cache=True, nogil=True)
-def sub_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, phf, A, k):
-    """The sub-cells' (kappa, swept, V_old, V_new) over a converged fluid step: the openings
-    reconstructed from the cell means, old and new; the slurry flux at the sub-faces from the
-    sub-cells' volume balances between the fluid faces' fluxes (q_in at the inlet, 0 at the
-    front; sub_fluxes); phib: what the fluid's mobility saw (flow_phib); loss: each sub-cell's
-    leak-off over the step (share_losses)."""
+def sub_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, A, k):
+    """The sub-cells' (q^s, face openings, swept, V_old, V_new) over a converged fluid step: the
+    openings reconstructed from the cell means, old and new; the slurry flux at the sub-faces
+    from the sub-cells' volume balances between the fluid faces' fluxes (q_in at the inlet, 0
+    at the front; sub_fluxes); phib: what the fluid's mobility saw (flow_phib); loss: each
+    sub-cell's leak-off over the step (share_losses). The particle flux coefficients follow
+    from q^s, the face openings and a concentration: sub_coefficients."""
     n = w.size
     q = np.zeros(n + 1)
     q[0] = q_in
@@ -195,8 +196,7 @@ def sub_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, phf, A, k):
     Vs_old = ws_old * np.diff(xs_old)
     Vs_new = ws_new * np.diff(xs_new)
     qs = sub_fluxes(q, dt, Vs_old, Vs_new, swept, loss, k)
-    kappa = sub_coefficients(qs, wf_new, phf, A)
-    return kappa, swept, Vs_old, Vs_new
+    return qs, wf_new, swept, Vs_old, Vs_new
 
 
 @njit(cache=True, nogil=True)

@@ -49,6 +49,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
                 step, solver.transport_implicit) or "explicit" (CFL sub-steps, whose work
                 grows like 1/(smallest tip cell)); the donor and paper fluxes always step
                 explicitly; the Godunov and MUSCL fluxes step as given
+    coupling    "split" (default) or "midpoint": the particle sub-cells' flux coefficient at the
+                step's start or at its midpoint from a predictor transport (Options.coupling;
+                midpoint needs subcells > 1; README "Time steps of the transport")
     plug_entry_max, plug_tip_min   where a plug is entry (x_plug/l < plug_entry_max), tip
                 (x_plug/l > plug_tip_min) or mid (in between), 0 <= entry_max <= tip_min <= 1
     start       "closed" (default, the paper's closed initial crack) or "griffith" (uniformly
@@ -125,6 +128,7 @@ class Plan:
     blocking_at: str = None
     plug_phib: float = None
     transport_stepping: str = "implicit"
+    coupling: str = "split"
     plug_entry_max: float = 1.0 / 3.0
     plug_tip_min: float = 2.0 / 3.0
     start: str = "closed"
@@ -248,7 +252,7 @@ def _check(p):
     # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0)
     Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
             mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max,
-            subcells=p.subcells)
+            subcells=p.subcells, coupling=p.coupling)
     _check_leakoff(p)
     if p.scheme == "converged":          # the paper scheme's fixed elements have no grading
         _check_finest_ray(p)             # after the leak-off keys: its Options carry them

@@ -73,6 +73,8 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
         spec.update(n=plan.n, n_tip=ray_n_tip(plan, l_end), tip_ratio=plan.tip_ratio)
         if plan.subcells != 1:           # written only when used: other specs keep their hash
             spec["subcells"] = plan.subcells
+        if plan.coupling != "split":
+            spec["coupling"] = plan.coupling
     return spec
 
 
@@ -82,7 +84,7 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
 SPEC_DEFAULTS = dict(C=0.0, fluid_inlet="pressure", Qr=0.0, Qn=math.inf, start="closed",
                      t_max=math.inf, stop_at_arrest=False, plug_entry_max=0.5, plug_tip_min=0.5,
                      scheme="converged", transport_stepping="explicit", tip_ratio=1.5,
-                     subcells=1)
+                     subcells=1, coupling="split")
 
 
 def positions(spec):
@@ -181,7 +183,8 @@ def ray_options(spec):
     alone, `refine_step`) and LADDER_OPTIONS (solver Options) likewise."""
     s = {**SPEC_DEFAULTS, **spec}
     mesh = (dict(dx=s["dx"]) if s["scheme"] == "paper" else
-            dict(n=s["n"], n_tip=s["n_tip"], tip_ratio=s["tip_ratio"], subcells=s["subcells"]))
+            dict(n=s["n"], n_tip=s["n_tip"], tip_ratio=s["tip_ratio"], subcells=s["subcells"],
+                 coupling=s["coupling"]))
     opt = scheme_options(s["scheme"], l_end=s["l_end"], t_end=s["t_max"], start=s["start"],
                          inlet_blocking=s["inlet"] == "blocked", plug_phib=s["plug_phib"],
                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],

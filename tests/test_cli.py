@@ -180,6 +180,8 @@ BAD = [
     ("subcells", BASE + ["--subcells", "2.5"]),
     ("subcells", BASE + ["--subcells", "300"]),
     ("subcells", BASE + ["--dx", "0.01", "--subcells", "4"]),      # fixed mesh: no sub-cells
+    ("coupling", BASE + ["--coupling", "midpoint"]),               # needs --subcells > 1
+    ("coupling", BASE + ["--coupling", "later"]),
 ]
 
 
@@ -539,6 +541,12 @@ def test_subcells_reach_the_options_and_the_json(capsys):
     assert code == 0, err
     d = json.loads(out)
     assert d["options"]["subcells"] == 4 and d["status"] == "success"
+    assert d["options"]["coupling"] == "split"
+    code, out, err = main_io(capsys, "run", "--case", "table2-midplug", "--subcells", "4",
+                             "--coupling", "midpoint", "--t-end", "2", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    assert d["options"]["coupling"] == "midpoint" and d["particle_mass_error"] < 1e-12
 
 
 def test_particle_flags_without_particles_are_named_on_stderr(capsys):

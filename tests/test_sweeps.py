@@ -365,6 +365,23 @@ def test_plan_subcells_reach_the_rays_options_and_only_then_the_spec():
     assert e.value.param == "subcells"
 
 
+def test_plan_coupling_reaches_the_rays_options_and_only_then_the_spec():
+    """coupling = "midpoint" runs every ray with the midpoint coupling (it needs sub-cells);
+    the default "split" writes nothing into the spec, so every spec (and its run-store hash) of
+    a plan without it is as before."""
+    from sweeps.rays import ray_options, ray_spec
+    plain = ray_spec(load(PLANS / "leakoff.toml"), 22.5, 0.2, 0.1, what="plug")
+    assert "coupling" not in plain and ray_options(plain).coupling == "split"
+    spec = ray_spec(load(PLANS / "leakoff.toml", ["coupling='midpoint'"]), 22.5, 0.2, 0.1,
+                    what="plug")
+    assert spec["coupling"] == "midpoint" and ray_options(spec).coupling == "midpoint"
+    assert {k: v for k, v in spec.items() if k != "coupling"} == plain
+    for plan, bad in (("leakoff.toml", "coupling='later'"), ("default.toml", "coupling='midpoint'")):
+        with pytest.raises(InputError) as e:          # the latter: no sub-cells to couple
+            load(PLANS / plan, [bad])
+        assert e.value.param == "coupling"
+
+
 def test_plan_accepts_the_finest_grading_within_the_budget():
     from solver.simulate import SUBSTEP_BUDGET, transport_substeps
     p = load(PLANS / "default.toml", ["n_tip=27", "tip_cell=1e9"])     # tip_cell adds none

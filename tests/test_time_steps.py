@@ -1,7 +1,8 @@
 """The transport's time stepping (Options.explicit_upto, Options.dphib_sub_max,
-sweeps.rays.refine_step; README "Time steps of the transport"): the knobs validate, the step
-ladder divides only the step, and the two steppings of the plan's MUSCL transport converge to
-one another as the step shrinks."""
+Options.coupling, sweeps.rays.refine_step; README "Time steps of the transport"): the knobs
+validate, the step ladder divides only the step, the two steppings of the plan's MUSCL
+transport converge to one another as the step shrinks, and the midpoint coupling removes most
+of the step's error at the plan's own step."""
 import dataclasses
 
 import pytest
@@ -17,7 +18,8 @@ from phasemap.time_ladder import richardson
 
 @pytest.mark.parametrize("key,bad", [("dphib_sub_max", -0.1), ("dphib_sub_max", float("nan")),
                                      ("dphib_sub_max", float("inf")), ("explicit_upto", -1),
-                                     ("explicit_upto", 1.5)])
+                                     ("explicit_upto", 1.5), ("coupling", "implicit"),
+                                     ("coupling", "midpoint")])   # the latter at subcells 1
 def test_step_knobs_refuse_bad_values_naming_them(key, bad):
     with pytest.raises(InputError) as e:
         Options(**{key: bad})
@@ -119,3 +121,32 @@ def test_time_ladder_table_from_records():
     T.print_table([row], plan, out=lines.append)
     assert len(lines) == 4 and lines[-1].startswith("| 300 | 0.3 | entry |")
     assert "10.00%" in lines[-1] and "1.3 (100)" in lines[-1]
+
+
+def _plan_ray(lam, C, **kw):
+    """A leak-off plan ray at the plan's own resolution (24 + 8 cells of 32 sub-cells)."""
+    plan = load(PLANS / "leakoff.toml")
+    spec = ray_spec(plan, plan_lam(plan, lam), 0.2, C, what="plug")
+    return ray_params(spec), dataclasses.replace(ray_options(spec), **kw)
+
+
+def test_midpoint_coupling_has_a_fraction_of_the_split_step_error():
+    """On the plan's static-crack entry plug lam = 126.5, C = 0.2 (its step error is the
+    coupling's: README "Time steps of the transport") the reference is the split coupling at the
+    step / 8 (0.08927 T*, its ladder 0.08574 / 0.08768 / 0.08876 / 0.08927 at / 1, 2, 4, 8:
+    first order, its own limit ~0.0898). At the plan's step the split coupling is 4.0 % from
+    it; the midpoint coupling (kappa at the mean of the step's start and a predictor's end) must
+    be within a quarter of that distance (measured 0.15 %: 26x closer) and keep the kind; the
+    particle mass holds to round-off with the predictor (its transport discarded)."""
+    prm, opt = _plan_ray(126.5, 0.2)
+    ref = simulate(prm, refine_step(opt, 8))
+    split = simulate(prm, opt)
+    mid = simulate(prm, dataclasses.replace(opt, coupling="midpoint"))
+    t_ref = ref.event("plug")["t"]
+    e_split = abs(split.event("plug")["t"] / t_ref - 1.0)
+    e_mid = abs(mid.event("plug")["t"] / t_ref - 1.0)
+    assert ref.plug == split.plug == mid.plug == "entry"
+    assert e_mid < 0.25 * e_split, (e_mid, e_split)
+    assert mid.particle_mass_error < 1e-12
+    # the predictor's transport is counted in the work, not in the state
+    assert mid.transport_work > 1.5 * split.transport_work * mid.n_steps / split.n_steps
