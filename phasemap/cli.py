@@ -167,8 +167,8 @@ def build_parser():
                    help="with --subcells K > 1: the particle flux coefficient at the step's "
                    "start (split, default; first order in the step) or at its midpoint from a "
                    "predictor transport (midpoint: twice the transport work, plug times' step "
-                   "error 0.02-0.7 %% where split has 0.5-5 %%, README 'Time steps of the "
-                   "transport')")
+                   "error 0.03-0.6 %% on 7 of 9 plan rays where split has 0.5-5 %%, README "
+                   "'Time steps of the transport')")
     g.add_argument("--stop-at-plug", dest="stop_at_plug", action="store_true",
                    help="end the run at the plug (only the plug kind is needed)")
     g.add_argument("--stop-at-arrest", dest="stop_at_arrest", action="store_true",

@@ -138,7 +138,8 @@ class Options:
     step error (0.5-5 % at the plan's step) follows the phibar limit dphib_max. "midpoint" runs
     a predictor transport from the same start, takes kappa at the mean of the start's phibar and
     the predictor's end, and transports again: twice the transport work per step, the plug
-    times' step error 0.02-0.7 % at the same step (README "Time steps of the transport").
+    times' step error 0.03-0.6 % at the same step on 7 of 9 plan rays (README "Time steps of
+    the transport").
     """
     mesh: str = "bounded"
     n: int = 48
