@@ -147,9 +147,10 @@ def test_ray_spec_carries_the_leakoff_keys():
     s = ray_spec(plan, 2.5, 0.2, 0.05)
     assert (s["C"], s["Qn"], s["fluid_inlet"], s["Qr"]) == (0.05, 1.0, "pressure", 0.0)
     assert (s["start"], s["t_max"], s["stop_at_arrest"]) == ("griffith", 30.0, True)
-    # a converged spec names no scheme, and subcells only when it is not 1 (so that the specs,
+    # a converged spec names no scheme, subcells only when it is not 1 and coupling only when it
+    # is not split (so that the specs,
     # and their run-store hashes, of plans without sub-cells are as before them)
-    assert set(SPEC_DEFAULTS) - {"scheme", "subcells"} <= set(s)
+    assert set(SPEC_DEFAULTS) - {"scheme", "subcells", "coupling"} <= set(s)
     assert [x["C"] for x in jobs.sweep_specs(plan)] == [0.0] * len(plan.lams()) + [0.05] * len(plan.lams())
 
 
@@ -401,7 +402,8 @@ def test_predict_on_a_C_slice(syn):
     # particle transport)
     assert out["cube_resolution"] == dict(n=8, n_tip=2, tip_cell=SYN_PLAN.tip_cell,
                                           tip_ratio=SYN_PLAN.tip_ratio, subcells=1,
-                                          transport="godunov", transport_stepping="implicit")
+                                          transport="godunov", transport_stepping="implicit",
+                                          coupling="split")
 
 
 def test_predict_names_the_cubes_subcells(syn):
