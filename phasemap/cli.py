@@ -619,7 +619,8 @@ def build_report(phys, opt, res, values, case, error=None):
                     "start": opt.start, "scheme": opt.scheme, "transport": opt.transport,
                     "transport_stepping": opt.transport_stepping,
                     "blocking_at": opt.blocking_at, "inlet_blocking": opt.inlet_blocking,
-                    "plug_phib": opt.plug_phib, "subcells": int(opt.subcells), "coupling": opt.coupling},
+                    "plug_phib": opt.plug_phib, "subcells": int(opt.subcells),
+                    "coupling": opt.coupling},
         "series": series,
     }
 

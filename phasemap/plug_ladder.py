@@ -13,7 +13,7 @@ import json
 import numpy as np
 
 from solver.simulate import load_kernels, simulate
-from sweeps.rays import LADDER_OPTIONS, ray_kind, ray_options, ray_params, ray_spec, run_ray
+from sweeps.rays import ray_kind, ray_options, ray_params, ray_spec, run_ray
 
 DEFAULT_LADDER = (1, 2)      # the plan's resolution and twice it (issue 12); (1, 2, 4) adds 4x
 AGREE = 0.02                 # issue 12's "within 2 %"
@@ -31,12 +31,10 @@ def plan_rays(plan):
     return [(Phi, lam, C) for Phi in plan.Phi for C in plan.C for lam in plan.lams()]
 
 
-def plugged_rays(plan, client=None, options=None):
-    """The rays of the plan that plug at its own resolution: (Phi, lam, C, record) each.
-    options: solver Options beside the plan's (sweeps.rays.LADDER_OPTIONS keys), every run."""
+def plugged_rays(plan, client=None):
+    """The rays of the plan that plug at its own resolution: (Phi, lam, C, record) each."""
     rays = plan_rays(plan)
-    recs = _run_all([dict(ray_spec(plan, lam, Phi, C, what="plug"), **(options or {}))
-                     for Phi, lam, C in rays], client)
+    recs = _run_all([ray_spec(plan, lam, Phi, C, what="plug") for Phi, lam, C in rays], client)
     return [(Phi, lam, C, rec) for (Phi, lam, C), rec in zip(rays, recs)
             if rec["t_plug"] is not None]
 
@@ -72,25 +70,24 @@ def plan_lam(plan, lam, rel=1e-5):
     return near if abs(near / lam - 1.0) <= rel else float(lam)
 
 
-def plan_plug_rows(plan, ladder=DEFAULT_LADDER, rays=None, client=None, options=None):
+def plan_plug_rows(plan, ladder=DEFAULT_LADDER, rays=None, client=None):
     """Rows (quantity, mesh, resolution, value, reference, error, wall_s) for every ray of the
     plan that plugs at its own resolution, on each rung of `ladder` (refine factors, coarse to
     fine; the reference is the finest). rays: a list of (lam, C) pairs to take as the plugged
     ones instead of running the whole plan (each at every Phi of the plan, lam snapped to the
     plan's own value by `plan_lam`; a pair that does not plug at the plan's resolution still
-    gets its rows, with NaN values). options: solver Options beside the plan's
-    (sweeps.rays.LADDER_OPTIONS keys, e.g. coupling), on every rung."""
+    gets its rows, with NaN values)."""
     if list(ladder) != sorted(set(ladder)) or ladder[0] < 1:
         raise ValueError(f"ladder: increasing refine factors >= 1, got {ladder}")
     if rays is None:
-        todo = [(Phi, lam, C, rec) for Phi, lam, C, rec in plugged_rays(plan, client, options)]
+        todo = [(Phi, lam, C, rec) for Phi, lam, C, rec in plugged_rays(plan, client)]
     else:
         todo = [(Phi, plan_lam(plan, lam), float(C), None) for Phi in plan.Phi for lam, C in rays]
     # every rung of every ray in one batch (on a client, all at once rather than ray by ray)
     jobs = [(k, f) for k, (_, _, _, base) in enumerate(todo) for f in ladder
             if not (f == 1 and base is not None)]
     specs = [dict(ray_spec(plan, todo[k][1], todo[k][0], todo[k][2], what="plug"),
-                  **({"refine": f} if f != 1 else {}), **(options or {})) for k, f in jobs]
+                  **({"refine": f} if f != 1 else {})) for k, f in jobs]
     got = dict(zip(jobs, _run_all(specs, client)))
     rows = []
     for k, (Phi, lam, C, base) in enumerate(todo):
@@ -230,10 +227,6 @@ def main(argv=None):
     ap.add_argument("--rays", default=None, help="lam:C pairs, e.g. 53.3484:0.1,4.00056:0.2")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a plan override, e.g. subcells=16 (sweeps.plan)")
-    ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                    help="a solver option beside the plan's, on every run, among "
-                    + ", ".join(LADDER_OPTIONS) + " (e.g. explicit_upto=0; plan keys such as "
-                    "coupling go to --set)")
     ap.add_argument("--workers", type=int, default=2, help="local dask workers (default 2)")
     ap.add_argument("--diagnose", action="store_true",
                     help="instead of the rows: `diagnose` per ray and rung (one JSON line each)")
@@ -249,19 +242,12 @@ def main(argv=None):
                                                (p.split(":") for p in args.rays.split(","))]
     except ValueError:
         ap.error(f"--rays: lam:C pairs separated by commas, got {args.rays!r}")
-    options = {}
-    for item in args.option:
-        key, _, value = item.partition("=")
-        if key not in LADDER_OPTIONS or not value:
-            ap.error(f"--option: KEY=VALUE with KEY among {', '.join(LADDER_OPTIONS)}, "
-                     f"got {item!r}")
-        options[key] = json.loads(value)
     load_kernels()
     plan = load(args.plan, overrides=args.set)
     if not args.diagnose:
         from sweeps.driver import cluster
         with cluster(args.workers) as client:
-            print_rows(plan_plug_rows(plan, ladder, rays, client, options))
+            print_rows(plan_plug_rows(plan, ladder, rays, client))
         return
     todo = ([(Phi, lam, C) for Phi, lam, C, _ in plugged_rays(plan)] if rays is None else
             [(Phi, plan_lam(plan, lam), C) for Phi in plan.Phi for lam, C in rays])

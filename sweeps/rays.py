@@ -183,14 +183,14 @@ def ray_options(spec):
     alone, `refine_step`) and LADDER_OPTIONS (solver Options) likewise."""
     s = {**SPEC_DEFAULTS, **spec}
     mesh = (dict(dx=s["dx"]) if s["scheme"] == "paper" else
-            dict(n=s["n"], n_tip=s["n_tip"], tip_ratio=s["tip_ratio"], subcells=s["subcells"],
-                 coupling=s["coupling"]))
+            dict(n=s["n"], n_tip=s["n_tip"], tip_ratio=s["tip_ratio"], subcells=s["subcells"]))
     opt = scheme_options(s["scheme"], l_end=s["l_end"], t_end=s["t_max"], start=s["start"],
                          inlet_blocking=s["inlet"] == "blocked", plug_phib=s["plug_phib"],
                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],
                          transport=s["transport"], blocking_at=s["blocking_at"],
-                         transport_stepping=s["transport_stepping"], stop_at_plug=True,
-                         stop_at_arrest=s["stop_at_arrest"], max_steps=400_000, **mesh,
+                         transport_stepping=s["transport_stepping"], coupling=s["coupling"],
+                         stop_at_plug=True, stop_at_arrest=s["stop_at_arrest"], max_steps=400_000,
+                         **mesh,
                          **{k: spec[k] for k in LADDER_OPTIONS if k in spec})
     return refine_options(refine_step(opt, spec.get("refine_step", 1)), spec.get("refine", 1))
 
