@@ -104,28 +104,34 @@ def print_table(table, plan, out=print):
         out("| " + " | ".join(cells) + " |")
 
 
-def main(argv=None):
+def ladder_main(prog, default_rays, make_jobs, make_rows, print_rows, argv=None):
+    """The command line of a ladder over plan rays (this module's, phasemap.space_ladder's):
+    --rays lam:C,... (default default_rays) and --workers; runs make_jobs(plan, rays) on a
+    local dask cluster and prints print_rows(make_rows(records keyed as the jobs), plan)."""
     import argparse
     from sweeps.driver import cluster
     from sweeps.plan import load
     from solver.simulate import load_kernels
     from .cli_maps import PLANS
-    ap = argparse.ArgumentParser(prog="python3 -m phasemap.time_ladder")
+    ap = argparse.ArgumentParser(prog=prog)
     ap.add_argument("--rays", default=None, help="lam:C pairs, e.g. 53.35:0.1,300:0.2")
     ap.add_argument("--workers", type=int, default=2, help="local dask workers (default 2)")
     args = ap.parse_args(argv)
     try:
-        rays = DEFAULT_RAYS if args.rays is None else tuple(
+        rays = default_rays if args.rays is None else tuple(
             (float(a), float(b)) for a, b in (p.split(":") for p in args.rays.split(",")))
     except ValueError:
         ap.error(f"--rays: lam:C pairs separated by commas, got {args.rays!r}")
     load_kernels()
     plan = load(PLANS / "leakoff.toml")
-    todo = jobs(plan, rays)
+    todo = make_jobs(plan, rays)
     with cluster(args.workers) as client:
         recs = _run_all([s for _, s in todo], client)
-    print_table(rows(dict(zip([k for k, _ in todo], recs))), plan)
+    print_rows(make_rows(dict(zip([k for k, _ in todo], recs))), plan)
 
+
+def main(argv=None):
+    ladder_main("python3 -m phasemap.time_ladder", DEFAULT_RAYS, jobs, rows, print_table, argv)
 
 if __name__ == "__main__":
     main()

@@ -16,8 +16,8 @@ from .elasticity import (_gauss_legendre, blend_columns, griffith_cell_means, in
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
 from .rheology import Qp, blocking
-from .subgrid import (cell_sums, flow_phib, share_losses, sub_coefficients, sub_faces,
-                      sub_openings, sub_step)
+from .subgrid import (cell_sums, flow_phib, refine_cells, share_losses, sub_coefficients,
+                      sub_faces, sub_openings, sub_step, uniform_offsets)
 from .transport import (DQP_MAX, FLUX_CODES, PHIB_STAR, element_coefficients, face_coefficients,
                         deposit_shares, pile_summary, transport_step)
 from .transport_implicit import transport_implicit
@@ -47,6 +47,9 @@ TRANSPORT_STEPPING = ("implicit", "explicit")
 # the sub-cells' particle flux coefficient kappa at the step's start ("split", first order) or
 # at the mean of the start and a predictor's end ("midpoint"): Options.coupling
 COUPLINGS = ("split", "midpoint")
+# Options.subcells_empty: a fluid cell gets its full sub-cells once particles are this many
+# fluid cells away (the front moves a few sub-cells per step: dphib_max bounds their change)
+REFINE_MARGIN = 2
 IMPLICIT_TRANSPORTS = ("godunov", "muscl")    # the fluxes with a backward-Euler update
 IMPLICIT_MAX_NEWTON = 30     # Newton iterations of one backward-Euler transport piece before
 IMPLICIT_MIN_FRACTION = 1.0 / 1024   # it is split; below this fraction of dt: explicit
@@ -140,6 +143,16 @@ class Options:
     the predictor's end, and transports again: twice the transport work per step, the plug
     times' step error 0.03-0.6 % at the same step on 7 of 9 plan rays (README "Time steps of
     the transport").
+    subcells_empty: 0 (default): every fluid cell has `subcells` sub-cells. > 0 (a divisor of
+    subcells): a fluid cell that has not yet been within REFINE_MARGIN cells of one holding
+    particles has only this many; it is cut into `subcells` (subgrid.refine_cells:
+    conservative, phibar kept) at the end of the step that brings particles that near, and
+    stays so. Sub-cells carry only the particles, so the result is the uniform one as long as
+    the particle front never crosses REFINE_MARGIN fluid cells in one step (it moves at most
+    a few sub-cells: dphib_max bounds the sub-cells' change); the cells the particles never
+    reach (beyond the blocked tip, the whole crack before they enter) cost a fraction.
+    Implicit transport stepping only (the explicit kernel's CFL sub-steps would follow the
+    smallest sub-cell).
     """
     mesh: str = "bounded"
     n: int = 48
@@ -174,6 +187,7 @@ class Options:
     dphib_sub_max: float = 0.0
     explicit_upto: int = IMPLICIT_EXPLICIT_UPTO
     coupling: str = "split"
+    subcells_empty: int = 0
 
     @classmethod
     def paper(cls, **overrides):
@@ -235,6 +249,14 @@ class Options:
             raise InputError("explicit_upto", "an integer >= 0", self.explicit_upto)
         if self.coupling not in COUPLINGS:
             raise InputError("coupling", " or ".join(COUPLINGS), self.coupling)
+        if self.subcells_empty != 0 and not (
+                isinstance(self.subcells_empty, (int, np.integer)) and self.subcells > 1
+                and 1 <= self.subcells_empty < self.subcells
+                and self.subcells % self.subcells_empty == 0
+                and self.transport_stepping == "implicit"):
+            raise InputError("subcells_empty", "0 (every cell at subcells), or a divisor of "
+                             f"subcells = {self.subcells} below it, with subcells > 1 and "
+                             "implicit transport stepping", self.subcells_empty)
         if self.coupling == "midpoint" and self.subcells == 1:
             raise InputError("coupling", "split unless subcells > 1 (with one sub-cell kappa "
                              "does not depend on phibar: nothing lags)", self.coupling)
@@ -652,8 +674,15 @@ class _Particles:
         self.event_entry = None
         self.event_plug = None
         self.k = opt.subcells                   # particle sub-cells per fluid cell (subgrid)
-        self.Nf = np.zeros(self.k * n) if self.k > 1 else self.N
-        self.phf = np.zeros(self.k * n) if self.k > 1 else self.phib
+        # cell i's sub-cells: off[i] ... off[i + 1] - 1 (Options.subcells_empty: fewer in the
+        # cells the particles have not come near; the inlet's REFINE_MARGIN + 1 at subcells)
+        self.off = uniform_offsets(n, self.k)
+        if self.k > 1 and opt.subcells_empty:
+            ks = np.full(n, opt.subcells_empty)
+            ks[: REFINE_MARGIN + 1] = self.k
+            self.off = np.concatenate((np.zeros(1, np.int64), np.cumsum(ks)))
+        self.Nf = np.zeros(self.off[-1]) if self.k > 1 else self.N
+        self.phf = np.zeros(self.off[-1]) if self.k > 1 else self.phib
         self.phib_flow = self.phib      # what the fluid's mobility sees (subgrid.flow_phib)
         self._geometry = (None, None, None)
 
@@ -662,7 +691,7 @@ class _Particles:
         cells, or their sub-cells (Options.subcells); the geometry kept per mesh (the bounded
         mesh's faces never move in xi; the fixed mesh is a new one after each growth)."""
         if self._geometry[0] is not mesh:
-            xi = mesh.xi_f if self.k == 1 else sub_faces(mesh.xi_f, self.k)
+            xi = mesh.xi_f if self.k == 1 else sub_faces(mesh.xi_f, self.off)
             self._geometry = (mesh, 0.5 * (xi[:-1] + xi[1:]), np.diff(xi))
         return self.phf, self._geometry[1], self._geometry[2]
 
@@ -690,7 +719,7 @@ class _Particles:
             by = "jam"
         where = ("entry" if x < self.opt.plug_entry_max * l else
                  "tip" if x > self.opt.plug_tip_min * l else "mid")
-        w_i = w[i] if self.k == 1 else sub_openings(w, mesh.xi_f, self.k)[0][i]
+        w_i = w[i] if self.k == 1 else sub_openings(w, mesh.xi_f, self.off)[0][i]
         self.event_plug = dict(kind="plug", t=t, l=l, x=x, where=where,
                                phib=float(phib[i]), by="arrest" if arrested else by,
                                w_over_a=float(w_i / self.A),
@@ -729,13 +758,13 @@ class _Particles:
         if self.k > 1:
             if leak[0] > 0.0:           # the cells' losses shared by the sub-cells' exposure
                 C0, t_old, X, T0, m_hist, _ = leak
-                carter = carter_losses(l * sub_faces(mesh.xi_f, self.k), X, T0, m_hist, l_old,
-                                       t_old, l, dt, C0)
-                loss = share_losses(carter, loss, self.k)
+                carter = carter_losses(l * sub_faces(mesh.xi_f, self.off), X, T0, m_hist,
+                                       l_old, t_old, l, dt, C0)
+                loss = share_losses(carter, loss, self.off)
             else:
-                loss = np.zeros(self.k * w.size)
+                loss = np.zeros(self.off[-1])
             qs, wf, swept, V_old, V_new = sub_step(w, p, l, dt, mesh.xi_f, x_old, V_old, q_in,
-                                                   loss, self.phib_flow, self.A, self.k)
+                                                   loss, self.phib_flow, self.A, self.off)
             kappa = sub_coefficients(qs, wf, self.phf, self.A)
             if self.opt.coupling == "midpoint":
                 # kappa = B q^s / (phi_m Qhat^s(phibar)) carries the sub-cells' phibar: a
@@ -757,16 +786,35 @@ class _Particles:
         self.Nf, self.phf, _, phmax, injected, _, _ = out
         self._count(out)
         if self.k > 1:              # the fluid cells hold their sub-cells' sums
-            self.N = cell_sums(self.Nf, self.k)
-            Vc = cell_sums(V_new, self.k)
+            self.N = cell_sums(self.Nf, self.off)
+            Vc = cell_sums(V_new, self.off)
             self.phib = np.where(Vc > 0.0, self.N / np.where(Vc > 0.0, Vc, 1.0), 0.0)
-            self.phib_flow = flow_phib(self.phf, w, self.A, self.k)
+            self.phib_flow = flow_phib(self.phf, w, self.A, self.off)
         else:
             self.N, self.phib = self.Nf, self.phf
             self.phib_flow = self.phib
         self.injected += injected
         self.phib_max = max(self.phib_max, phmax)
         return injected
+
+    def refine_near_particles(self, mesh, w):
+        """Options.subcells_empty: cut the fluid cells within REFINE_MARGIN cells of one that
+        holds particles into `subcells` sub-cells (subgrid.refine_cells: conservative, phibar
+        kept), between steps; w: the cells' mean openings."""
+        if not (self.opt.subcells_empty and self.on) or self.injected == 0.0:
+            return
+        held = self.N > 0.0
+        near = held.copy()
+        for d in range(1, REFINE_MARGIN + 1):
+            near[d:] |= held[:-d]
+            near[:-d] |= held[d:]
+        cut = near & (np.diff(self.off) < self.k)
+        if not cut.any():
+            return
+        self.Nf, self.phf, self.off = refine_cells(self.Nf, self.phf, self.off, cut, self.k, w,
+                                                   mesh.xi_f)
+        self._geometry = (None, None, None)
+        self.phib_flow = flow_phib(self.phf, w, self.A, self.off)
 
     def _transport(self, N, V_old, V_new, kappa, swept, kappa_in, dt, kappa_r):
         """One transport of the contents N (overwritten) over the step: (N, phibar, updates,
@@ -935,16 +983,16 @@ def simulate(params, options=None):
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
-        phib_before = part.phf[: part.k * w.size].copy() if part.on else None
+        phib_before = part.phf.copy() if part.on else None
         split_limit = part.on and opt.dphib_sub_max > 0.0
         flow_before = part.phib_flow[: w.size].copy() if split_limit else None
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0,
                             loss, leak, l)
-        dphib = (float(np.max(np.abs(part.phf[: part.k * w.size] - phib_before)))
-                 if part.on else 0.0)
+        dphib = float(np.max(np.abs(part.phf - phib_before))) if part.on else 0.0
         if split_limit:     # dphib_max on the fluid's phibar, dphib_sub_max on the sub-cells'
             dphib = max(dphib * opt.dphib_max / opt.dphib_sub_max,
                         float(np.max(np.abs(part.phib_flow[: w.size] - flow_before))))
+        part.refine_near_particles(mesh, w_new)
         history.advance(l, t, l_new, t + dt_new)
         w, l, t = w_new, l_new, t + dt_new
         if not fixed:                   # (the fixed mesh's Newton starts from its own guess)
@@ -999,7 +1047,7 @@ def simulate(params, options=None):
                   wall_s=time.perf_counter() - t0, events=events, lp=arr["lp"],
                   phib_peak=arr["peak"], phib_peak_xi=arr["peak_xi"],
                   packed_length=arr["packed"],
-                  phib=part.phib.copy(), phib_sub=part.phf[: part.k * w.size].copy(),
+                  phib=part.phib.copy(), phib_sub=part.phf.copy(),
                   particles_in=2.0 * float(np.sum(part.N)),
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, transport_work=part.work,

@@ -38,14 +38,24 @@ from .transport import _minmod, face_gradient
 
 
 @njit(cache=True, nogil=True)
-def sub_faces(x_f, k):
-    """The k n + 1 sub-faces of faces x_f (n + 1): each cell cut into k equal parts."""
+def uniform_offsets(n, k):
+    """Offsets (n + 1) of k sub-cells in each of n cells: cell i holds sub-cells
+    off[i] ... off[i + 1] - 1. Every kernel here takes offsets, so that cells may hold
+    different numbers of sub-cells (refine_cells)."""
+    return k * np.arange(n + 1)
+
+
+@njit(cache=True, nogil=True)
+def sub_faces(x_f, off):
+    """The off[n] + 1 sub-faces of faces x_f (n + 1): cell i cut into off[i + 1] - off[i]
+    equal parts."""
     n = x_f.size - 1
-    out = np.empty(k * n + 1)
+    out = np.empty(off[n] + 1)
     for i in range(n):
+        k = off[i + 1] - off[i]
         for j in range(k):
-            out[k * i + j] = x_f[i] + (x_f[i + 1] - x_f[i]) * j / k
-    out[k * n] = x_f[n]
+            out[off[i] + j] = x_f[i] + (x_f[i + 1] - x_f[i]) * j / k
+    out[off[n]] = x_f[n]
     return out
 
 
@@ -78,29 +88,31 @@ def slopes(w, xi_f):
 
 
 @njit(cache=True, nogil=True)
-def sub_openings(w, xi_f, k):
-    """(sub-cell mean openings (k n), openings at the k n + 1 sub-faces) of the limited linear
-    reconstruction; a fluid face takes the mean of its two sides' edge values, the front 0."""
+def sub_openings(w, xi_f, off):
+    """(sub-cell mean openings (off[n]), openings at the off[n] + 1 sub-faces) of the limited
+    linear reconstruction; a fluid face takes the mean of its two sides' edge values, the
+    front 0."""
     n = w.size
     s = slopes(w, xi_f)
-    ws = np.empty(k * n)
-    wf = np.zeros(k * n + 1)
+    ws = np.empty(off[n])
+    wf = np.zeros(off[n] + 1)
     for i in range(n):
         h = xi_f[i + 1] - xi_f[i]
         xc = 0.5 * (xi_f[i] + xi_f[i + 1])
+        k = off[i + 1] - off[i]
         for j in range(k):
             a = xi_f[i] + h * j / k
             b = xi_f[i] + h * (j + 1) / k
-            ws[k * i + j] = w[i] + s[i] * (0.5 * (a + b) - xc)
+            ws[off[i] + j] = w[i] + s[i] * (0.5 * (a + b) - xc)
             if j > 0:
-                wf[k * i + j] = w[i] + s[i] * (a - xc)
+                wf[off[i] + j] = w[i] + s[i] * (a - xc)
         left = w[i] - 0.5 * h * s[i]
         if i == 0:
             wf[0] = left
         else:
-            wf[k * i] = 0.5 * (wf[k * i] + left)
+            wf[off[i]] = 0.5 * (wf[off[i]] + left)
         if i < n - 1:
-            wf[k * (i + 1)] = w[i] + 0.5 * h * s[i]   # the right side; the next cell averages
+            wf[off[i + 1]] = w[i] + 0.5 * h * s[i]   # the right side; the next cell averages
     return ws, wf
 
 
@@ -118,18 +130,18 @@ def sub_coefficients(qs, wf, phib, A):
 
 
 @njit(cache=True, nogil=True)
-def cell_sums(a, k):
-    """Sum of each cell's k sub-cell values."""
-    n = a.size // k
+def cell_sums(a, off):
+    """Sum of each cell's sub-cell values."""
+    n = off.size - 1
     out = np.zeros(n)
     for i in range(n):
-        for j in range(k):
-            out[i] += a[k * i + j]
+        for j in range(off[i], off[i + 1]):
+            out[i] += a[j]
     return out
 
 
 @njit(cache=True, nogil=True)
-def flow_phib(phf, w, A, k):
+def flow_phib(phf, w, A, off):
     """The concentration each fluid cell shows the fluid solve: phibar_eff with
     Qhat^s(phibar_eff, x) = the harmonic mean of its sub-cells' Qhat^s(phibar_j, x) at the
     cell's x = w/a, i.e. the sub-cells' resistances in series (a deposit inside a cell chokes
@@ -139,9 +151,9 @@ def flow_phib(phf, w, A, k):
     n = w.size
     out = np.empty(n)
     for i in range(n):
-        lo = hi = phf[k * i]
-        for j in range(1, k):
-            v = phf[k * i + j]
+        lo = hi = phf[off[i]]
+        for j in range(off[i] + 1, off[i + 1]):
+            v = phf[j]
             lo = min(lo, v)
             hi = max(hi, v)
         if hi - lo <= 1e-14:
@@ -149,9 +161,9 @@ def flow_phib(phf, w, A, k):
             continue
         x = w[i] / A
         r = 0.0
-        for j in range(k):
-            r += 1.0 / Qs_hat_d(phf[k * i + j], x)[0]
-        target = k / r
+        for j in range(off[i], off[i + 1]):
+            r += 1.0 / Qs_hat_d(phf[j], x)[0]
+        target = (off[i + 1] - off[i]) / r
         # Newton from the bracket's lower end, kept inside the bracket (which each iterate
         # narrows: Qhat^s decreases in phibar); bisection where a Newton step would leave it
         ph = lo
@@ -170,7 +182,7 @@ def flow_phib(phf, w, A, k):
 
 
 @njit(cache=True, nogil=True)
-def sub_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, A, k):
+def sub_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, A, off):
     """The sub-cells' (q^s, face openings, swept, V_old, V_new) over a converged fluid step: the
     openings reconstructed from the cell means, old and new; the slurry flux at the sub-faces
     from the sub-cells' volume balances between the fluid faces' fluxes (q_in at the inlet, 0
@@ -183,41 +195,43 @@ def sub_step(w, p, l, dt, xi_f, x_old, V_old, q_in, loss, phib, A, k):
     for f in range(1, n):
         wf, g = face_gradient(w, p, l, xi_f, f)
         q[f] = g * face_mobility(phib[f - 1], phib[f], wf, A)[0]
-    xs_new = sub_faces(l * xi_f, k)
-    xs_old = sub_faces(x_old, k)
-    ws_new, wf_new = sub_openings(w, xi_f, k)
-    ws_old = sub_openings(V_old / np.diff(x_old), x_old, k)[0]
+    xs_new = sub_faces(l * xi_f, off)
+    xs_old = sub_faces(x_old, off)
+    ws_new, wf_new = sub_openings(w, xi_f, off)
+    ws_old = sub_openings(V_old / np.diff(x_old), x_old, off)[0]
     # the volume the faces sweep: at a fluid face with the fluid step's own opening (the mean
     # of the two cells'), so that the sub-cells' balances add up to the cells'
-    swept = np.zeros(k * n + 1)
-    for f in range(1, k * n):
-        wsw = 0.5 * (w[f // k - 1] + w[f // k]) if f % k == 0 else wf_new[f]
-        swept[f] = (xs_new[f] - xs_old[f]) * wsw
+    swept = np.zeros(off[n] + 1)
+    for i in range(n):
+        for f in range(max(off[i], 1), off[i + 1]):
+            wsw = 0.5 * (w[i - 1] + w[i]) if f == off[i] else wf_new[f]
+            swept[f] = (xs_new[f] - xs_old[f]) * wsw
     Vs_old = ws_old * np.diff(xs_old)
     Vs_new = ws_new * np.diff(xs_new)
-    qs = sub_fluxes(q, dt, Vs_old, Vs_new, swept, loss, k)
+    qs = sub_fluxes(q, dt, Vs_old, Vs_new, swept, loss, off)
     return qs, wf_new, swept, Vs_old, Vs_new
 
 
 @njit(cache=True, nogil=True)
-def share_losses(carter, loss, k):
+def share_losses(carter, loss, off):
     """Each sub-cell's part of its cell's leak-off over the step: the cell's loss (what it did
     lose, the floor rule applied: solver.flow.newton_solve) shared in proportion to the
     sub-cells' own Carter losses `carter` (exposure times at the sub-faces, solver.leakoff), or
     equally where those vanish. The shares add up to the cell's loss exactly (up to round-off)."""
     n = loss.size
-    out = np.empty(k * n)
+    out = np.empty(off[n])
     for i in range(n):
         c = 0.0
-        for j in range(k):
-            c += carter[k * i + j]
-        for j in range(k):
-            out[k * i + j] = loss[i] * carter[k * i + j] / c if c > 0.0 else loss[i] / k
+        for j in range(off[i], off[i + 1]):
+            c += carter[j]
+        k = off[i + 1] - off[i]
+        for j in range(off[i], off[i + 1]):
+            out[j] = loss[i] * carter[j] / c if c > 0.0 else loss[i] / k
     return out
 
 
 @njit(cache=True, nogil=True)
-def sub_fluxes(q, dt, V_old, V_new, swept, loss, k):
+def sub_fluxes(q, dt, V_old, V_new, swept, loss, off):
     """The slurry flux at every sub-face from the sub-cells' own volume balances.
 
     The fluid step satisfies, per cell i, V_new_i = V_old_i - loss_i + dt (q_i - q_i+1)
@@ -231,17 +245,56 @@ def sub_fluxes(q, dt, V_old, V_new, swept, loss, k):
     step's residual, which is spread linearly over the cell so that the fluid faces keep
     their fluxes exactly."""
     n = q.size - 1
-    out = np.empty(k * n + 1)
+    out = np.empty(off[n] + 1)
     for i in range(n):
         Q = dt * q[i]
-        out[k * i] = q[i]
+        out[off[i]] = q[i]
+        k = off[i + 1] - off[i]
         run = np.empty(k)
         for j in range(k):
-            s = k * i + j
+            s = off[i] + j
             Q += V_old[s] - V_new[s] - loss[s] + swept[s + 1] - swept[s]
             run[j] = Q
         miss = run[k - 1] - dt * q[i + 1]
         for j in range(k - 1):
-            out[k * i + j + 1] = (run[j] - miss * (j + 1) / k) / dt
-    out[k * n] = q[n]
+            out[off[i] + j + 1] = (run[j] - miss * (j + 1) / k) / dt
+    out[off[n]] = q[n]
     return out
+
+
+@njit(cache=True, nogil=True)
+def refine_cells(N, phib, off, cut, k_new, w, xi_f):
+    """Cut every cell i with cut[i] into k_new sub-cells (a multiple of its own count; cells
+    already at k_new are left): (new contents, new phibar, new offsets). Each sub-cell's content is shared
+    by its children in proportion to their slurry volumes in the reconstruction of the
+    openings w (sub_openings, linear in each fluid cell, so the children's volumes add up to
+    the parent's), which gives every child the parent's phibar; the last child takes the
+    remainder, so each parent's content, and the particle mass, are kept to round-off. A
+    parent without volume shares its content equally."""
+    n = w.size
+    new = np.empty(n + 1, dtype=off.dtype)
+    new[0] = 0
+    for i in range(n):
+        k = off[i + 1] - off[i]
+        new[i + 1] = new[i] + (k_new if cut[i] and k < k_new else k)
+    ws, _ = sub_openings(w, xi_f, off)
+    V = ws * np.diff(sub_faces(xi_f, off))
+    ws2, _ = sub_openings(w, xi_f, new)
+    V2 = ws2 * np.diff(sub_faces(xi_f, new))
+    out = np.empty(new[n])
+    ph = np.empty(new[n])
+    for i in range(n):
+        k = off[i + 1] - off[i]
+        r = (new[i + 1] - new[i]) // k
+        for j in range(k):
+            p = off[i] + j
+            c0 = new[i] + j * r
+            given = 0.0
+            for m in range(r - 1):
+                share = N[p] * V2[c0 + m] / V[p] if V[p] > 0.0 else N[p] / r
+                out[c0 + m] = share
+                given += share
+            out[c0 + r - 1] = max(N[p] - given, 0.0)
+            for m in range(r):
+                ph[c0 + m] = phib[p]
+    return out, ph, new

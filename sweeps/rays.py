@@ -142,8 +142,9 @@ def ray_kind(rec):
 # the step limiters that `refine` divides (Options.growth, dphib_max, dw_max): together they set
 # every fluid step, so dividing all three divides the time step wherever it is controlled
 REFINED_STEP = ("growth", "dphib_max", "dw_max", "dphib_sub_max")
-# solver Options a ladder's spec may set (phasemap.time_ladder); ray_spec never writes them
-LADDER_OPTIONS = ("dphib_sub_max", "explicit_upto")
+# solver Options a ladder's spec may set (phasemap.time_ladder, space_ladder); ray_spec never
+# writes them
+LADDER_OPTIONS = ("dphib_sub_max", "explicit_upto", "subcells_empty")
 
 
 def refine_options(opt, f):

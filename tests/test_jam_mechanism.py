@@ -8,7 +8,7 @@ import pytest
 
 from solver.rheology import blocking
 from solver.simulate import JAM_MECHANISMS, jam_mechanism, simulate, tip_graded_faces
-from solver.subgrid import sub_faces, sub_openings
+from solver.subgrid import sub_faces, sub_openings, uniform_offsets
 from sweeps.plan import load
 from sweeps.rays import ray_options, ray_params, ray_spec, run_ray
 from phasemap.cli_maps import PLANS
@@ -48,9 +48,10 @@ def test_plug_event_records_the_jammed_subcell_opening(plugged_record):
     e = res.event("plug")
     assert res.success and e is not None and e["by"] == "jam"
     xi_f = tip_graded_faces(opt.n, opt.n_tip, opt.tip_ratio)
-    xs = sub_faces(xi_f, opt.subcells)
+    off = uniform_offsets(xi_f.size - 1, opt.subcells)
+    xs = sub_faces(xi_f, off)
     i = int(np.argmin(np.abs(0.5 * (xs[1:] + xs[:-1]) - e["x"] / e["l"])))
-    w_sub = sub_openings(res.w, xi_f, opt.subcells)[0][i]
+    w_sub = sub_openings(res.w, xi_f, off)[0][i]
     assert e["w_over_a"] == pytest.approx(w_sub / prm.A0, rel=1e-12)
     B = blocking(e["w_over_a"])[0]
     assert e["mechanism"] == ("stranded" if B == 0 else "bridging" if B < 1 else "free")

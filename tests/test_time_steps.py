@@ -123,6 +123,50 @@ def test_time_ladder_table_from_records():
     assert "10.00%" in lines[-1] and "1.3 (100)" in lines[-1]
 
 
+
+def test_space_ladder_budget_from_records():
+    """space_ladder.jobs runs each ray on the plan's own resolution, the fluid axis (cells / f
+    at k0 / f sub-cells), the sub-cell axis (k0 f) and the diagonal; `budget` recovers the
+    converged value of made-up records t = 1 + 0.04 h_fluid + 0.02 h_sub (h = 1/f: first order
+    and additive along both axes, so Richardson is exact): the estimate 1, the base rung's
+    distances 0.04 / 1.02 and 0.02 / 1.04 from the two axes' limits, the additivity check 0, the plan's value (1.07) +7 % from the estimate."""
+    from phasemap import space_ladder as S
+    plan = load(PLANS / "leakoff.toml")
+    todo = S.jobs(plan, ((300.0, 0.2),))
+    specs = dict(todo)
+    lam = todo[0][0][0]
+    k0 = plan.subcells
+    assert len(todo) == 1 + len(S.rungs(k0))
+    base = specs[(lam, 0.2, "plan", 1)]
+    fine = specs[(lam, 0.2, "fluid", 4)]
+    assert (fine["n"], fine["n_tip"], fine["subcells"]) == (4 * base["n"], 4 * base["n_tip"],
+                                                              k0 // 4)
+    assert fine["tip_ratio"] == pytest.approx(base["tip_ratio"] ** 0.25)
+    assert specs[(lam, 0.2, "sub", 8)]["subcells"] == 8 * k0
+    assert specs[(lam, 0.2, "sub", 8)]["n"] == base["n"]
+    assert (specs[(lam, 0.2, "diagonal", 2)]["n"], specs[(lam, 0.2, "diagonal", 2)]["subcells"]
+            ) == (2 * base["n"], k0)
+    assert all(s["coupling"] == "midpoint" and s["refine_step"] == S.STEP
+               and s["subcells_empty"] == 1 for k, s in todo if k[2] != "plan")
+    assert not {"coupling", "refine_step", "subcells_empty"} & set(base)
+    recs = {}
+    for (l, C, axis, f), s in todo:
+        hf = base["n"] / s["n"]
+        hs = (base["n"] * k0) / (s["n"] * s["subcells"])
+        t = 1.07 if axis == "plan" else 1.0 + 0.04 * hf + 0.02 * hs
+        recs[(l, C, axis, f)] = dict(t_plug=t, plug="mid", wall_s=1.0)
+    ((_, _, b),) = S.rows(recs)
+    assert b["limit"] == pytest.approx(1.0)
+    assert b["fluid"]["order_limit_error"][0] == pytest.approx(1.0)
+    assert b["fluid"]["order_limit_error"][2] == pytest.approx(0.04 / 1.02)   # its axis' limit
+    assert b["sub"]["order_limit_error"][2] == pytest.approx(0.02 / 1.04)   # from k0 2/4/8
+    assert b["additive"] == pytest.approx(0.0, abs=1e-12)
+    assert b["plan_error"] == pytest.approx(0.07) and b["mid_error"] == pytest.approx(0.06)
+    lines = []
+    S.print_table(S.rows(recs), plan, out=lines.append)
+    assert len(lines) == 4 and lines[-1].startswith("| 300 | 0.2 | mid |")
+    assert "+7.00%" in lines[-1] and "+6.00%" in lines[-1]
+
 def _plan_ray(lam, C, **kw):
     """A leak-off plan ray at the plan's own resolution (24 + 8 cells of 32 sub-cells)."""
     plan = load(PLANS / "leakoff.toml")
