@@ -139,29 +139,39 @@ def _bench(quick, paper, out, plug_case=("dense-entry",)):
     return rows
 
 
-def plan_ray_walls(plan_name="leakoff", out=print):
+def plan_ray_walls(plan_name="leakoff", out=print, subcells=None):
     """Every ray of a plan at the plan's own resolution, one after the other in this process
     after the kernels are loaded (one core; wall of the simulation alone, as run_ray records
     it): outcome, plug time, steps, wall; then the plugging rays' walls against issue 12's
-    "a plugging run at the default resolution <= 1 s after JIT". Returns the records."""
+    "a plugging run at the default resolution <= 1 s after JIT". Returns the records.
+    subcells: run every ray with this many particle sub-cells per fluid cell instead, full
+    only near the particles (Options.subcells_empty = 1: the same run, cheaper)."""
     from sweeps.plan import load
     from sweeps.rays import ray_spec, run_ray
     from .cli_maps import PLANS
     from .plug_ladder import plan_rays
     plan = load(PLANS / f"{plan_name}.toml")
     rays = plan_rays(plan)
-    run_ray(ray_spec(plan, rays[-1][1], rays[-1][0], rays[-1][2], what="plug"))   # JIT, tables
+    extra = {} if subcells is None else dict(subcells=subcells, subcells_empty=1)
+
+    def spec(Phi, lam, C):
+        return dict(ray_spec(plan, lam, Phi, C, what="plug"), **extra)
+
+    run_ray(spec(*rays[-1]))                                # JIT, tables
     solve_us, matvec_us = machine_probe()
     out(f"# machine probe (best of 400): 65x65 dense solve {solve_us:.1f} us, matrix-vector "
         f"{matvec_us:.2f} us (the walls below scale with it)")
-    out(f"# plan '{plan_name}' at its own resolution (n = {plan.n} + tip cells, subcells = "
-        f"{plan.subcells}, transport {plan.transport} {plan.transport_stepping}): every ray to "
-        "its plug or end, one core, after JIT")
+    k = plan.subcells if subcells is None else subcells
+    out(f"# plan '{plan_name}' at {'its own resolution' if subcells is None else 'the plan mesh'}"
+        f" (n = {plan.n} + tip cells, subcells = {k}"
+        f"{'' if subcells is None else ' near the particles, 1 elsewhere'}, transport "
+        f"{plan.transport} {plan.transport_stepping}): every ray to its plug or end, one core, "
+        "after JIT")
     out("| Phi | lam | C | outcome | t_plug T* | steps | wall s |")
     out("|---:|---:|---:|---|---:|---:|---:|")
     recs = []
     for Phi, lam, C in rays:
-        rec = run_ray(ray_spec(plan, lam, Phi, C, what="plug"))
+        rec = run_ray(spec(Phi, lam, C))
         recs.append(rec)
         t = "-" if rec["t_plug"] is None else f"{rec['t_plug']:.4g}"
         what = rec["plug"] if rec["t_plug"] is not None else rec["outcome"]

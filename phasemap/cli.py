@@ -190,6 +190,10 @@ def build_parser():
     one.add_argument("--plan-rays", action="store_true", help="only every ray of the leak-off "
                      "plan at its own resolution, one core: the plugging runs' walls (about 9 "
                      "min; written to outputs/bench_plan_rays.md)")
+    b.add_argument("--subcells", type=int, default=None, metavar="K", help="with --plan-rays: "
+                   "every ray at K particle sub-cells per fluid cell (full only near the "
+                   "particles) instead of the plan's; written to "
+                   "outputs/bench_plan_rays_subcellsK.md")
     b.set_defaults(func=cmd_bench)
 
     cs = sub.add_parser("cases", allow_abbrev=False, help="list the named --case parameter sets")
@@ -755,8 +759,14 @@ def cmd_bench(args):
     if args.substeps:
         bench.substep_ladder()
         return EXIT_OK
+    if args.subcells is not None and not (args.plan_rays and 2 <= args.subcells <= 256):
+        raise UsageError(f"--subcells must be an integer in [2, 256], with --plan-rays only "
+                         f"(got {args.subcells})")
     if args.plan_rays:
-        bench.write_lines(lambda out: bench.plan_ray_walls(out=out), "outputs/bench_plan_rays.md")
+        k = args.subcells
+        bench.write_lines(lambda out: bench.plan_ray_walls(out=out, subcells=k),
+                          "outputs/bench_plan_rays.md" if k is None else
+                          f"outputs/bench_plan_rays_subcells{k}.md")
         return EXIT_OK
     bench.run_bench(quick=args.quick, paper=args.paper)
     return EXIT_OK

@@ -149,8 +149,11 @@ class Options:
     conservative, phibar kept) at the end of the step that brings particles that near, and
     stays so. Sub-cells carry only the particles, so the result is the uniform one as long as
     the particle front never crosses REFINE_MARGIN fluid cells in one step (it moves at most
-    a few sub-cells: dphib_max bounds the sub-cells' change); the cells the particles never
-    reach (beyond the blocked tip, the whole crack before they enter) cost a fraction.
+    a few sub-cells: dphib_max bounds the sub-cells' change), bit for bit with explicit_upto
+    = 0 (tested); with explicit_upto > 0 the choice of the explicit kernel for a cheap step
+    counts CFL sub-steps over every sub-cell, empty ones too, so a few steps may go the other
+    way. The cells the particles never reach (beyond the blocked tip, the whole crack before
+    they enter) cost a fraction.
     Implicit transport stepping only (the explicit kernel's CFL sub-steps would follow the
     smallest sub-cell).
     """
