@@ -337,7 +337,8 @@ class Result:
     packed_length: np.ndarray = None  # series: the deposit's packed length / l (Options.plug_length)
     phib: np.ndarray = None
     phib_sub: np.ndarray = None     # final phibar of the transport's own cells: the particle
-                                    # sub-cells (Options.subcells > 1), else the cells' phib
+                                    # sub-cells (Options.subcells > 1; fewer where none came
+                                    # with subcells_empty), else the cells' phib
     particles_in: float = 0.0
     particles_injected: float = 0.0
     phib_max: float = 0.0
