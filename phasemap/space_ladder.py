@@ -109,14 +109,14 @@ def print_table(table, plan, out=print):
         "'error': the base rung's distance from it; 'additive': (diagonal - fluid x2 - sub x2 + "
         "base) / diagonal; estimate = base + both corrections; plan error = the cube's value "
         "(split coupling, plan step) against the estimate")
-    out("| lam | C | kind | fluid: t_plug | p | error | sub-cells: t_plug | p | error | "
-        "diagonal | additive | estimate | midpoint error | plan's t_plug | plan error |")
-    out("|---:|---:|---|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    out("| lam | C | kind | fluid: t_plug | p | limit | error | sub-cells: t_plug | p | limit | "
+        "error | diagonal | additive | estimate | midpoint error | plan's t_plug | plan error |")
+    out("|---:|---:|---|---|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for lam, C, b in table:
         cells = [f"{lam:.4g}", f"{C:g}", "/".join(b["kinds"])]
         for name in ("fluid", "sub"):
-            p, _, err = b[name]["order_limit_error"]
-            cells += [" / ".join(_fmt(v) for v in b[name]["t"]), _fmt(p, ".2f"),
+            p, lim, err = b[name]["order_limit_error"]
+            cells += [" / ".join(_fmt(v) for v in b[name]["t"]), _fmt(p, ".2f"), _fmt(lim),
                       _fmt(err, ".2%")]
         cells += [_fmt(b["diagonal"]), _fmt(b["additive"], "+.2%"), _fmt(b["limit"]),
                   _fmt(b["mid_error"], "+.2%"), _fmt(b["plan"]), _fmt(b["plan_error"], "+.2%")]

@@ -154,8 +154,8 @@ class Options:
     counts CFL sub-steps over every sub-cell, empty ones too, so a few steps may go the other
     way. The cells the particles never reach (beyond the blocked tip, the whole crack before
     they enter) cost a fraction.
-    Implicit transport stepping only (the explicit kernel's CFL sub-steps would follow the
-    smallest sub-cell).
+    Implicit transport stepping only (the explicit stepping counts its CFL sub-steps over every
+    sub-cell, so coarser empty cells would change every step's count).
     """
     mesh: str = "bounded"
     n: int = 48
