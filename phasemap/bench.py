@@ -161,12 +161,11 @@ def plan_ray_walls(plan_name="leakoff", out=print, subcells=None):
     solve_us, matvec_us = machine_probe()
     out(f"# machine probe (best of 400): 65x65 dense solve {solve_us:.1f} us, matrix-vector "
         f"{matvec_us:.2f} us (the walls below scale with it)")
-    k = plan.subcells if subcells is None else subcells
-    out(f"# plan '{plan_name}' at {'its own resolution' if subcells is None else 'the plan mesh'}"
-        f" (n = {plan.n} + tip cells, subcells = {k}"
-        f"{'' if subcells is None else ' near the particles, 1 elsewhere'}, transport "
-        f"{plan.transport} {plan.transport_stepping}): every ray to its plug or end, one core, "
-        "after JIT")
+    cells = (f"its own resolution (n = {plan.n} + tip cells, subcells = {plan.subcells}"
+             if subcells is None else f"the plan mesh (n = {plan.n} + tip cells, subcells = "
+             f"{subcells} near the particles, 1 elsewhere")
+    out(f"# plan '{plan_name}' at {cells}, transport {plan.transport} "
+        f"{plan.transport_stepping}): every ray to its plug or end, one core, after JIT")
     out("| Phi | lam | C | outcome | t_plug T* | steps | wall s |")
     out("|---:|---:|---:|---|---:|---:|---:|")
     recs = []

@@ -86,7 +86,6 @@ def budget(r):
     out["plan_error"] = None if None in (limit, plan) else plan / limit - 1.0
     out["mid_error"] = None if limit is None else base / limit - 1.0
     out["kinds"] = sorted({rec["plug"] for rec in r.values()})
-    out["walls"] = {key: rec["wall_s"] for key, rec in r.items()}
     return out
 
 

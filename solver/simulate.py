@@ -147,15 +147,12 @@ class Options:
     subcells): a fluid cell that has not yet been within REFINE_MARGIN cells of one holding
     particles has only this many; it is cut into `subcells` (subgrid.refine_cells:
     conservative, phibar kept) at the end of the step that brings particles that near, and
-    stays so. Sub-cells carry only the particles, so the result is the uniform one as long as
-    the particle front never crosses REFINE_MARGIN fluid cells in one step (it moves at most
-    a few sub-cells: dphib_max bounds the sub-cells' change), bit for bit with explicit_upto
-    = 0 (tested); with explicit_upto > 0 the choice of the explicit kernel for a cheap step
-    counts CFL sub-steps over every sub-cell, empty ones too, so a few steps may go the other
-    way. The cells the particles never reach (beyond the blocked tip, the whole crack before
-    they enter) cost a fraction.
-    Implicit transport stepping only (the explicit stepping counts its CFL sub-steps over every
-    sub-cell, so coarser empty cells would change every step's count).
+    stays so. Sub-cells carry only the particles, so (the front moves a few sub-cells per
+    step, never REFINE_MARGIN cells) the run is the uniform one, bit for bit with
+    explicit_upto = 0 (tested), while the cells the particles never reach cost a fraction.
+    The CFL sub-steps are counted over every sub-cell, empty ones too: with explicit_upto > 0
+    a few cheap steps may therefore go to the other kernel, and explicit transport stepping
+    (every step counted so) is refused.
     """
     mesh: str = "bounded"
     n: int = 48
@@ -805,7 +802,8 @@ class _Particles:
         """Options.subcells_empty: cut the fluid cells within REFINE_MARGIN cells of one that
         holds particles into `subcells` sub-cells (subgrid.refine_cells: conservative, phibar
         kept), between steps; w: the cells' mean openings."""
-        if not (self.opt.subcells_empty and self.on) or self.injected == 0.0:
+        if (not (self.opt.subcells_empty and self.on) or self.injected == 0.0
+                or self.off[-1] == self.k * self.N.size):     # none left to cut
             return
         held = self.N > 0.0
         near = held.copy()

@@ -154,7 +154,7 @@ def test_space_ladder_budget_from_records():
         hf = base["n"] / s["n"]
         hs = (base["n"] * k0) / (s["n"] * s["subcells"])
         t = 1.07 if axis == "plan" else 1.0 + 0.04 * hf + 0.02 * hs
-        recs[(l, C, axis, f)] = dict(t_plug=t, plug="mid", wall_s=1.0)
+        recs[(l, C, axis, f)] = dict(t_plug=t, plug="mid")
     ((_, _, b),) = S.rows(recs)
     assert b["limit"] == pytest.approx(1.0)
     assert b["fluid"]["order_limit_error"][0] == pytest.approx(1.0)
