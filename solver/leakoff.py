@@ -211,9 +211,12 @@ def carter_losses_d(xi_f, X, T0, m, D, l_old, t_old, l, dt, C0, wrt_l):
     an absolute round-off ~1e-15: an error of order 1e-2), which stalled Newton on tip cells below
     ~3e-6 l (README, "A known limit", before this). A cell whose loss is clamped at 0 has
     derivative 0.
-    Otherwise (dt the unknown): a central difference at relative step 1e-7 with D at each dt
-    recomputed (the loss is smooth in dt and of order dt / t^{1/2} times the cell, so
-    the quotient is good to ~1e-8)."""
+    Otherwise (dt the unknown, the paper's fixed elements): D is recomputed at this dt (the
+    solve's D belongs to its first dt; reused here it charged the history the loss of the
+    guessed step, 1-15 % of the leaked volume on a run, before 2026-12-24), and the derivative
+    is a central difference at relative step 1e-7 with D at each dt recomputed too (the loss
+    is smooth in dt and of order dt / t^{1/2} times the cell, so the quotient is good to
+    ~1e-8)."""
     if wrt_l:
         x_f = l * xi_f
         loss = losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0)
@@ -231,7 +234,8 @@ def carter_losses_d(xi_f, X, T0, m, D, l_old, t_old, l, dt, C0, wrt_l):
         return loss, dloss
     x_f = l * xi_f
     h = 1e-7 * dt
-    loss = losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0)
+    loss = losses_from_prefixes(x_f, X, T0, m, step_prefixes(X, T0, m, t_old, dt), l_old, t_old,
+                                l, dt, C0)
     lp = losses_from_prefixes(x_f, X, T0, m, step_prefixes(X, T0, m, t_old, dt + h), l_old,
                               t_old, l, dt + h, C0)
     lm = losses_from_prefixes(x_f, X, T0, m, step_prefixes(X, T0, m, t_old, dt - h), l_old,

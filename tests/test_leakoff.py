@@ -147,6 +147,32 @@ def test_volume_balance_with_leakoff(mesh, inlet):
     assert 0.0 < r.efficiency < 1.0
 
 
+@pytest.mark.parametrize("mesh", ["bounded", "fixed"])
+@pytest.mark.parametrize("inlet", ["pressure", "rate"])
+def test_leaked_volume_is_carters_law_over_the_front_history(mesh, inlet):
+    """The leak-off of a whole run is Carter's law over the run's own front path: summed over
+    the steps, each step's exact increments telescope to 2 C0 int_0^l (t_end - t0(x))^{1/2} dx
+    per wing (module docstring of solver.leakoff), with t0 rebuilt here from the recorded
+    (t, l) of every step. No floor is reached on this run (floor_source = 0), so the identity is
+    exact but for the round-off of the sum, ~steps x 1e-16: tolerance 1e-12. On the paper's
+    fixed elements (dt the unknown) the history's share once used the first guess of dt, off
+    by 1.2 % (pressure) and 15 % (rate) here; the volume balance did not see it."""
+    prm = Dimensionless(K0=1.5, inlet=inlet, Q=0.5 if inlet == "rate" else 0.0, C0=0.05)
+    kw = dict(n=24) if mesh == "bounded" else dict(mesh="fixed", dx=0.1)
+    r = simulate(prm, Options(start="griffith", l_end=3.0, t_end=50.0, **kw))
+    assert r.success, r.message
+    assert r.floor_source == 0.0
+    t, l = np.asarray(r.t), np.asarray(r.l)
+    assert t.size == r.n_steps + 1                # every step recorded: the whole front path
+    hist = FrontHistory(1.0)
+    for k in range(1, t.size):
+        hist.advance(l[k - 1], t[k - 1], l[k], t[k])
+    X, T0, m = hist.arrays()
+    carter = 2.0 * prm.C0 * exposure_integrals(np.array([0.0, l[-1]]), X[:m].copy(),
+                                               T0[:m].copy(), m, t[-1])[0]
+    assert r.leaked == pytest.approx(2.0 * carter, rel=1e-12)    # both wings
+
+
 def test_particle_mass_with_leakoff():
     """Particles do not leak: what entered is in the fracture, to round-off (1e-12)."""
     prm = Dimensionless(K0=5.55, A0=12.32, Phi=0.2, C0=0.03)
