@@ -297,8 +297,12 @@ def _broyden(Jinv, s, y):
 
 @njit(cache=True, nogil=True)
 def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inlet_value,
-                 tip_scale, row0, phib, A, tol, max_iter, leak, packed, Jinv, reuse):
+                 tip_scale, row0, phib, A, tol, max_iter, leak, packed, Jinv, reuse, prefixes):
     """Damped Newton for one implicit step. Returns (w, l, dt, iterations, code, loss, Jinv).
+
+    prefixes = leak_prefixes(leak, dt0), the caller's: the step's history increments, O(front
+    history) to form, which the particle sub-cells' losses of the same step read again
+    (solver.simulate) instead of forming them twice.
 
     leak = (C0, t_old, X, T0, m, T): Carter leak-off, the front history (solver.leakoff) and
     the tables of the leak-off tip asymptote (solver.tip_leakoff; a dummy when C0 = 0);
@@ -336,7 +340,6 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
     dt = dt0
     chord = reuse and Jinv.shape[0] == m         # iterate with the given inverse
     mob = cell_mobility(phib, A)
-    prefixes = leak_prefixes(leak, dt)
     loss, dloss = step_losses(l, dt, mode, xi_f, leak, l_old, prefixes)
     R, J, dried = residual_jacobian(w, l, dt, mode, C, xi_f, x_old, V_old, l_old, K, inlet,
                                     inlet_value, tip_scale, row0, mob, A, loss, dloss, leak[0],

@@ -203,7 +203,7 @@ def _crossed_dl(xi, l_old, l, dt):
 def carter_losses_d(xi_f, X, T0, m, D, l_old, t_old, l, dt, C0, wrt_l):
     """carter_losses on the faces l xi_f and its derivative in the step's last unknown.
 
-    D: the step's increment prefix (step_prefixes) at this dt.
+    D: the step's increment prefix (step_prefixes) at this dt (read with wrt_l only).
     wrt_l (the front position, dt fixed; D is reused): exact, from the faces' motion
     x_f = l xi_f through the history's exposure rate (_history_rate) and the crossed stretch
     (_crossed_dl); a difference quotient would divide the losses' round-off by a step of order

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import flow
-from .leakoff import FrontHistory, carter_losses
+from .leakoff import FrontHistory, losses_from_prefixes, step_prefixes
 from .elasticity import (_gauss_legendre, blend_columns, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
@@ -624,15 +624,18 @@ class _Mesh:
     def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak, packed,
                 guess=None):
         """Newton solve of one step from (w, l) on this mesh; faces scale with l. guess: the
-        starting iterate (w, l) (default: the old state)."""
+        starting iterate (w, l) (default: the old state). Returns (the solve's result, x_old,
+        V_old, the step's leak-off prefixes: flow.leak_prefixes at this dt, which a step keeps
+        in the bounded mesh's modes and the sub-cells' losses read again)."""
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
         w0, l0 = guess if guess is not None else (w.copy(), l)
+        prefixes = flow.leak_prefixes(leak, dt)
         *out, self.Jinv = flow.newton_solve(
             w0, l0, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0, inlet, inlet_value,
             self.tip_scale, self.row0, phib, A, opt.newton_tol, opt.max_newton, leak, packed,
-            self.Jinv, opt.chord and opt.mesh == "bounded" and A > 0.0)
-        return out, x_old, V_old
+            self.Jinv, opt.chord and opt.mesh == "bounded" and A > 0.0, prefixes)
+        return out, x_old, V_old, prefixes
 
 
 def _inflow(mesh, w, l, dt, x_old, V_old, inlet, inlet_value, phib, A, loss0):
@@ -749,7 +752,10 @@ class _Particles:
         B = blocking(w0 / self.A)[0] if self.opt.inlet_blocking else 1.0
         return B * self.Phi * q_in / Qp(self.Phi)
 
-    def advance(self, mesh, w, l, dt, x_old, V_old, q_in, w0, loss, leak, l_old):
+    def advance(self, mesh, w, l, dt, x_old, V_old, q_in, w0, loss, leak, l_old, prefixes=None):
+        """Transport over the converged fluid step (l_old -> l, dt). prefixes: the step's
+        leak-off history increments at this dt (flow.leak_prefixes, the fluid solve's), read
+        by the sub-cells' losses; None: formed here."""
         if not self.on:
             return 0.0
         kappa_in = self.inlet_coefficient(q_in, w0)
@@ -759,8 +765,10 @@ class _Particles:
         if self.k > 1:
             if leak[0] > 0.0:           # the cells' losses shared by the sub-cells' exposure
                 C0, t_old, X, T0, m_hist, _ = leak
-                carter = carter_losses(l * sub_faces(mesh.xi_f, self.off), X, T0, m_hist,
-                                       l_old, t_old, l, dt, C0)
+                if prefixes is None:
+                    prefixes = step_prefixes(X, T0, m_hist, t_old, dt)
+                carter = losses_from_prefixes(l * sub_faces(mesh.xi_f, self.off), X, T0, m_hist,
+                                              prefixes, l_old, t_old, l, dt, C0)
                 loss = share_losses(carter, loss, self.off)
             else:
                 loss = np.zeros(self.off[-1])
@@ -944,9 +952,10 @@ def simulate(params, options=None):
             if advance:
                 w_new, l_new, dt_new, iters, code, loss, x_old, V_old, new_mesh = _fixed_advance(
                     mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part, leak)
+                prefixes = None             # dt was the unknown: the sub-cells form their own
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
-                (w_new, l_new, dt_new, iters, code, loss), x_old, V_old = mesh.stepper(
+                (w_new, l_new, dt_new, iters, code, loss), x_old, V_old, prefixes = mesh.stepper(
                     w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib_flow, part.A, leak,
                     part.N, predictor(dt) if guess else None)
                 new_mesh = mesh
@@ -989,7 +998,7 @@ def simulate(params, options=None):
         split_limit = part.on and opt.dphib_sub_max > 0.0
         flow_before = part.phib_flow[: w.size].copy() if split_limit else None
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0,
-                            loss, leak, l)
+                            loss, leak, l, prefixes if dt_new == dt else None)
         dphib = float(np.max(np.abs(part.phf - phib_before))) if part.on else 0.0
         if split_limit:     # dphib_max on the fluid's phibar, dphib_sub_max on the sub-cells'
             dphib = max(dphib * opt.dphib_max / opt.dphib_sub_max,
@@ -1122,5 +1131,6 @@ def _fixed_advance(mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part, leak):
     w_new, l_out, dt_new, it, code, loss, _ = flow.newton_solve(
         w_guess, l_new, opt.dx / V_tip, flow.PROPAGATE_DT, new.C, new.xi_f, x_old, V_old, l,
         prm.K0, inlet, inlet_value, new.tip_scale, new.row0, phib, part.A, opt.newton_tol,
-        opt.max_newton, leak, np.append(part.N, 0.0), new.Jinv, False)
+        opt.max_newton, leak, np.append(part.N, 0.0), new.Jinv, False,
+        np.zeros(0))                # dt the unknown: the losses form their prefixes at each dt
     return w_new, l_new, dt_new, it, code, loss, x_old, V_old, new

@@ -32,7 +32,7 @@ round-off; the cell sums inherit both.
 import numpy as np
 from numba import njit
 
-from .flow import face_mobility
+from .flow import cell_mobility, face_mobility, face_mobility_q
 from .rheology import PHI_M, Qs_hat_d, blocking
 from .transport import _minmod, face_gradient
 
@@ -119,11 +119,14 @@ def sub_openings(w, xi_f, off):
 @njit(cache=True, nogil=True)
 def sub_coefficients(qs, wf, phib, A):
     """kappa at every interior sub-face: B(w_f/a) q^s / (phi_m Qhat^s_f), with Qhat^s_f the
-    harmonic mean of the two sub-cells' at the face opening (the particle flux is kappa Q^p)."""
+    harmonic mean of the two sub-cells' at the face opening (the particle flux is kappa Q^p).
+    Each sub-cell's Q^s is looked up once for its two faces (cell_mobility: the same arithmetic
+    as face_mobility per face, half its lookups)."""
     m = phib.size
     kappa = np.zeros(m + 1)
+    mob = cell_mobility(phib, A)
     for f in range(1, m):
-        M = face_mobility(phib[f - 1], phib[f], wf[f], A)[0]
+        M = face_mobility_q(mob[0, f - 1], mob[1, f - 1], mob[0, f], mob[1, f], wf[f], A)[0]
         if M > 0.0:
             kappa[f] = blocking(wf[f] / A)[0] * qs[f] / (PHI_M * M)
     return kappa

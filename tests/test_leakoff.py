@@ -148,7 +148,7 @@ def test_volume_balance_with_leakoff(mesh, inlet):
 
 
 @pytest.mark.parametrize("mesh", ["bounded", "fixed"])
-@pytest.mark.parametrize("inlet", ["pressure", "rate"])
+@pytest.mark.parametrize("inlet", ["pressure", "rate", "pump"])
 def test_leaked_volume_is_carters_law_over_the_front_history(mesh, inlet):
     """The leak-off of a whole run is Carter's law over the run's own front path: summed over
     the steps, each step's exact increments telescope to 2 C0 int_0^l (t_end - t0(x))^{1/2} dx
@@ -156,12 +156,15 @@ def test_leaked_volume_is_carters_law_over_the_front_history(mesh, inlet):
     (t, l) of every step. No floor is reached on this run (floor_source = 0), so the identity is
     exact but for the round-off of the sum, ~steps x 1e-16: tolerance 1e-12. On the paper's
     fixed elements (dt the unknown) the history's share once used the first guess of dt, off
-    by 1.2 % (pressure) and 15 % (rate) here; the volume balance did not see it."""
-    prm = Dimensionless(K0=1.5, inlet=inlet, Q=0.5 if inlet == "rate" else 0.0, C0=0.05)
+    by 1.2 % (pressure) and 15 % (rate) here; the volume balance did not see it. "pump": the
+    pressure inlet with a pump limit that switches it during the run."""
+    prm = (Dimensionless(K0=1.5, C0=0.05, Qmax=0.3) if inlet == "pump" else
+           Dimensionless(K0=1.5, inlet=inlet, Q=0.5 if inlet == "rate" else 0.0, C0=0.05))
     kw = dict(n=24) if mesh == "bounded" else dict(mesh="fixed", dx=0.1)
     r = simulate(prm, Options(start="griffith", l_end=3.0, t_end=50.0, **kw))
     assert r.success, r.message
     assert r.floor_source == 0.0
+    assert (inlet == "pump") == any(e["kind"] == "pump_limit" for e in r.events)
     t, l = np.asarray(r.t), np.asarray(r.l)
     assert t.size == r.n_steps + 1                # every step recorded: the whole front path
     hist = FrontHistory(1.0)
