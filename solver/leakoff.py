@@ -137,23 +137,38 @@ def increment_upto(x, X, T0, m, D, t_old, t_new):
 @njit(cache=True, nogil=True)
 def losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0):
     """carter_losses with the step's increment prefix D = step_prefixes(X, T0, m, t_old, dt)
-    given: O(cells log m). A cell's loss is a difference of two neighbouring reads, so its
-    round-off is relative to the increments, not to the exposure since t = 0."""
+    given, on nondecreasing faces x_f (each read's search starts at the last one's piece):
+    O(cells log m). A cell's loss is a difference of two neighbouring reads, so its round-off
+    is relative to the increments, not to the exposure since t = 0."""
     t_new = t_old + dt
     n = x_f.size - 1
     loss = np.empty(n)
+    k = 0               # the history piece of the last face read: the faces are increasing
 
-    def upto(x):
-        d = increment_upto(x, X, T0, m, D, t_old, t_new)
+    def upto(x, k):
+        # increment_upto's read, its piece (the last X[k] <= x, as its search finds) found on
+        # from the last face's: a few steps on the sub-cells, a search on the fluid cells
+        if x <= 0.0:
+            d = 0.0
+        elif x >= X[m - 1]:
+            d = D[m - 1]
+        else:
+            j = 0
+            while j < 8 and X[k + 1] <= x:      # k + 1 < m - 1 here: X[m - 1] > x
+                k += 1
+                j += 1
+            if X[k + 1] <= x:
+                k += np.searchsorted(X[k:m], x, side="right") - 1
+            d = D[k] + _increment_piece(X[k], x, X[k], T0[k], X[k + 1], T0[k + 1], t_old, t_new)
         if l > l_old and x > l_old:
             # the stretch the front crossed in this step: t0 linear from t_old at l_old to
             # t_new at l, exposed only after t_old
             d += _sqrt_piece(l_old, min(x, l), l_old, t_old, l, t_new, t_new)
-        return d
+        return d, k
 
-    d0 = upto(x_f[0])
+    d0, k = upto(x_f[0], k)
     for i in range(n):
-        d1 = upto(x_f[i + 1])
+        d1, k = upto(x_f[i + 1], k)
         loss[i] = max(2.0 * C0 * (d1 - d0), 0.0)
         d0 = d1
     return loss
