@@ -533,15 +533,17 @@ def _plug_report(res, phys):
 
 
 def _leakoff_report(res, phys):
-    """outcome, arrest_cause, efficiency, leaked (SI, m^2 both wings), pump switches."""
+    """outcome, arrest_cause, efficiency, leaked, floor_source and leak_withheld (SI, m^2 both
+    wings), pump switches."""
     if res is None or res.status == 1:
         return dict(outcome="none", arrest_cause=None, efficiency=None, leaked=None,
-                    floor_source=None, pump_switches=0)
+                    floor_source=None, leak_withheld=None, pump_switches=0)
     a = res.final_arrest
     return dict(outcome=res.outcome, arrest_cause=a.get("cause") if a else None,
                 efficiency=_finite_or_none(res.efficiency),
                 leaked=_finite_or_none(res.leaked * phys.W_scale * phys.l0),
                 floor_source=_finite_or_none(res.floor_source * phys.W_scale * phys.l0),
+                leak_withheld=_finite_or_none(res.leak_withheld * phys.W_scale * phys.l0),
                 pump_switches=sum(e["kind"] == "pump_limit" for e in res.events))
 
 

@@ -48,13 +48,15 @@ INVARIANTS = (
     "particle_mass",   # Result.particle_mass_error <= 1e-8
     "l_monotone",      # the half-length never decreases
     "status",          # status in {0, 1, 2, -1}; FAILED carries a message and no NaN
-)
+    "carter",          # leaked - floor_source + leak_withheld = Carter's law over the run's
+)                      # front path, relative CARTER_TOL
 STATUSES = {0: "success", 1: "static", 2: "max_steps", -1: "failed"}
 SERIES = ("t", "l", "w0", "p0", "q0", "K")
 
 PHIB_TOL = 1e-12          # phibar in [-PHIB_TOL, 1 + PHIB_TOL]
 P_TOL = 1e-9              # p <= 1 + P_TOL
 MASS_TOL = 1e-8           # fluid and particle mass balance
+CARTER_TOL = 1e-10        # the steps' exact Carter increments telescope: round-off of <= 2e4 steps
 
 # the ranges cases() spans
 LAM_RANGE = (1e-2, 1e3)
@@ -233,6 +235,27 @@ def _extreme(x, fn):
     return float(fn(x)) if np.any(np.isfinite(x)) else float("nan")
 
 
+def carter_error(result):
+    """|(leaked - floor_source + leak_withheld) / Carter's law over the run's own front path
+    - 1| (solver.leakoff.carter_volume, withheld): what left the walls, with what the floor rule
+    kept in dried cells put back and what it added taken out, is Carter's law exactly. None
+    where it does not apply: no leak-off, a path not recorded at every step, or nothing finite
+    to compare."""
+    from solver.leakoff import carter_volume
+    prm = getattr(result, "params", None)
+    C0 = _float(getattr(prm, "C0", 0.0))
+    t, l = _arr(result.t), _arr(result.l)
+    terms = [_float(getattr(result, k, 0.0)) for k in ("leaked", "floor_source", "leak_withheld")]
+    if not (C0 > 0.0 and t is not None and l is not None
+            and t.size == l.size == int(result.n_steps) + 1 and t.size >= 2
+            and _all_finite(t) and _all_finite(l) and all(math.isfinite(v) for v in terms)):
+        return None
+    carter = 2.0 * carter_volume(t, l, C0)           # both wings, as Result.leaked
+    if carter <= 0.0:
+        return None
+    return abs((terms[0] - terms[1] + terms[2]) / carter - 1.0)
+
+
 def observe(result):
     """The observed values the invariants are judged on (floats; None where absent)."""
     series = {k: _arr(getattr(result, k, None)) for k in SERIES}
@@ -271,7 +294,7 @@ def observe(result):
         phib_max=_float(result.phib_max), mass_error=_float(result.mass_error),
         particle_mass_error=_float(result.particle_mass_error),
         dl_min=float(dl.min()) if dl.size else 0.0, l_decreases=int(np.sum(~(dl >= 0.0))),
-        plug=_plug(result))
+        carter_error=carter_error(result), plug=_plug(result))
 
 
 def _finest_phib(result):
@@ -341,6 +364,7 @@ def check(result, obs=None):
         "particle_mass": not (_float(result.particle_mass_error) <= MASS_TOL),
         "l_monotone": not l_ok,
         "status": not status_ok,
+        "carter": o["carter_error"] is not None and not (o["carter_error"] <= CARTER_TOL),
     }
 
 

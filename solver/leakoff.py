@@ -186,6 +186,20 @@ def carter_losses(x_f, X, T0, m, l_old, t_old, l, dt, C0):
 
 
 @njit(cache=True, nogil=True)
+def withheld(loss, x_f, X, T0, m, D, l_old, t_old, l, dt, C0):
+    """Carter's volume of a converged step (per wing, on the faces x_f) that the floor rule
+    kept in cells at their floor: sum(carter_i - loss_i), with loss the step's leak-off as the
+    fluid balance took it (negative where the floor added fluid). 0 where no cell is at its
+    floor, so leaked - floor_source + withheld sums over a run to Carter's law over its front
+    path whatever the floor did (carter_volume; phasemap stress)."""
+    carter = losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0)
+    total = 0.0
+    for i in range(loss.size):
+        total += carter[i] - loss[i]
+    return total
+
+
+@njit(cache=True, nogil=True)
 def _history_rate(x, X, T0, m, t_old, t_new):
     """d/dx of the history's exposure increment over the step at x: (t_new - t0(x))^{1/2}_+ -
     (t_old - t0(x))^{1/2}_+ for x inside the history (t0 = inf beyond X[m-1])."""
@@ -288,3 +302,19 @@ class FrontHistory:
             self.X[self.m] = l
             self.T0[self.m] = t
             self.m += 1
+
+
+def carter_volume(t, l, C0, l0=1.0):
+    """Carter's law over a recorded front path: the fluid both walls of one wing lose from
+    t = 0 to t[-1], 2 C0 int_0^l (t[-1] - t0(x))^{1/2} dx, with t0 rebuilt from the path
+    (t[k], l[k]) as the solver builds it step by step (FrontHistory.advance). A run that
+    records every step leaks exactly this, less what the floor rule withheld
+    (Result.leak_withheld) and plus what it added (Result.floor_source), but for round-off,
+    since its steps' exact increments telescope (tests/test_leakoff.py; phasemap stress)."""
+    t, l = np.asarray(t, float), np.asarray(l, float)
+    hist = FrontHistory(l0)
+    for k in range(1, t.size):
+        hist.advance(l[k - 1], t[k - 1], l[k], t[k])
+    X, T0, m = hist.arrays()
+    faces = np.array([0.0, l[-1]])
+    return 2.0 * C0 * exposure_integrals(faces, X[:m].copy(), T0[:m].copy(), m, t[-1])[0]

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import flow
-from .leakoff import FrontHistory, losses_from_prefixes, step_prefixes
+from .leakoff import FrontHistory, losses_from_prefixes, step_prefixes, withheld
 from .elasticity import (_gauss_legendre, blend_columns, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
@@ -351,6 +351,9 @@ class Result:
     volume0: float = 0.0    # the initial crack's fluid volume, both wings
     floor_source: float = 0.0   # fluid the floor rule added where a closing tip pushed the
                                 # last fluid out of a dried cell (solver.flow; both wings)
+    leak_withheld: float = 0.0  # Carter's volume the floor rule kept in cells at their floor
+                                # (solver.leakoff.withheld; both wings): leaked - floor_source
+                                # + leak_withheld is Carter's law over the front path
 
     def event(self, kind):
         """The first event of a kind ("entry", "plug", "arrest", "propagation"), or None."""
@@ -895,7 +898,7 @@ def simulate(params, options=None):
     fallbacks = 0
     V_front = 0.0
     history = FrontHistory()
-    leaked = floor_source = 0.0
+    leaked = floor_source = leak_withheld = 0.0
     # the leak-off tip asymptote's tables are built (once per process) only when they are used
     tables = tip_leakoff.tables() if prm.C0 > 0.0 else tip_leakoff.NO_TABLES
     predictor = _Predictor()
@@ -991,6 +994,12 @@ def simulate(params, options=None):
         dw, leaked_step, supplied = flow.step_changes(w_new, w, loss, thin_share)
         leaked += 2.0 * leaked_step
         floor_source += 2.0 * supplied
+        if prm.C0 > 0.0:            # what the floor kept from Carter's law (0 while none dries)
+            _, _, X_h, T0_h, m_h, _ = leak
+            D = (prefixes if prefixes is not None and dt_new == dt else
+                 step_prefixes(X_h, T0_h, m_h, t, dt_new))
+            leak_withheld += 2.0 * withheld(loss, l_new * new_mesh.xi_f, X_h, T0_h, m_h, D, l, t,
+                                            l_new, dt_new, prm.C0)
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
@@ -1063,7 +1072,8 @@ def simulate(params, options=None):
                   particles_injected=2.0 * part.injected, phib_max=part.phib_max,
                   substeps=part.substeps, transport_work=part.work,
                   transport_fallbacks=part.fallbacks, profiles=profiles, fallbacks=int(fallbacks),
-                  leaked=leaked, floor_source=floor_source, volume0=volume0)
+                  leaked=leaked, floor_source=floor_source, leak_withheld=leak_withheld,
+                  volume0=volume0)
 
 
 class _Predictor:

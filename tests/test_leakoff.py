@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from solver.leakoff import FrontHistory, carter_losses, exposure_integrals
+from solver.leakoff import FrontHistory, carter_losses, carter_volume, exposure_integrals
 from solver.params import Dimensionless, InputError, Physical
 from solver.simulate import SUCCESS, Options, simulate
 
@@ -152,8 +152,8 @@ def test_volume_balance_with_leakoff(mesh, inlet):
 def test_leaked_volume_is_carters_law_over_the_front_history(mesh, inlet):
     """The leak-off of a whole run is Carter's law over the run's own front path: summed over
     the steps, each step's exact increments telescope to 2 C0 int_0^l (t_end - t0(x))^{1/2} dx
-    per wing (module docstring of solver.leakoff), with t0 rebuilt here from the recorded
-    (t, l) of every step. No floor is reached on this run (floor_source = 0), so the identity is
+    per wing (module docstring of solver.leakoff), with t0 rebuilt from the recorded (t, l)
+    of every step (solver.leakoff.carter_volume). No floor is reached on this run (floor_source = 0), so the identity is
     exact but for the round-off of the sum, ~steps x 1e-16: tolerance 1e-12. On the paper's
     fixed elements (dt the unknown) the history's share once used the first guess of dt, off
     by 1.2 % (pressure) and 15 % (rate) here; the volume balance did not see it. "pump": the
@@ -163,17 +163,26 @@ def test_leaked_volume_is_carters_law_over_the_front_history(mesh, inlet):
     kw = dict(n=24) if mesh == "bounded" else dict(mesh="fixed", dx=0.1)
     r = simulate(prm, Options(start="griffith", l_end=3.0, t_end=50.0, **kw))
     assert r.success, r.message
-    assert r.floor_source == 0.0
+    assert r.floor_source == 0.0 and r.leak_withheld == 0.0     # no cell dried
     assert (inlet == "pump") == any(e["kind"] == "pump_limit" for e in r.events)
-    t, l = np.asarray(r.t), np.asarray(r.l)
-    assert t.size == r.n_steps + 1                # every step recorded: the whole front path
-    hist = FrontHistory(1.0)
-    for k in range(1, t.size):
-        hist.advance(l[k - 1], t[k - 1], l[k], t[k])
-    X, T0, m = hist.arrays()
-    carter = 2.0 * prm.C0 * exposure_integrals(np.array([0.0, l[-1]]), X[:m].copy(),
-                                               T0[:m].copy(), m, t[-1])[0]
+    assert len(r.t) == r.n_steps + 1              # every step recorded: the whole front path
+    carter = carter_volume(r.t, r.l, prm.C0)
     assert r.leaked == pytest.approx(2.0 * carter, rel=1e-12)    # both wings
+
+
+@pytest.mark.parametrize("mesh", ["bounded", "fixed"])
+def test_what_the_floor_withheld_closes_carters_law(mesh):
+    """From the closed start, the initial crack's walls ask for more fluid than it holds: cells
+    dry to their floor and leak less than Carter's law (leak_withheld > 0, here about half).
+    What left the walls, with the withheld volume put back and the floor's added fluid taken
+    out, is still Carter's law over the front path, to the round-off of the sums (1e-12)."""
+    prm = Dimensionless(K0=1.5, C0=0.05)
+    kw = dict(n=24) if mesh == "bounded" else dict(mesh="fixed", dx=0.1)
+    r = simulate(prm, Options(start="closed", l_end=3.0, t_end=50.0, **kw))
+    assert r.success, r.message
+    carter = 2.0 * carter_volume(r.t, r.l, prm.C0)
+    assert r.leak_withheld > 0.1 * carter
+    assert r.leaked - r.floor_source + r.leak_withheld == pytest.approx(carter, rel=1e-12)
 
 
 def test_particle_mass_with_leakoff():

@@ -197,6 +197,21 @@ def test_check_flags_a_bad_result(real, changes, invariant):
     assert not any(val for k, val in v.items() if k not in (invariant, "finite", "status")), v
 
 
+def test_carter_flags_a_leak_off_that_is_not_carters_law():
+    """A real leak-off run passes "carter" (its leak-off is Carter's law over its path to
+    round-off); the same with 1e-6 more leaked (and injected, so the volume balance still
+    holds) violates it; without leak-off it does not apply (None)."""
+    r = simulate(Dimensionless(K0=1.5, C0=0.05), Options(**FAST, start="griffith"))
+    assert r.leaked > 0.0 and r.floor_source == 0.0
+    v = stress.check(r)
+    assert not any(v.values()), v
+    assert stress.observe(r)["carter_error"] < 1e-12
+    d = 1e-6 * r.leaked
+    v = stress.check(dataclasses.replace(r, leaked=r.leaked + d, injected=r.injected + d))
+    assert v["carter"] and not v["fluid_mass"], v
+    assert stress.observe(simulate(Dimensionless(K0=1.5), Options(**FAST)))["carter_error"] is None
+
+
 def test_backflow_is_reported_apart(real):
     bf = _bad(real, p=lambda r: _with(r.p, 1, 1.2), q0=lambda r: _with(r.q0, -1, -1e-3))
     assert not stress.check(bf)["pressure"] and stress.backflow(bf)
