@@ -6,8 +6,9 @@
   lam = K0^2/A0 from 1e-2 to 1e3, Phi from 0.01 to 0.99, K0 from 0 (viscous tip) and 0.01 (far
   past the threshold: a violent start) to just below and just above 4 sqrt 2 (above: the
   O-regime, STATIC), particles far smaller and far larger than the opening (A0 from 1e-4 to 1e4),
-  and clean fluid (A0 = inf); all under the pressure inlet P_w = 1, on short bounded-mesh runs
-  (n = 8..24 cells, n_tip = 0..4, l_end <= 5 and a small t_end, at most 20000 steps).
+  and clean fluid (A0 = inf); all under the pressure inlet P_w = 1, on short runs, most on the
+  bounded mesh (n = 8..24 cells, n_tip = 0..4, l_end <= 5 and a small t_end, at most 20000
+  steps).
   Leak-off and the pump limit on top of every kind: 40 % of the cases leak, C0 log-uniform
   over C0_RANGE (from negligible to the largest meaningful value: at C0 = 1e2 the initial
   crack, opening ~4, loses it within ~1e-3 T*, leak-off dominated from the first step), and
@@ -16,7 +17,9 @@
   particles on 2 to 32 sub-cells per cell (Options.subcells; their own random stream, so the
   other draws are those of the sample before sub-cells), and 0 <= phibar <= 1 is judged on the
   sub-cells too (Result.phib_sub). A quarter of all cases, drawn on a third stream, run the
-  implicit MUSCL transport (transport "muscl", stepping "implicit": the leak-off plan's).
+  implicit MUSCL transport (transport "muscl", stepping "implicit": the leak-off plan's), and
+  a tenth of the cases without sub-cells, on a fourth stream, the fixed elements (mesh "fixed",
+  dx from FIXED_DX: the paper's mesh under the converged model's physics).
 `check(result)` says which invariant a Result violates (True = violated), see INVARIANTS;
 `run_stress(n, seed, workers)` runs them all (in worker processes when workers > 1) and sums up.
 A pressure above P_w at a record whose inlet flux is negative is backflow out of the fracture
@@ -73,6 +76,9 @@ SUBCELL_CHOICES = (2, 4, 8, 16, 32)   # 32: the leak-off cube's
 SUBCELL_STREAM = 7         # the sub-cell draws' own random stream (numpy SeedSequence entropy)
 MUSCL_SHARE = 0.25         # cases with the implicit MUSCL transport (solver.muscl_implicit)
 MUSCL_STREAM = 11          # their own random stream
+FIXED_SHARE = 0.1          # cases on the fixed elements (Options mesh "fixed", dx instead of
+FIXED_STREAM = 13          # n, n_tip; without sub-cells), on a stream of their own
+FIXED_DX = (0.05, 0.1, 0.25)   # element sizes in l0 (l0 / dx an integer, at most l0 / 4)
 
 
 # ---------------------------------------------------------------------------------- cases
@@ -215,6 +221,14 @@ def cases(n, seed=0):
     for case in out:
         if mus.random() < MUSCL_SHARE:
             case["options"].update(transport="muscl", transport_stepping="implicit")
+    # the fixed elements (the paper's mesh, the converged model's physics) on a share of the
+    # cases without sub-cells, likewise on their own stream
+    fix = np.random.default_rng([seed, FIXED_STREAM])
+    for case in out:
+        if fix.random() < FIXED_SHARE and case["options"].get("subcells", 1) == 1:
+            opts = case["options"]
+            del opts["n"], opts["n_tip"]
+            opts.update(mesh="fixed", dx=float(fix.choice(FIXED_DX)))
     return out
 
 

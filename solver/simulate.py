@@ -982,8 +982,10 @@ def simulate(params, options=None):
             if guess and len(predictor.states) >= 2:
                 guess = False           # retry from the old state before cutting the step, so
                 continue                # that the predictor never changes the step sequence
-            advance = False             # could not advance one element: step in time instead
-            dt *= 0.5
+            if advance:                 # could not advance one element: step in time instead,
+                advance = False         # at the step's own dt (halving it here too, every step
+                continue                # of a crack that cannot advance yet, as from the closed
+            dt *= 0.5                   # start at K0 = 0, kept dt ~1e-7: never got going)
         else:
             status, message = FAILED, f"implicit step did not converge at t = {t:.6g} (dt = {dt:.3g})"
             break

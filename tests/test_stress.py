@@ -109,14 +109,18 @@ def test_cases_span_the_stated_ranges():
     assert any(math.isinf(c["A0"]) for c in cs)                       # clean fluid
     for c in cs:                                                      # short, valid runs
         o = stress.options_of(c)
-        assert 8 <= o.n <= 24 and 0 <= o.n_tip <= 4 and o.l_end <= 5 and o.max_steps <= 20000
+        assert (o.dx in stress.FIXED_DX if o.mesh == "fixed" else
+                8 <= o.n <= 24 and 0 <= o.n_tip <= 4)
+        assert o.l_end <= 5 and o.max_steps <= 20000
         stress.params_of(c)
     assert {c["kind"] for c in cs} == set(stress.KINDS)
 
 
 def test_a_share_of_the_cases_runs_particle_sub_cells(monkeypatch):
     """About a quarter of the face-blocking cases carry 2 ... 32 particle sub-cells (valid
-    Options), drawn apart: without them every case is what the sample was before sub-cells."""
+    Options), drawn apart: without them every case is what the sample was before sub-cells
+    (with the fixed elements, drawn only where there are no sub-cells, left out of both)."""
+    monkeypatch.setattr(stress, "FIXED_SHARE", 0.0)
     cs = stress.cases(500)
     ks = [c["options"].get("subcells", 1) for c in cs]
     face = sum(c["options"]["blocking_at"] == "face" for c in cs)
@@ -145,6 +149,24 @@ def test_a_share_of_the_cases_runs_the_implicit_muscl_transport(monkeypatch):
                              if k not in ("transport", "transport_stepping")}) for c in cs]
     monkeypatch.setattr(stress, "MUSCL_SHARE", 0.0)
     assert stress.cases(500) == bare
+
+
+def test_a_share_of_the_cases_runs_the_fixed_elements(monkeypatch):
+    """About a tenth of the cases without sub-cells run on the fixed elements (dx from
+    FIXED_DX, valid Options), drawn apart: without them every case is what it was before."""
+    cs = stress.cases(500)
+    fixed = [c for c in cs if c["options"].get("mesh") == "fixed"]
+    plain = sum(c["options"].get("subcells", 1) == 1 for c in cs)
+    assert 0.05 * plain < len(fixed) < 0.15 * plain
+    assert {c["options"]["dx"] for c in fixed} == set(stress.FIXED_DX)
+    assert all("n" not in c["options"] and c["options"].get("subcells", 1) == 1 for c in fixed)
+    monkeypatch.setattr(stress, "FIXED_SHARE", 0.0)
+    bare = stress.cases(500)
+    for c, b in zip(cs, bare):
+        if c["options"].get("mesh") == "fixed":
+            c = dict(c, options={k: v for k, v in c["options"].items() if k not in ("mesh", "dx")})
+            b = dict(b, options={k: v for k, v in b["options"].items() if k not in ("n", "n_tip")})
+        assert c == b
 
 
 @pytest.mark.parametrize("bad", [0, -1, "x", "1.5", True])

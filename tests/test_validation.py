@@ -130,6 +130,22 @@ def test_mass_balance(mesh, start):
     assert r.mass_error < 1e-10
 
 
+def test_fixed_elements_start_from_the_closed_crack_at_zero_toughness():
+    """At K0 = 0 the closed crack's tip is past the threshold from the first step, but holds
+    no fluid to open an element with: the one-element advance fails until the crack fills,
+    and each failure falls back to a time step. Before 2026-12-24 that fallback also halved
+    the step, every step, so dt stayed ~1e-7 and the run spent its budget at l = l0 (found by
+    phasemap stress on the fixed elements). Now it reaches l_end, its mass balanced to 1e-10,
+    at the time K0 = 0.05 takes to within 2 % (K0 -> 0 is continuous: measured 0.75 %)."""
+    opt = Options(mesh="fixed", dx=0.1, l_end=2.0, t_end=5.0, start="closed", max_steps=3000)
+    r = simulate(Dimensionless(K0=0.0), opt)
+    assert r.status == SUCCESS and r.l[-1] >= 2.0
+    assert r.mass_error < 1e-10
+    ref = simulate(Dimensionless(K0=0.05), opt)
+    assert ref.status == SUCCESS and ref.fallbacks == 0
+    assert r.t[-1] == pytest.approx(ref.t[-1], rel=0.02)
+
+
 def test_fixed_mesh_converges_to_the_bounded_mesh():
     """Table 4 to 5 l0: the time to reach l = 5 l0 on the paper's fixed elements converges, at
     a steady rate, to the bounded mesh's (n = 96, growth 0.2 %: it agrees with itself to
