@@ -107,7 +107,7 @@ def _increment_piece(a, b, xa, ta, xb, tb, t_old, t_new):
 def step_prefixes(X, T0, m, t_old, dt):
     """D[k] = int_0^{X[k]} [(t_new - t0)^{1/2}_+ - (t_old - t0)^{1/2}_+] dx, t_new = t_old + dt:
     the prefix of the step's exposure increments, once per Newton solve (O(m)), so that any
-    cell's loss is a difference of two reads in O(log m) (increment_upto).
+    cell's loss is a difference of two reads in O(log m) (losses_from_prefixes).
     Why increments and not the difference of two exposure prefixes: each prefix is of order
     x t^{1/2}, so their difference carries an absolute round-off of ~1e-17 x (times 2 C0 in
     the loss, C0 up to ~1e2) whatever the cell's size. On a tip cell of 1e-7 l that is a relative
@@ -124,17 +124,6 @@ def step_prefixes(X, T0, m, t_old, dt):
 
 
 @njit(cache=True, nogil=True)
-def increment_upto(x, X, T0, m, D, t_old, t_new):
-    """int_0^x [(t_new - t0)^{1/2}_+ - (t_old - t0)^{1/2}_+] dx with D = step_prefixes(...)."""
-    if x <= 0.0:
-        return 0.0
-    if x >= X[m - 1]:
-        return D[m - 1]
-    k = np.searchsorted(X[:m], x, side="right") - 1      # X[k] <= x < X[k + 1]
-    return D[k] + _increment_piece(X[k], x, X[k], T0[k], X[k + 1], T0[k + 1], t_old, t_new)
-
-
-@njit(cache=True, nogil=True)
 def losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0):
     """carter_losses with the step's increment prefix D = step_prefixes(X, T0, m, t_old, dt)
     given, on nondecreasing faces x_f (each read's search starts at the last one's piece):
@@ -146,8 +135,9 @@ def losses_from_prefixes(x_f, X, T0, m, D, l_old, t_old, l, dt, C0):
     k = 0               # the history piece of the last face read: the faces are increasing
 
     def upto(x, k):
-        # increment_upto's read, its piece (the last X[k] <= x, as its search finds) found on
+        # int_0^x of the step's increments from D, its piece (the last X[k] <= x) found on
         # from the last face's: a few steps on the sub-cells, a search on the fluid cells
+        # (written into this loop: as a compiled call per face it cost 1.5-3x the read)
         if x <= 0.0:
             d = 0.0
         elif x >= X[m - 1]:

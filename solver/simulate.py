@@ -628,8 +628,8 @@ class _Mesh:
                 guess=None):
         """Newton solve of one step from (w, l) on this mesh; faces scale with l. guess: the
         starting iterate (w, l) (default: the old state). Returns (the solve's result, x_old,
-        V_old, the step's leak-off prefixes: flow.leak_prefixes at this dt, which a step keeps
-        in the bounded mesh's modes and the sub-cells' losses read again)."""
+        V_old, the step's leak-off prefixes flow.leak_prefixes at this dt, which the step keeps
+        in these modes and the floor's account and the sub-cells' losses read again)."""
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
         w0, l0 = guess if guess is not None else (w.copy(), l)
@@ -755,10 +755,10 @@ class _Particles:
         B = blocking(w0 / self.A)[0] if self.opt.inlet_blocking else 1.0
         return B * self.Phi * q_in / Qp(self.Phi)
 
-    def advance(self, mesh, w, l, dt, x_old, V_old, q_in, w0, loss, leak, l_old, prefixes=None):
+    def advance(self, mesh, w, l, dt, x_old, V_old, q_in, w0, loss, leak, l_old, prefixes):
         """Transport over the converged fluid step (l_old -> l, dt). prefixes: the step's
-        leak-off history increments at this dt (flow.leak_prefixes, the fluid solve's), read
-        by the sub-cells' losses; None: formed here."""
+        leak-off history increments at this dt (solver.leakoff.step_prefixes), read by the
+        sub-cells' losses (with leak-off)."""
         if not self.on:
             return 0.0
         kappa_in = self.inlet_coefficient(q_in, w0)
@@ -768,8 +768,6 @@ class _Particles:
         if self.k > 1:
             if leak[0] > 0.0:           # the cells' losses shared by the sub-cells' exposure
                 C0, t_old, X, T0, m_hist, _ = leak
-                if prefixes is None:
-                    prefixes = step_prefixes(X, T0, m_hist, t_old, dt)
                 carter = losses_from_prefixes(l * sub_faces(mesh.xi_f, self.off), X, T0, m_hist,
                                               prefixes, l_old, t_old, l, dt, C0)
                 loss = share_losses(carter, loss, self.off)
@@ -955,7 +953,7 @@ def simulate(params, options=None):
             if advance:
                 w_new, l_new, dt_new, iters, code, loss, x_old, V_old, new_mesh = _fixed_advance(
                     mesh, w, l, V_tip, prm, opt, inlet, inlet_value, part, leak)
-                prefixes = None             # dt was the unknown: the sub-cells form their own
+                prefixes = None             # dt was the unknown: formed once it is known
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
                 (w_new, l_new, dt_new, iters, code, loss), x_old, V_old, prefixes = mesh.stepper(
@@ -996,12 +994,14 @@ def simulate(params, options=None):
         dw, leaked_step, supplied = flow.step_changes(w_new, w, loss, thin_share)
         leaked += 2.0 * leaked_step
         floor_source += 2.0 * supplied
-        if prm.C0 > 0.0:            # what the floor kept from Carter's law (0 while none dries)
+        if prm.C0 > 0.0:
+            # the converged step's history increments (the fluid solve's at its dt; formed here
+            # where dt was the unknown), read by the floor's account and the sub-cells' losses
             _, _, X_h, T0_h, m_h, _ = leak
-            D = (prefixes if prefixes is not None and dt_new == dt else
-                 step_prefixes(X_h, T0_h, m_h, t, dt_new))
-            leak_withheld += 2.0 * withheld(loss, l_new * new_mesh.xi_f, X_h, T0_h, m_h, D, l, t,
-                                            l_new, dt_new, prm.C0)
+            if prefixes is None or dt_new != dt:
+                prefixes = step_prefixes(X_h, T0_h, m_h, t, dt_new)
+            leak_withheld += 2.0 * withheld(loss, l_new * new_mesh.xi_f, X_h, T0_h, m_h,
+                                            prefixes, l, t, l_new, dt_new, prm.C0)
         growth = (l_new - l) / l
         V_front = (l_new - l) / dt_new
         mesh = new_mesh
@@ -1009,7 +1009,7 @@ def simulate(params, options=None):
         split_limit = part.on and opt.dphib_sub_max > 0.0
         flow_before = part.phib_flow[: w.size].copy() if split_limit else None
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0,
-                            loss, leak, l, prefixes if dt_new == dt else None)
+                            loss, leak, l, prefixes)
         dphib = float(np.max(np.abs(part.phf - phib_before))) if part.on else 0.0
         if split_limit:     # dphib_max on the fluid's phibar, dphib_sub_max on the sub-cells'
             dphib = max(dphib * opt.dphib_max / opt.dphib_sub_max,
