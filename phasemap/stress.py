@@ -1,6 +1,7 @@
 """`phasemap stress`: the solver on stiff and extreme cases, checked against its invariants.
 
     phasemap stress [--n N] [--seed S] [--workers W] [--json]
+    phasemap stress --case I [--seed S] [--json]     (one case of the draw, with its events)
 
 `cases(n, seed)` spans, deterministically (numpy default_rng(seed)):
   lam = K0^2/A0 from 1e-2 to 1e3, Phi from 0.01 to 0.99, K0 from 0 (viscous tip) and 0.01 (far
@@ -419,7 +420,7 @@ def run_case(case, time_limit=60.0):
     from solver.simulate import simulate
     violated = dict.fromkeys(INVARIANTS, False)
     rec = dict(case=case, violated=[], obs={}, backflow=False, status=None, error=None,
-               wall_s=0.0)
+               wall_s=0.0, events=[])
     use_alarm = time_limit and _alarm_ok()
     t0 = time.perf_counter()
     old = None
@@ -454,6 +455,7 @@ def run_case(case, time_limit=60.0):
         violated.update(check(res, obs))
         rec["obs"] = obs
         rec["backflow"] = backflow(res, obs)
+        rec["events"] = list(res.events)
         rec["status"] = STATUSES.get(res.status, str(res.status))
     rec["wall_s"] = time.perf_counter() - t0
     rec["violated"] = [k for k in INVARIANTS if violated[k]]
@@ -516,6 +518,33 @@ def run_stress(n=500, seed=0, workers=1, worst=5, records=False):
     return out
 
 
+def run_one(index, seed=0):
+    """Case `index` of the draw cases(index + 1, seed) (the same case as in any larger sample:
+    every draw is prefix-stable), run and judged as in the sample, with the run's events (the
+    record a failing case is looked at with: `phasemap stress --case I`)."""
+    index = _count("case", index, lo=0)
+    rec = run_case(cases(index + 1, seed)[index])
+    return dict(_brief(rec), seed=seed, events=rec["events"])
+
+
+def format_one(r):
+    lines = [f"phasemap stress --case {r['case']['index']} (seed {r['seed']}): "
+             f"{_fmt_case(r['case'])}",
+             f"status {r['status']} in {r['wall_s']:.3f} s"
+             + (f"; {r['observed'].get('message')}" if r["observed"].get("message") else "")
+             + (f"; {r['error']}" if r["error"] else ""),
+             "violated: " + (", ".join(r["violated"]) or "none")
+             + ("; backflow" if r["backflow"] else "")]
+    for e in r["events"]:
+        lines.append("  event " + ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else
+                                            f"{k}={v}" for k, v in e.items()))
+    if r["observed"]:
+        lines.append("observed: " + ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else
+                                              f"{k}={v!r}" for k, v in r["observed"].items()
+                                              if k not in ("status", "message")))
+    return "\n".join(lines)
+
+
 def _brief(rec):
     o = rec["obs"]
     keep = ("status", "message", "n_steps", "t_last", "l_last", "nonfinite", "w_min", "p_max",
@@ -561,6 +590,9 @@ def add_parser(sub):
                    ">= 0 (default 0)")
     s.add_argument("--workers", metavar="W", default="2", help="worker processes, an integer "
                    ">= 1 (default 2)")
+    s.add_argument("--case", metavar="I", default=None, help="run only case I of the draw "
+                   "(an integer >= 0; the same case as in any sample of more than I cases) and "
+                   "print it with its events and what it violated")
     s.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     s.set_defaults(func=cmd_stress)
     return s
@@ -618,6 +650,13 @@ def format_summary(s):
 def cmd_stress(args):
     n = _count("n", args.n)
     seed = _count("seed", args.seed, lo=0)
+    if args.case is not None:
+        r = run_one(args.case, seed)
+        if args.json:
+            sys.stdout.write(json.dumps(_jsonable(r), allow_nan=False) + "\n")
+        else:
+            print(format_one(r))
+        return EXIT_OK if not r["violated"] else EXIT_VIOLATED
     workers = _count("workers", args.workers)
     s = run_stress(n=n, seed=seed, workers=workers)
     if args.json:

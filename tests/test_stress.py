@@ -299,3 +299,29 @@ def test_cli_bad_seed_and_workers(flag, bad):
     with pytest.raises(InputError) as e:
         stress.cmd_stress(_parse(["stress", "--n", "1", f"{flag}={bad}"]))
     assert e.value.param == flag[2:]
+
+
+def test_cli_case_reruns_one_case_of_the_sample_with_its_events():
+    """`--case I` is case I of any sample (prefix-stable draws) and judges it as the sample
+    does; a case with particles reports its entry event."""
+    sample = stress.run_stress(n=4, seed=0, workers=1, records=True)["records"]
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = stress.cmd_stress(_parse(["stress", "--case", "3", "--json"]))
+    one = json.loads(buf.getvalue())
+    assert one["case"] == stress._jsonable(sample[3]["case"])
+    assert (one["status"], one["violated"]) == (sample[3]["status"], sample[3]["violated"])
+    assert code == (0 if not one["violated"] else 1)
+    assert [e["kind"] for e in one["events"]] == [e["kind"] for e in sample[3]["events"]]
+    assert "entry" in [e["kind"] for e in one["events"]]           # case 3: Phi = 0.99
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        stress.cmd_stress(_parse(["stress", "--case", "3"]))
+    assert "event kind=entry" in buf.getvalue() and "violated: " in buf.getvalue()
+
+
+@pytest.mark.parametrize("bad", ["-1", "x", "1.5"])
+def test_cli_bad_case(bad):
+    with pytest.raises(InputError) as e:
+        stress.cmd_stress(_parse(["stress", f"--case={bad}"]))
+    assert e.value.param == "case" and "an integer >= 0" in str(e.value)
