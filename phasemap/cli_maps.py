@@ -2,7 +2,7 @@
 
     phasemap sweep PLAN.toml [key=value ...] [--out CUBE.nc] [--workers N] [--scheduler ADDR]
     phasemap bisect --Phi 0.25 [--C 0.1] [--tol 0.01] [--cube CUBE.nc] [--plan PLAN.toml] [--json]
-    phasemap status CUBE.nc [--json]
+    phasemap status CUBE.nc [--prune] [--json]
 
 Exit status: 0 done; 1 some runs failed (the sweep still finished and recorded them);
 2 bad input (one line on stderr naming the parameter and its valid range, nothing written).
@@ -120,6 +120,8 @@ def add_parsers(sub):
 
     st = sub.add_parser("status", allow_abbrev=False, help="what a cube holds: done, failed, missing")
     st.add_argument("cube", metavar="CUBE.nc")
+    st.add_argument("--prune", action="store_true", help="delete the cube's stale run records "
+                    "(CUBE.runs/ records of another solver version, which no sweep reads again)")
     st.add_argument("--json", action="store_true")
     st.set_defaults(func=cmd_status)
 
@@ -289,7 +291,7 @@ def cmd_status(args):
     if not p.is_file():
         raise InputError("cube", "an existing cube file", args.cube)
     try:
-        out = status(p)
+        out = status(p, prune=args.prune)
     except Exception as e:
         raise InputError("cube", f"a phasemap netCDF cube ({type(e).__name__})", args.cube) from None
     if args.json:
@@ -298,6 +300,10 @@ def cmd_status(args):
     label = " (paper scheme, diagnostic)" if out["scheme"] == "paper" else ""
     print(f"{out['cube']}{label}: {out['rays']} rays: {out['done']} done, {out['failed']} failed, "
           f"{out['missing']} missing; plug kinds {out['plug_kinds']}")
+    st = out["store"]
+    print(f"  run store {st['path']}: {st['records']} records, {st['stale']} stale (another "
+          f"solver version's" + (f"; {st['pruned']} pruned" if args.prune else
+                                 "; --prune deletes them") + ")")
     for r in out.get("lambda_c", []):
         lc = "n/a" if r["lambda_c"] is None else f"{r['lambda_c']:.4g} in [{r['lo']:.4g}, {r['hi']:.4g}]"
         print(f"  Phi = {r['Phi']:g}, C = {r['C']:g}: lambda_c {lc} ({r['outcome']})")

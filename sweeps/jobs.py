@@ -101,8 +101,12 @@ def sweep(plan, out, workers=2, scheduler=None, quiet=False, bisect=True):
                     workers=n_workers, wall_s=time.perf_counter() - t0, lambda_c=reports)
 
 
-def status(path):
-    """What a cube holds: rays done / failed / missing, and lam_c per bisected (Phi, C)."""
+def status(path, prune=False):
+    """What a cube holds: rays done / failed / missing, and lam_c per bisected (Phi, C); and its
+    run store (CUBE.runs/): records, and how many are stale (another solver version's), which
+    prune=True deletes first."""
+    store = store_for(path)
+    pruned = store.prune() if prune else 0
     ds = _cube.read(path)
     codes = _cube.decode(ds["plug"])
     plug = ds["plug"].values
@@ -111,7 +115,9 @@ def status(path):
                failed=kinds.get("failed", 0), missing=kinds.get("not_run", 0),
                plug_kinds={k: v for k, v in kinds.items() if k not in ("not_run", "failed")},
                Phi=ds["Phi"].values.tolist(), C=ds["C"].values.tolist(),
-               lam_range=[float(ds["lam"].min()), float(ds["lam"].max())])
+               lam_range=[float(ds["lam"].min()), float(ds["lam"].max())],
+               store=dict(path=str(store.root), records=len(store) + len(store.failures()),
+                          stale=len(store.stale()), pruned=pruned))
     if "Phi_c" in ds.coords:
         oc = _cube.decode(ds["bisect_outcome"])
         out["lambda_c"] = [dict(Phi=float(P), C=float(C), lambda_c=_f(ds["lambda_c"].values[i, c]),

@@ -60,5 +60,26 @@ class RunStore:
         d = self.root / "failed"
         return sorted(d.glob("*.json")) if d.exists() else []
 
+    def stale(self):
+        """The records that no sweep will read again: keyed under another solver version (the
+        key covers the solver's source, so after any solver edit every record goes stale) or
+        unreadable. The store keeps them until `prune`."""
+        out = []
+        for p in sorted(self.root.rglob("*.json")) if self.root.exists() else []:
+            try:
+                current = run_key(json.loads(p.read_text())["spec"]) == p.stem
+            except (OSError, ValueError, KeyError, TypeError):
+                current = False
+            if not current:
+                out.append(p)
+        return out
+
+    def prune(self):
+        """Delete the stale records (finished and failed); returns how many went."""
+        paths = self.stale()
+        for p in paths:
+            p.unlink(missing_ok=True)
+        return len(paths)
+
     def __len__(self):
         return len(list(self.root.glob("*.json"))) if self.root.exists() else 0

@@ -413,6 +413,21 @@ def test_cli_status(synth, tmp_path):
     assert r.returncode == 2 and "cube" in r.stderr
 
 
+def test_cli_status_reports_and_prunes_the_run_store(synth, tmp_path):
+    import shutil
+    from sweeps.jobs import store_for
+    cube = tmp_path / "c.nc"
+    shutil.copy(synth[1], cube)
+    st = store_for(cube)
+    (st.root / "failed").mkdir(parents=True)
+    (st.root / "failed" / "abc.json").write_text(json.dumps(dict(spec=dict(lam=1.0))))
+    r = phasemap("status", cube, "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["store"] == dict(
+        path=str(st.root), records=1, stale=1, pruned=0)
+    r = phasemap("status", cube, "--prune")
+    assert r.returncode == 0 and "1 pruned" in r.stdout and st.stale() == []
+
+
 # ------------------------------------------------------------------------------- reproduce
 @pytest.mark.slow
 def test_reproduce_main_job_and_resume(tmp_path):

@@ -490,6 +490,25 @@ def test_store_failed_runs_do_not_count(tmp_path):
     assert st.has(spec) and len(st) == 1 and st.get(spec)["plug"] == "none"
 
 
+def test_store_prunes_only_the_records_of_another_solver_version(tmp_path, monkeypatch):
+    """A record is stale when its file is not the key of its own spec under the current solver
+    version (a solver edit changes every key); prune deletes those, finished or failed, and
+    unreadable ones, and keeps every record a sweep would read."""
+    import sweeps.store as store_mod
+    st = RunStore(tmp_path / "runs")
+    old, new = _spec(lam=1.0), _spec(lam=2.0)
+    monkeypatch.setattr(store_mod, "solver_version", lambda: "an older solver")
+    st.put(old, dict(spec=old, status="success", plug="none"))
+    st.put(old, dict(spec=old, status="failed", plug="failed"), failed=True)
+    monkeypatch.undo()
+    st.put(new, dict(spec=new, status="success", plug="tip"))
+    (tmp_path / "runs" / "0123.json").write_text("{not json")
+    assert not st.has(old) and st.has(new)
+    assert len(st.stale()) == 3
+    assert st.prune() == 3 and st.stale() == [] and st.prune() == 0
+    assert st.get(new)["plug"] == "tip" and len(st) == 1 and st.failures() == []
+
+
 # ===================================================================================== sweeps
 @pytest.fixture(scope="module")
 def base_sweep(tmp_path_factory):
