@@ -52,6 +52,10 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     coupling    "split" (default) or "midpoint": the particle sub-cells' flux coefficient at the
                 step's start or at its midpoint from a predictor transport (Options.coupling;
                 midpoint needs subcells > 1; README "Time steps of the transport")
+    plug_length 0 (default): the plug is the first jammed cell (phibar >= plug_phib); > 0, in
+                [0, 1): instead the deposit's packed length reaching plug_length l
+                (Options.plug_length; a comparison criterion, README "Second-order transport
+                on the sub-cells")
     plug_entry_max, plug_tip_min   where a plug is entry (x_plug/l < plug_entry_max), tip
                 (x_plug/l > plug_tip_min) or mid (in between), 0 <= entry_max <= tip_min <= 1
     start       "closed" (default, the paper's closed initial crack) or "griffith" (uniformly
@@ -129,6 +133,7 @@ class Plan:
     plug_phib: float = None
     transport_stepping: str = "implicit"
     coupling: str = "split"
+    plug_length: float = 0.0
     plug_entry_max: float = 1.0 / 3.0
     plug_tip_min: float = 2.0 / 3.0
     start: str = "closed"
@@ -253,6 +258,9 @@ def _check(p):
     Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
             mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max,
             subcells=p.subcells, coupling=p.coupling)
+    _floats("plug_length", p.plug_length, 0.0, 1.0, lo_open=False)
+    object.__setattr__(p, "plug_length", float(p.plug_length))
+    Options(plug_length=p.plug_length, plug_phib=p.plug_phib, l_end=p.l_max)   # with plug_phib
     _check_leakoff(p)
     if p.scheme == "converged":          # the paper scheme's fixed elements have no grading
         _check_finest_ray(p)             # after the leak-off keys: its Options carry them

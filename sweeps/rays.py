@@ -75,6 +75,8 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
             spec["subcells"] = plan.subcells
         if plan.coupling != "split":
             spec["coupling"] = plan.coupling
+    if plan.plug_length > 0.0:           # likewise: the jammed cell's specs keep their hash
+        spec["plug_length"] = plan.plug_length
     return spec
 
 
@@ -84,7 +86,7 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
 SPEC_DEFAULTS = dict(C=0.0, fluid_inlet="pressure", Qr=0.0, Qn=math.inf, start="closed",
                      t_max=math.inf, stop_at_arrest=False, plug_entry_max=0.5, plug_tip_min=0.5,
                      scheme="converged", transport_stepping="explicit", tip_ratio=1.5,
-                     subcells=1, coupling="split")
+                     subcells=1, coupling="split", plug_length=0.0)
 
 
 def positions(spec):
@@ -190,7 +192,7 @@ def ray_options(spec):
                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],
                          transport=s["transport"], blocking_at=s["blocking_at"],
                          transport_stepping=s["transport_stepping"], coupling=s["coupling"],
-                         stop_at_plug=True, stop_at_arrest=s["stop_at_arrest"], max_steps=400_000,
+                         plug_length=s["plug_length"], stop_at_plug=True, stop_at_arrest=s["stop_at_arrest"], max_steps=400_000,
                          **mesh,
                          **{k: spec[k] for k in LADDER_OPTIONS if k in spec})
     return refine_options(refine_step(opt, spec.get("refine_step", 1)), spec.get("refine", 1))

@@ -382,6 +382,27 @@ def test_plan_coupling_reaches_the_rays_options_and_only_then_the_spec():
         assert e.value.param == "coupling"
 
 
+def test_plan_plug_length_reaches_the_rays_options_and_only_then_the_spec():
+    """plug_length > 0 marks each ray's plug by the deposit's packed length instead of the
+    jammed cell (Options.plug_length); 0, the default, writes nothing into the spec. Bad values
+    name the key, and plug_length needs plug_phib above the deposit's 0.9, as Options does."""
+    from sweeps.rays import ray_options, ray_spec
+    plain = ray_spec(load(PLANS / "leakoff.toml"), 22.5, 0.2, 0.1, what="plug")
+    assert "plug_length" not in plain and ray_options(plain).plug_length == 0.0
+    spec = ray_spec(load(PLANS / "leakoff.toml", ["plug_length=0.01"]), 22.5, 0.2, 0.1,
+                    what="plug")
+    assert spec["plug_length"] == 0.01 and ray_options(spec).plug_length == 0.01
+    assert {k: v for k, v in spec.items() if k != "plug_length"} == plain
+    for bad, param in (("plug_length=-0.01", "plug_length"), ("plug_length=1.0", "plug_length"),
+                       ("plug_length='x'", "plug_length"), ("plug_length=nan", "plug_length")):
+        with pytest.raises(InputError) as e:
+            load(PLANS / "leakoff.toml", [bad])
+        assert e.value.param == param
+    with pytest.raises(InputError) as e:
+        load(PLANS / "leakoff.toml", ["plug_length=0.01", "plug_phib=0.9"])
+    assert e.value.param == "plug_phib"
+
+
 def test_plan_accepts_the_finest_grading_within_the_budget():
     from solver.simulate import SUBSTEP_BUDGET, transport_substeps
     p = load(PLANS / "default.toml", ["n_tip=27", "tip_cell=1e9"])     # tip_cell adds none
