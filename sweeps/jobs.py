@@ -105,9 +105,9 @@ def status(path, prune=False):
     """What a cube holds: rays done / failed / missing, and lam_c per bisected (Phi, C); and its
     run store (CUBE.runs/): records, and how many are stale (another solver version's), which
     prune=True deletes first."""
+    ds = _cube.read(path)                 # first: a file that is no cube prunes nothing
     store = store_for(path)
     pruned = store.prune() if prune else 0
-    ds = _cube.read(path)
     codes = _cube.decode(ds["plug"])
     plug = ds["plug"].values
     kinds = {codes[c]: int((plug == c).sum()) for c in codes}

@@ -192,7 +192,8 @@ def ray_options(spec):
                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],
                          transport=s["transport"], blocking_at=s["blocking_at"],
                          transport_stepping=s["transport_stepping"], coupling=s["coupling"],
-                         plug_length=s["plug_length"], stop_at_plug=True, stop_at_arrest=s["stop_at_arrest"], max_steps=400_000,
+                         plug_length=s["plug_length"], stop_at_plug=True,
+                         stop_at_arrest=s["stop_at_arrest"], max_steps=400_000,
                          **mesh,
                          **{k: spec[k] for k in LADDER_OPTIONS if k in spec})
     return refine_options(refine_step(opt, spec.get("refine_step", 1)), spec.get("refine", 1))
