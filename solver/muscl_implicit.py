@@ -105,7 +105,7 @@ def jacobian(V, D, A):
 @njit(cache=True, nogil=True)
 def band_solve(A, rhs, x):
     """Solve the banded system of `jacobian` (overwritten) for x by Gaussian elimination with
-    partial pivoting among the KL = 2 rows below each pivot. Returns False on a zero pivot.
+    partial pivoting among the KL rows below each pivot. Returns False on a zero pivot.
 
     Row r holds the columns r - KL ... r + 2 KL at offsets 0 ... 6 (c - r + KL). The pivot is
     among rows k ... k + KL, whose column k sits at offsets KL ... 0; a swap exchanges row k's
@@ -116,17 +116,13 @@ def band_solve(A, rhs, x):
     b = rhs.copy()
     for k in range(n):
         p = k
-        best = abs(A[k, 2])
-        if k + 1 < n:
-            v = abs(A[k + 1, 1])
+        best = abs(A[k, KL])
+        below = min(KL, n - 1 - k)                 # rows k + 1 ... k + below: column k at KL - d
+        for d in range(1, below + 1):
+            v = abs(A[k + d, KL - d])
             if v > best:
                 best = v
-                p = k + 1
-            if k + 2 < n:
-                v = abs(A[k + 2, 0])
-                if v > best:
-                    best = v
-                    p = k + 2
+                p = k + d
         if best == 0.0:
             return False
         ce = min(k + 2 * KL + 1, n) - k          # row k's columns k ... k + ce - 1
@@ -141,7 +137,7 @@ def band_solve(A, rhs, x):
             b[p] = v
         piv = A[k, KL]
         bk = b[k]
-        for d in range(1, min(KL, n - 1 - k) + 1):   # rows k + 1, k + 2: column k at KL - d
+        for d in range(1, below + 1):
             m = A[k + d, KL - d] / piv
             if m == 0.0:
                 continue

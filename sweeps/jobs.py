@@ -107,7 +107,8 @@ def status(path, prune=False):
     prune=True deletes first."""
     ds = _cube.read(path)                 # first: a file that is no cube prunes nothing
     store = store_for(path)
-    pruned = store.prune() if prune else 0
+    stale = store.stale()
+    pruned = store.prune(stale) if prune else 0
     codes = _cube.decode(ds["plug"])
     plug = ds["plug"].values
     kinds = {codes[c]: int((plug == c).sum()) for c in codes}
@@ -117,7 +118,7 @@ def status(path, prune=False):
                Phi=ds["Phi"].values.tolist(), C=ds["C"].values.tolist(),
                lam_range=[float(ds["lam"].min()), float(ds["lam"].max())],
                store=dict(path=str(store.root), records=len(store) + len(store.failures()),
-                          stale=len(store.stale()), pruned=pruned))
+                          stale=len(stale) - pruned, pruned=pruned))
     if "Phi_c" in ds.coords:
         oc = _cube.decode(ds["bisect_outcome"])
         out["lambda_c"] = [dict(Phi=float(P), C=float(C), lambda_c=_f(ds["lambda_c"].values[i, c]),

@@ -254,13 +254,14 @@ def _check(p):
                          p.transport_stepping)
     _floats("dx", p.dx, 0.0, 0.25, hi_open=False)
     object.__setattr__(p, "dx", float(p.dx))
-    # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0)
-    Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
-            mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max,
-            subcells=p.subcells, coupling=p.coupling)
     _floats("plug_length", p.plug_length, 0.0, 1.0, lo_open=False)
     object.__setattr__(p, "plug_length", float(p.plug_length))
-    Options(plug_length=p.plug_length, plug_phib=p.plug_phib, l_end=p.l_max)   # with plug_phib
+    # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0,
+    # a deposit criterion only with plug_phib above the deposit's concentration)
+    Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
+            mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max,
+            subcells=p.subcells, coupling=p.coupling, plug_length=p.plug_length,
+            plug_phib=p.plug_phib)
     _check_leakoff(p)
     if p.scheme == "converged":          # the paper scheme's fixed elements have no grading
         _check_finest_ray(p)             # after the leak-off keys: its Options carry them

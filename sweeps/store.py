@@ -74,9 +74,10 @@ class RunStore:
                 out.append(p)
         return out
 
-    def prune(self):
-        """Delete the stale records (finished and failed); returns how many went."""
-        paths = self.stale()
+    def prune(self, paths=None):
+        """Delete the stale records (finished and failed; `paths`: a `stale()` already read);
+        returns how many went."""
+        paths = self.stale() if paths is None else paths
         for p in paths:
             p.unlink(missing_ok=True)
         return len(paths)
