@@ -169,6 +169,14 @@ def build_parser():
                    "predictor transport (midpoint: twice the transport work, plug times' step "
                    "error 0.03-0.6 %% on 7 of 9 plan rays where split has 0.5-5 %%, README "
                    "'Time steps of the transport')")
+    g.add_argument("--plan", metavar="PLAN",
+                   help="run at the numerics of a sweep plan, as its cube's rays run: a name "
+                   "in sweeps/plans (" + ", ".join(plan_names()) + ") or a PLAN.toml; "
+                   "its mesh (n and the tip-cell rule at --l-end, or the paper's elements), "
+                   "particle sub-cells, transport and stepping, coupling, jammed-cell and "
+                   "plug-kind thresholds, start and particle inlet (e.g. --plan leakoff: the "
+                   "leak-off cube's). The flags above and below override it; a --case's "
+                   "mesh and start give way to it")
     g.add_argument("--stop-at-plug", dest="stop_at_plug", action="store_true",
                    help="end the run at the plug (only the plug kind is needed)")
     g.add_argument("--stop-at-arrest", dest="stop_at_arrest", action="store_true",
@@ -244,6 +252,28 @@ def _join_negative_values(argv, flags):
 
 
 # ---------------------------------------------------------------------------------- inputs
+PLANS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "sweeps",
+                         "plans")
+
+
+def plan_names():
+    """The plans shipped in sweeps/plans, by name."""
+    return sorted(f[:-5] for f in os.listdir(PLANS_DIR) if f.endswith(".toml"))
+
+
+def load_run_plan(text):
+    """--plan: a shipped plan's name or a TOML file -> the Plan. UsageError naming plan."""
+    path = text if text.endswith(".toml") or os.sep in text else os.path.join(PLANS_DIR,
+                                                                              text + ".toml")
+    if not text.endswith(".toml") and os.sep not in text and text not in plan_names():
+        raise UsageError(f"invalid plan={text!r}: plan must be one of " + ", ".join(plan_names())
+                         + " or a PLAN.toml file")
+    try:
+        return _load_plan(path)
+    except InputError as e:
+        raise UsageError(" ".join(str(e).split())) from None
+
+
 def _parse_float(flag, raw):
     try:
         v = float(raw)
@@ -286,6 +316,13 @@ def resolve_inputs(args):
     if "n" in explicit or "dx" in explicit or "mesh" in explicit:
         for k in ("n", "n_tip", "dx", "mesh"):
             values.pop(k, None)
+    if getattr(args, "plan", None) is not None:
+        # the plan's numerics replace the case's (make_options), explicit flags replace both
+        values["plan"] = load_run_plan(args.plan)
+        values["plan_name"] = args.plan
+        for k in ("n", "n_tip", "dx", "mesh", "start"):
+            if k not in explicit:
+                values.pop(k, None)
     # numbers: text from the command line, numbers from a case; both are checked here
     for k, raw in explicit.items():
         if k in FLOATS:
@@ -356,18 +393,19 @@ def _input_error_text(e):
     return text
 
 
-def _tip_cells(values, kw, phys):
-    """The bounded mesh's resolution beyond --n: with particles, the sweeps' (sweeps.plan.Plan:
-    n uniform cells and at least n_tip tip cells, the smallest no larger than tip_cell l0 at the
-    run's end), so that a single run and the cube agree; --n and --n-tip override it."""
+def _tip_cells(values, kw, phys, plan=None):
+    """The bounded mesh's resolution beyond --n: with particles (or a --plan), the sweeps'
+    (sweeps.plan.Plan, or the --plan's: n uniform cells and at least n_tip tip cells, the
+    smallest no larger than tip_cell l0 at the run's end), so that a single run and the cube
+    agree; --n and --n-tip override it."""
     n_tip = values.get("n_tip")
     if n_tip is not None and n_tip < 0:      # the upper bound depends on n: Options checks it
         raise UsageError(f"invalid n-tip={n_tip!r}: n-tip must be {VALID['n-tip']}")
-    if phys.a is None or not phys.Phi > 0.0:
+    if plan is None and (phys.a is None or not phys.Phi > 0.0):
         return {} if n_tip is None else dict(n_tip=n_tip)
     from sweeps.plan import Plan
     from sweeps.rays import tip_cells
-    plan = Plan()
+    plan = plan or Plan()
     n = kw.get("n", plan.n)
     if n_tip is None:
         l_end = kw["l_end"]
@@ -391,12 +429,21 @@ def make_options(values, phys):
     kw = dict(t_end=math.inf if t_end is None else t_end / T,
               l_end=math.inf if l_end is None else l_end / l0)
     from solver.simulate import SCHEMES, scheme_options
-    scheme = values.get("scheme") or "converged"
+    plan = values.get("plan")
+    if plan is not None:
+        # the plan's numerics (sweeps.rays.plan_numerics, what its rays run with); the flags
+        # below replace them one by one
+        from sweeps.rays import plan_numerics
+        plan_kw = plan_numerics(plan, kw["l_end"])
+        kw.update(plan_kw)
+    scheme = values.get("scheme") or kw.pop("scheme", "converged")
     if scheme not in SCHEMES:
         raise UsageError(f"invalid scheme={scheme!r}: scheme must be one of " + ", ".join(SCHEMES))
     mesh = values.get("mesh")
     n, dx = values.get("n"), values.get("dx")
-    if mesh is None:
+    if mesh is None and plan is not None and n is None and dx is None:
+        mesh = kw["mesh"]                       # the plan's, as plan_numerics gave it
+    elif mesh is None:
         mesh = "fixed" if dx is not None or (scheme == "paper" and n is None) else "bounded"
     if mesh == "bounded":
         if dx is not None:
@@ -404,7 +451,8 @@ def make_options(values, phys):
                              f"({VALID['n']})")
         if n is not None:                       # its range: Options checks it
             kw["n"] = n
-        kw.update(_tip_cells(values, kw, phys))
+        if plan is None or n is not None or values.get("n_tip") is not None:
+            kw.update(_tip_cells(values, kw, phys, plan))
     else:
         if values.get("n_tip") is not None:
             raise UsageError(f"invalid n-tip: n-tip grades the bounded mesh; with --mesh fixed "
@@ -443,7 +491,11 @@ def make_options(values, phys):
     try:
         opt = scheme_options(scheme, **kw)
     except InputError as e:
-        raise UsageError(_input_error_text(e)) from None
+        text = _input_error_text(e)
+        if plan is not None and e.param in plan_kw and kw.get(e.param) == plan_kw[e.param]:
+            text += f" ({e.param} = {plan_kw[e.param]!r} is --plan {values['plan_name']}'s; " \
+                    "a flag overrides it)"
+        raise UsageError(text) from None
     if kw.get("transport_stepping") == "implicit" and opt.transport_stepping != "implicit":
         raise UsageError(f"invalid transport-stepping='implicit': the {opt.transport} flux has "
                          "no implicit update (transport-stepping implicit needs --transport "
@@ -626,7 +678,7 @@ def build_report(phys, opt, res, values, case, error=None):
                     "transport_stepping": opt.transport_stepping,
                     "blocking_at": opt.blocking_at, "inlet_blocking": opt.inlet_blocking,
                     "plug_phib": opt.plug_phib, "subcells": int(opt.subcells),
-                    "coupling": opt.coupling},
+                    "coupling": opt.coupling, "plan": values.get("plan_name")},
         "series": series,
     }
 
@@ -696,10 +748,11 @@ def human_summary(rep):
             # the leak-off map's plug kinds are stable from 32 sub-cells on, not at 1, and its
             # plug times converge with the MUSCL transport (README)
             lines.append(f"note: {opts['subcells']} particle sub-cell(s) per cell, transport "
-                         f"{transport[0]} ({transport[1]}); the leak-off cube runs at --subcells "
-                         f"{LEAKOFF_SUBCELLS} --transport {LEAKOFF_TRANSPORT[0]} "
-                         f"--transport-stepping {LEAKOFF_TRANSPORT[1]}, where plug kinds are "
-                         "stable under refinement (README, \"Particle sub-cells\")")
+                         f"{transport[0]} ({transport[1]}); the leak-off cube runs at "
+                         f"{LEAKOFF_SUBCELLS} sub-cells with the {LEAKOFF_TRANSPORT[0]} "
+                         f"transport ({LEAKOFF_TRANSPORT[1]}), where plug kinds are stable "
+                         "under refinement (README, \"Particle sub-cells\"): --plan leakoff "
+                         "runs at the cube's numerics")
     held = (f", {rep['fallbacks']} held by a failed one-element advance"
             if rep.get("fallbacks") else "")
     lines.append(f"steps: {rep['n_steps']} ({rep['n_newton']} Newton iterations{held}), "

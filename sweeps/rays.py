@@ -199,6 +199,29 @@ def ray_options(spec):
     return refine_options(refine_step(opt, spec.get("refine_step", 1)), spec.get("refine", 1))
 
 
+# the Options fields a plan decides for every ray beyond its ends and stopping rules
+NUMERICS = ("scheme", "mesh", "n", "n_tip", "tip_ratio", "dx", "subcells", "start",
+            "inlet_blocking", "plug_phib", "plug_entry_max", "plug_tip_min", "plug_length",
+            "transport", "blocking_at", "transport_stepping", "coupling")
+
+
+def plan_numerics(plan, l_end):
+    """The solver Options fields (NUMERICS) with which a ray of `plan` to l_end (in l0; inf:
+    open-ended, then the plan's own n_tip) runs: its mesh with the tip-cell rule at l_end,
+    sub-cells, transport, coupling, jammed-cell and plug-kind thresholds, start and particle
+    inlet. A single run given them (`phasemap run --plan`) is the cube's ray, whatever its
+    ends; taken from the Options `ray_options` builds for a ray's spec, so the two cannot
+    drift apart (none of them depends on the ray's lam, Phi or C)."""
+    spec = ray_spec(plan, 1.0, 0.0, what="plug")
+    spec["l_end"] = l_end
+    if math.isinf(l_end) and math.isinf(spec["t_max"]):
+        spec["t_max"] = 1.0     # some end, for Options' check: the ends are not read here
+    if "n_tip" in spec:
+        spec["n_tip"] = plan.n_tip if math.isinf(l_end) else ray_n_tip(plan, l_end)
+    opt = ray_options(spec)
+    return {k: getattr(opt, k) for k in NUMERICS}
+
+
 def ray_params(spec):
     """The solver's Dimensionless parameters of the run of a spec."""
     s = {**SPEC_DEFAULTS, **spec}

@@ -111,8 +111,8 @@ def test_human_summary_and_negative_value_joined():
     # at the cube's resolution and transport it does not
     leak = dict(rep, CL=1e-5, C=0.2, efficiency=0.8, outcome="plug", arrest_cause=None, Qmax=None,
                 pump_switches=0)
-    assert ("the leak-off cube runs at --subcells 32 --transport muscl --transport-stepping "
-            "implicit") in cli.human_summary(leak)
+    assert ("the leak-off cube runs at 32 sub-cells with the muscl transport (implicit)"
+            in cli.human_summary(leak) and "--plan leakoff" in cli.human_summary(leak))
     leak["options"] = dict(rep["options"], subcells=32)
     assert "note:" in cli.human_summary(leak)         # the Godunov flux, not the cube's
     leak["options"].update(transport="muscl", transport_stepping="implicit")
@@ -575,3 +575,85 @@ def test_efficiency_at_most_one_up_to_the_balance_round_off():
     assert r.efficiency == pytest.approx(1.1)
     r.volume = 0.8
     assert r.efficiency == pytest.approx(0.8)
+
+
+# ------------------------------------------------------------------- --plan: a cube's numerics
+def _ray_physical(plan, lam, Phi, C):
+    """Table 5's rock and fluid with l0, a, C_L, Q_max, ends chosen so that the run is the
+    plan's ray (K0, lam, Phi, C, Qn): the `phasemap run` flags of that ray, and its spec."""
+    from sweeps.rays import ray_end, ray_spec
+    E, nu, KIc, mu, Pw = 20e9, 0.2, 1.1e6, 0.05, 2e6
+    Ep, Kp, mup = E / (1 - nu ** 2), 4.0 * math.sqrt(2.0 / math.pi) * KIc, 12.0 * mu
+    K0 = plan.K0
+    l0 = (Kp / (Pw * K0)) ** 2                       # K0 = K'/(P_w l0^1/2), eq. 3.13
+    a = K0 ** 2 / lam * Pw * l0 / Ep                 # A0 = E' a/(P_w l0) = K0^2/lam
+    T = mup * Ep ** 2 / Pw ** 3
+    CL = C * K0 ** 2 * Pw * l0 / (2.0 * Ep * math.sqrt(T))        # C0 = C K0^2 = 2 C_L E' T^1/2/(P_w l0)
+    Qmax = 2.0 * plan.Qn * K0 ** 4 * Pw ** 4 * l0 ** 2 / (Ep ** 3 * mup)   # both wings
+    spec = ray_spec(plan, lam, Phi, C, what="plug")
+    argv = ["--E", repr(E), "--nu", repr(nu), "--KIc", repr(KIc), "--mu", repr(mu),
+            "--Pw", repr(Pw), "--l0", repr(l0), "--a", repr(a), "--Phi", repr(Phi),
+            "--CL", repr(CL), "--Qmax", repr(Qmax),
+            "--l-end", repr(ray_end(plan, lam) * l0), "--t-end", repr(plan.t_max * T)]
+    return argv, spec, T, l0
+
+
+ENDS = ("t_end", "l_end", "stop_at_plug", "stop_at_arrest", "max_steps")
+
+
+@pytest.mark.parametrize("name", cli.plan_names())
+def test_run_plan_takes_the_rays_numerics(name):
+    """`phasemap run --plan NAME` runs with the Options of that plan's rays (sweeps.rays.
+    ray_options of a ray's spec), field for field but the ends and stopping rules, at two
+    lengths (the tip-cell rule depends on the end)."""
+    import dataclasses
+    from sweeps.rays import ray_end, ray_options, ray_spec
+    plan = cli.load_run_plan(name)
+    for lam in (plan.lams()[0], plan.lams()[-1]):
+        spec = ray_spec(plan, lam, 0.2)
+        ref = ray_options(spec)
+        argv = [*BASE[:-2], "--a", "1e-5", "--Phi", "0.2", "--plan", name,
+                "--l-end", repr(ray_end(plan, lam) * 0.1)]
+        values, _ = cli.resolve_inputs(_args(*argv))
+        opt = cli.make_options(values, cli.make_physical(values))
+        diff = {f.name: (getattr(opt, f.name), getattr(ref, f.name))
+                for f in dataclasses.fields(opt)
+                if f.name not in ENDS and getattr(opt, f.name) != getattr(ref, f.name)}
+        assert diff == {}, (name, lam)
+
+
+def test_run_plan_flags_override_it():
+    """Explicit flags replace the plan's numerics one by one; --n re-applies the plan's tip
+    rule at the new n; a --case's start gives way to the plan's; a bad name exits 2."""
+    from sweeps.rays import tip_cells
+    plan = cli.load_run_plan("leakoff")
+    argv = [*BASE[:-2], "--a", "1e-5", "--Phi", "0.2", "--plan", "leakoff", "--l-end", "5"]
+    values, _ = cli.resolve_inputs(_args(*argv, "--subcells", "16", "--coupling", "midpoint"))
+    opt = cli.make_options(values, cli.make_physical(values))
+    assert (opt.subcells, opt.coupling, opt.transport, opt.start) == (16, "midpoint", "muscl",
+                                                                       plan.start)
+    values, _ = cli.resolve_inputs(_args(*argv, "--n", "48"))
+    opt = cli.make_options(values, cli.make_physical(values))
+    assert (opt.n, opt.n_tip) == (48, tip_cells(48, plan.n_tip, 50.0, plan.tip_cell,
+                                                plan.tip_ratio))
+    values, _ = cli.resolve_inputs(_args(*argv, "--start", "closed"))
+    assert cli.make_options(values, cli.make_physical(values)).start == "closed"
+    values, _ = cli.resolve_inputs(_args("--case", "table5-entry", "--plan", "leakoff"))
+    assert cli.make_options(values, cli.make_physical(values)).start == plan.start == "griffith"
+    r = phasemap("run", *argv, "--plan", "nosuch")
+    assert r.returncode == 2 and "plan" in r.stderr and "leakoff" in r.stderr and not r.stdout
+
+
+def test_run_plan_reproduces_a_cube_ray():
+    """A physical run at --plan leakoff on table 5's rock, with l0, a, C_L, Q_max chosen to be
+    the plan's ray lam = 53.35, C = 0.1 (an entry plug), plugs as sweeps.rays.run_ray does: same
+    kind, t_plug within 1e-9 (the only difference is the unit conversions' round-off, ~1e-16 in
+    K0, A0, C0, Qmax; a static-crack plug, not on a jamming cycle that such noise could tip)."""
+    from phasemap.plug_ladder import plan_lam
+    from sweeps.rays import run_ray
+    plan = cli.load_run_plan("leakoff")
+    argv, spec, T, _ = _ray_physical(plan, plan_lam(plan, 53.35), 0.2, 0.1)
+    ref = run_ray(spec)
+    r = run_json(*argv, "--plan", "leakoff", "--stop-at-plug")
+    assert ref["plug"] == r["plug"] == "entry"
+    assert r["t_plug"] / T == pytest.approx(ref["t_plug"], rel=1e-9)
