@@ -190,13 +190,15 @@ def build_parser():
     b = sub.add_parser("bench", allow_abbrev=False, help="time the table 4 fracture, bounded vs "
                        "the paper's fixed elements, at measured error in l(t)")
     one = b.add_mutually_exclusive_group()       # each flag picks one bench: at most one of them
-    one.add_argument("--quick", action="store_true", help="skip the fixed-element runs")
+    one.add_argument("--quick", action="store_true", help="a smoke run, printed only: the "
+                     "bounded table 4 rows and a shorter table 5 ladder, no fixed elements and "
+                     "no plugged rays (the full bench, without flags, writes outputs/bench.md)")
     one.add_argument("--paper", action="store_true", help="also run the fixed elements to 100 l0 "
                      "(dx = 0.02 and 0.01 m; each takes more than 25 minutes)")
     one.add_argument("--substeps", action="store_true", help="only the explicit transport "
                      "sub-step ladder behind the --n-tip budget (table 5's ray, about 2.5 min)")
     one.add_argument("--plan-rays", action="store_true", help="only every ray of the leak-off "
-                     "plan at its own resolution, one core: the plugging runs' walls (about 9 "
+                     "plan at its own resolution, one core: the plugging runs' walls (about 2.5 "
                      "min; written to outputs/bench_plan_rays.md)")
     b.add_argument("--subcells", type=int, default=None, metavar="K", help="with --plan-rays: "
                    "every ray at K particle sub-cells per fluid cell (full only near the "
@@ -388,8 +390,14 @@ def make_physical(values):
 def _input_error_text(e):
     flag = flag_name(getattr(e, "param", "?"))
     text = " ".join(str(e).split())
-    if flag != getattr(e, "param", flag):
-        text = f"invalid {flag}: {text}"
+    param = getattr(e, "param", flag)
+    if flag != param:
+        head = f"invalid {param}="
+        if text.startswith(head):       # the solver's name -> the flag's, once
+            text = f"invalid {flag}=" + text[len(head):].replace(f": {param} must be ",
+                                                                 f": {flag} must be ", 1)
+        else:
+            text = f"invalid {flag}: {text}"
     return text
 
 
@@ -553,25 +561,30 @@ def _si_events(events, phys):
 
 
 def _plug_report(res, phys):
-    """plug, t_plug, l_plug, x_plug, t_entry, l_entry, t_arrest (SI; null when absent); what
+    """plug, t_plug, l_plug, x_plug, t_entry, l_entry, t_arrest and l_arrest (the final arrest,
+    Result.final_arrest, as the cube's: an arrest the front propagated on from, e.g. a
+    start-up transient, is not it; t_first_arrest, l_first_arrest the first one) (SI; null when
+    absent); what
     holds the jammed cell's particles, plug_mechanism (solver.simulate.jam_mechanism), and its
     opening over the particle size, w_plug_over_a; how the jam was approached: t_near_jam
     (first time the largest phibar came within 0.01 of plug_phib) and near_jam_releases (falls
     back below that before the plug; Result.near_jam)."""
     out = dict(plug="none", t_plug=None, l_plug=None, x_plug=None, plug_mechanism=None,
-               w_plug_over_a=None, t_entry=None, l_entry=None, t_arrest=None,
-               particle_mass_error=None, phib_max=None, t_near_jam=None, near_jam_releases=0)
+               w_plug_over_a=None, t_entry=None, l_entry=None, t_arrest=None, l_arrest=None,
+               t_first_arrest=None, l_first_arrest=None, particle_mass_error=None, phib_max=None, t_near_jam=None, near_jam_releases=0)
     if res is None or res.status == 1:
         return out
     out["plug"] = res.plug
-    for kind, keys in (("plug", ("t_plug", "l_plug", "x_plug")), ("entry", ("t_entry", "l_entry")),
-                       ("arrest", ("t_arrest",))):
-        e = res.event(kind)
+    events = ((res.event("plug"), ("t_plug", "l_plug", "x_plug")),
+              (res.event("entry"), ("t_entry", "l_entry")),
+              (res.final_arrest, ("t_arrest", "l_arrest")),
+              (res.event("arrest"), ("t_first_arrest", "l_first_arrest")))
+    for e, keys in events:
         if e is None:
             continue
         vals = dict(t=e["t"] * phys.T_star, l=e["l"] * phys.l0, x=e.get("x", 0.0) * phys.l0)
         for k in keys:
-            out[k] = _finite_or_none(vals[k.split("_")[0]])
+            out[k] = _finite_or_none(vals[k[0]])
     plug = res.event("plug")
     if plug is not None and "mechanism" in plug:
         out["plug_mechanism"] = plug["mechanism"]
@@ -823,7 +836,10 @@ def cmd_bench(args):
                           "outputs/bench_plan_rays.md" if k is None else
                           f"outputs/bench_plan_rays_subcells{k}.md")
         return EXIT_OK
-    bench.run_bench(quick=args.quick, paper=args.paper)
+    if args.quick:                      # printed only: outputs/bench.md keeps the full bench
+        bench.run_bench(quick=True, out=print)
+    else:
+        bench.run_bench(paper=args.paper)
     return EXIT_OK
 
 

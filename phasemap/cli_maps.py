@@ -207,6 +207,23 @@ def _lambda_line(r):
             f"{err} ({_runs_text(r)})")
 
 
+def check_mergeable(plan, ds, C, raw_C=None):
+    """A bisection of `plan` at leak-off number C can be merged into the cube ds: the same
+    switch (the kinds below lambda_c, as sets: a plan keeps them in its own order, the cube
+    sorted) and C on the cube's C axis. InputError naming bisect_below or C otherwise."""
+    from solver.params import InputError
+    from sweeps import cube as _cube
+    if "lambda_c" in ds and set(plan.bisect_below) != set(_cube.below_kinds(ds)):
+        raise InputError("bisect_below", "the cube's switch (" + " ".join(
+            _cube.below_kinds(ds)) + " below lambda_c) to merge into it",
+            list(plan.bisect_below))
+    cube_C = [float(c) for c in ds["C"].values]
+    if not any(abs(c - C) <= 1e-12 * max(1.0, C) for c in cube_C):
+        raise InputError("C", "one of the cube's leak-off numbers " +
+                         ", ".join(f"{c:g}" for c in cube_C) + " (to merge into it)",
+                         C if raw_C is None else raw_C)
+
+
 def cmd_bisect(args):
     import time
     t_start = time.perf_counter()
@@ -256,14 +273,7 @@ def cmd_bisect(args):
                 plan = Plan.from_resolved({**json.loads(plan.to_json()), **changes})
             except TypeError as e:
                 raise InputError("override", "plan keys of the right kind", str(e)) from None
-        if "lambda_c" in ds and plan.bisect_below != _cube.below_kinds(ds):
-            raise InputError("bisect_below", "the cube's switch (" + " ".join(
-                _cube.below_kinds(ds)) + " below lambda_c) to merge into it",
-                list(plan.bisect_below))
-        cube_C = [float(c) for c in ds["C"].values]
-        if not any(abs(c - C) <= 1e-12 * max(1.0, C) for c in cube_C):
-            raise InputError("C", "one of the cube's leak-off numbers " +
-                             ", ".join(f"{c:g}" for c in cube_C) + " (to merge into it)", args.C)
+        check_mergeable(plan, ds, C, args.C)
         store = store_for(cube_path)
     else:
         store = RunStore(default_store())
@@ -388,6 +398,8 @@ def cmd_predict(args):
             raise InputError("CL", "not given together with --C (--CL gives C)", args.CL)
         kw["physical"] = Physical(**vals, Phi=Phi, CL=0.0 if CL is None else CL)
     else:
+        if args.CL is not None and args.C is not None:
+            raise InputError("CL", "not given together with --C (--CL gives C)", args.CL)
         if args.CL is not None:
             raise InputError("CL", "given with the physical flags --" + " --".join(phys_flags)
                              + " (or give the leak-off number --C)", args.CL)
@@ -426,6 +438,9 @@ def cmd_predict(args):
                 if isinstance(tc, (int, float)) and math.isfinite(tc) else "")
         print(f"  the cube's resolution: n = {res['n']} + {res.get('n_tip', 0)} tip cells{more}, "
               f"{res['subcells']} particle sub-cell{'s' if res['subcells'] > 1 else ''} per cell")
+    if out.get("check_command"):
+        print("  one run of this fracture as the cube's rays run (its numerics, inlet and end): "
+              + " ".join(out["check_command"]))
     return EXIT_OK
 
 

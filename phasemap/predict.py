@@ -108,6 +108,10 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
             for c in slices]
     Cs = [float(ds["C"].values[c]) for c in slices]
     out = outs[0] if len(outs) == 1 else _between(outs, Cs, C)
+    if len(Cs) == 1 and Cs[0] != C:
+        near = (f"C = {C:.6g} answered on the cube's slice C = {Cs[0]:g} (within "
+                f"{C_SLICE_RTOL:.0%})")
+        out["note"] = near + ("; " + out["note"] if out.get("note") else "")
     out["C"] = C
     out["C_slices"] = Cs
     for k, a in (("cube_fluid_inlet", "fluid_inlet"), ("cube_Qn", "pump_number_Qn")):
@@ -115,7 +119,49 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
             v = ds.attrs[a]
             out[k] = v if isinstance(v, str) else (None if math.isinf(float(v)) else float(v))
     out["cube_resolution"] = cube_resolution(ds)
+    out["check_command"] = None if physical is None else check_command(ds, physical)
     return out
+
+
+def _arg(x):
+    return f"{x:.12g}"
+
+
+def check_command(ds, physical):
+    """The `phasemap run` argv that simulates the queried physical fracture as the cube's rays
+    ran: at its plan's numerics (--plan, when the cube's plan has the numerics of the shipped
+    plan of that name), its inlet (the pump number Qn or the rate number Qr as this fracture's
+    SI Qmax / Q0) and its ray end (l/L_k = l_max start_Lk or l/L_a = La_max, t_max T*),
+    stopping at the plug; None for a cube without a plan or with numerics of no shipped plan."""
+    from sweeps.plan import load
+    from sweeps.rays import plan_numerics
+    from .cli import PLANS_DIR, plan_names
+    try:
+        plan = Plan.from_resolved(ds.attrs["plan"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    if plan.name not in plan_names():
+        return None
+    shipped = load(f"{PLANS_DIR}/{plan.name}.toml")
+    if plan_numerics(shipped, 100.0) != plan_numerics(plan, 100.0):
+        return None
+    d = physical.dimensionless()
+    # the per-wing pump / rate numbers of the ray as this fracture's totals over both wings
+    Q_si = 2.0 * d.K0 ** 4 * physical.Q_scale
+    argv = ["phasemap", "run"] + [x for f in ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi")
+                                  for x in (f"--{f}", _arg(getattr(physical, f)))]
+    if physical.CL > 0.0:
+        argv += ["--CL", _arg(physical.CL)]
+    if plan.fluid_inlet == "rate":
+        argv += ["--inlet", "rate", "--Q0", _arg(plan.Qr * Q_si)]
+    elif math.isfinite(plan.Qn):
+        argv += ["--Qmax", _arg(plan.Qn * Q_si)]
+    l_end = min(plan.l_max * plan.start_Lk * physical.L_k, plan.La_max * physical.L_a)
+    if l_end > physical.l0:
+        argv += ["--l-end", _arg(l_end)]
+    if math.isfinite(plan.t_max):
+        argv += ["--t-end", _arg(plan.t_max * physical.T_star)]
+    return argv + ["--plan", plan.name, "--stop-at-plug"]
 
 
 def cube_resolution(ds):
@@ -138,10 +184,18 @@ def cube_resolution(ds):
     return out
 
 
+# a leak-off number within this relative distance of a cube slice is answered on that slice (with
+# a note): a C from physical inputs (C_L, E', mu', P_w, K') is never a slice's value to 1e-9, and
+# those inputs are rarely known to 1 %; the leak-off cube's slices are >= 1.5x apart. C = 0 (no
+# leak-off) is matched exactly.
+C_SLICE_RTOL = 0.01
+
+
 def _C_slices(ds, C, lam, Phi):
-    """Indices of the cube's C slices that answer C: the slice itself, or the two around it."""
+    """Indices of the cube's C slices that answer C: the slice itself (within C_SLICE_RTOL), or
+    the two around it."""
     Cs = ds["C"].values
-    near = np.nonzero(np.isclose(Cs, C, rtol=1e-9, atol=1e-15))[0]
+    near = np.nonzero(np.isclose(Cs, C, rtol=C_SLICE_RTOL, atol=1e-15))[0]
     if near.size:
         return [int(near[0])]
     if not Cs.min() < C < Cs.max():

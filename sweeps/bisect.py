@@ -115,7 +115,9 @@ class Bracket:
             high = entry[-1]
             if high >= self.lam_max * (1 - 1e-12):
                 self.outcome = "no_switch"
-                self.reason = f"{self._below_name()} up to lam = {high:.4g}"
+                seen = ", ".join(sorted(set(self.kinds.values())))
+                self.reason = (f"{self._below_name()} up to lam = {high:.4g} "
+                               f"({self.kinds[high]} there; kinds seen: {seen})")
                 return
             self.lo, self.hi = high, min(self.lam_max, high * self.grow)
             if self.hi in self.kinds:

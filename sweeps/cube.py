@@ -181,7 +181,7 @@ def with_lambda_c(ds, reports):
     below = below_kinds(ds)
     for r in reports:
         mine = tuple(r.get("below", ("entry",)))
-        if "Phi_c" in ds.coords and mine != below:
+        if "Phi_c" in ds.coords and set(mine) != set(below):
             raise InputError("bisect_below", "the cube's switch (kinds below lambda_c: " +
                              " ".join(below) + ")", list(mine))
         below = mine

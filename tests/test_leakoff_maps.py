@@ -500,7 +500,7 @@ def test_predict_bad_C(syn, C):
 
 
 def test_predict_physical_with_CL(syn):
-    CL = 2.6e-6
+    CL = 5e-6                   # Cn = 0.19: between the synthetic cube's slices 0.1 and 1
     p = Physical(**PHYS, CL=CL)
     Cn = p.groups()["Cn"]
     assert 0.1 < Cn < 1.0
@@ -853,3 +853,64 @@ def test_plugmap_letters_every_jam_by_its_mechanism(real_lk):
     assert [(lam, c) for lam, c, _ in marks] == jammed
     assert {m for _, _, m in marks} <= set(figures.MECHANISM_LETTERS.values())
     assert figures.mechanism_marks(ds.drop_vars("jam_mechanism"), 0.2) == []
+
+
+def test_leakoff_cube_accepts_its_own_plans_bisection():
+    """The shipped leak-off cube takes a bisection of its own plan (README: `phasemap bisect
+    --Phi 0.2 --C 0.1 --cube outputs/leakoff/cube.nc`): the plan lists bisect_below in its own
+    order, the cube sorted, and the two are the same switch; a C off its axis and another
+    switch are refused, naming C and bisect_below."""
+    from phasemap.cli_maps import check_mergeable
+    ds = _cube.read(ROOT / "outputs" / "leakoff" / "cube.nc")
+    plan = load(ROOT / "sweeps" / "plans" / "leakoff.toml")
+    assert list(plan.bisect_below) != sorted(plan.bisect_below)      # the case that failed
+    check_mergeable(plan, ds, 0.1)
+    with pytest.raises(InputError) as e:
+        check_mergeable(plan, ds, 0.05)
+    assert e.value.param == "C"
+    with pytest.raises(InputError) as e:
+        check_mergeable(load(None, ['bisect_below=["entry"]']), ds, 0.1)
+    assert e.value.param == "bisect_below"
+
+
+def test_predict_C_near_a_slice_is_answered_on_it():
+    """A C within C_SLICE_RTOL (1 %) of a cube slice is answered on that slice, saying so: the
+    README's physical query with C_L = 2.6e-6 m/s^1/2 is C = 0.100299, the leak-off cube's 0.1
+    slice; 2 % off it is between two slices."""
+    from phasemap.predict import C_SLICE_RTOL
+    ds = _cube.read(ROOT / "outputs" / "leakoff" / "cube.nc")
+    p = Physical(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2,
+                 CL=2.6e-6)
+    out = predict(ds, physical=p)
+    assert out["C_slices"] == [0.1] and 0.0 < out["C"] / 0.1 - 1.0 < C_SLICE_RTOL
+    assert "answered on the cube's slice C = 0.1" in out["note"]
+    exact = predict(ds, lam=out["lam"], Phi=0.2, C=0.1)
+    assert out["plug"] == exact["plug"] and out["lambda_c_outcome"] == exact["lambda_c_outcome"]
+    assert predict(ds, lam=10.0, Phi=0.2, C=0.102)["C_slices"] == [0.1, 0.2]
+    assert predict(ds, lam=10.0, Phi=0.2, C=0.0)["C_slices"] == [0.0]
+
+
+def test_predict_check_command_runs_the_cube_ray():
+    """A physical prediction carries the `phasemap run` argv of that fracture at the cube's
+    numerics, inlet and end (`--plan leakoff`, its pump number as --Qmax, l/L_k = l_max
+    start_Lk, t_max T*): parsed by the run command it gives the plan's Options and this
+    fracture's groups, with Qn = the cube's pump number."""
+    from phasemap import cli
+    from sweeps.rays import plan_numerics
+    ds = _cube.read(ROOT / "outputs" / "leakoff" / "cube.nc")
+    plan = load(ROOT / "sweeps" / "plans" / "leakoff.toml")
+    p = Physical(E=20e9, nu=0.2, KIc=1.1e6, mu=0.05, Pw=2e6, l0=0.1, a=1.183e-4, Phi=0.2,
+                 CL=2.6e-6)
+    argv = predict(ds, physical=p)["check_command"]
+    assert argv[:2] == ["phasemap", "run"] and argv[-3:] == ["--plan", "leakoff", "--stop-at-plug"]
+    values, _ = cli.resolve_inputs(cli.build_parser().parse_args(argv[1:]))
+    phys = cli.make_physical(values)
+    opt = cli.make_options(values, phys)
+    g, want = phys.groups(), p.groups()
+    assert g["Qn"] == pytest.approx(plan.Qn, rel=1e-9)
+    assert all(g[k] == pytest.approx(want[k], rel=1e-9) for k in ("K0", "A0", "Cn"))
+    assert opt.l_end == pytest.approx(plan.l_max * plan.start_Lk / p.l0 * p.L_k, rel=1e-9)
+    assert opt.t_end == pytest.approx(plan.t_max, rel=1e-9)
+    assert {k: getattr(opt, k) for k in plan_numerics(plan, opt.l_end)} == \
+        plan_numerics(plan, opt.l_end)
+    assert predict(ds, lam=10.0, Phi=0.2, C=0.1)["check_command"] is None   # no physical set
