@@ -216,8 +216,38 @@ def print_rows(rows, out=print):
         out(line)
 
 
+def case_lines(rows, tol=AGREE):
+    """The named cases' plug rows (phasemap.convergence.leakoff_rows: quantity, mesh, resolution,
+    value, reference, error, wall) as a markdown table of t_plug and l_plug, then one line per
+    case: its kinds, and each pair of neighbouring rungs within tol in both or not."""
+    out = ["| quantity | resolution | value | wall s |", "|---|---|---:|---:|"]
+    cases = {}
+    for q, _, res, v, _, _, wall in rows:
+        name, quantity = q.split(" [")[0], q.split("] ")[-1]
+        if not quantity.startswith(("t_plug", "l_plug")):
+            continue
+        out.append(f"| {q} | {res} | {v:.6g} | {wall:.1f} |")
+        c = cases.setdefault(name, {"kind": [], "t_plug": [], "l_plug": []})
+        c[quantity.split(" ")[0]].append(v)
+        if quantity.startswith("t_plug"):
+            c["kind"].append(res.split(": ")[1].split(" ")[0])
+    for name, c in cases.items():
+        pairs = []
+        for i in range(len(c["kind"]) - 1):
+            dt = abs(c["t_plug"][i] / c["t_plug"][i + 1] - 1.0)
+            dl = abs(c["l_plug"][i] / c["l_plug"][i + 1] - 1.0)
+            same = c["kind"][i] == c["kind"][i + 1]
+            ok = same and dt <= tol and dl <= tol
+            pairs.append(f"rungs {i + 1}/{i + 2}: t {dt:.2%}, l {dl:.2%}, "
+                         f"{'same kind' if same else 'kind changes'}: "
+                         f"{'within' if ok else 'NOT within'} {tol:.0%}")
+        out.append(f"- {name}: {' / '.join(c['kind'])}; " + "; ".join(pairs))
+    return out
+
+
 def main(argv=None):
-    """python3 -m phasemap.plug_ladder [PLAN.toml] [--ladder 1,2,4] [--rays lam:C,...]"""
+    """python3 -m phasemap.plug_ladder [PLAN.toml] [--ladder 1,2,4] [--rays lam:C,...]
+    [--cases NAME,...]"""
     import argparse
     from sweeps.plan import load
     from .cli_maps import PLANS
@@ -228,6 +258,10 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a plan override, e.g. subcells=16 (sweeps.plan)")
     ap.add_argument("--workers", type=int, default=2, help="local dask workers (default 2)")
+    ap.add_argument("--cases", default=None, metavar="NAME,...",
+                    help="instead of the plan's rays: these named leak-off cases (of "
+                    "phasemap.convergence.LEAKOFF_PLAN_CASES) at the leak-off plan's resolution "
+                    "on the ladder, one after the other on one core")
     ap.add_argument("--diagnose", action="store_true",
                     help="instead of the rows: `diagnose` per ray and rung (one JSON line each)")
     args = ap.parse_args(argv)
@@ -243,6 +277,16 @@ def main(argv=None):
     except ValueError:
         ap.error(f"--rays: lam:C pairs separated by commas, got {args.rays!r}")
     load_kernels()
+    if args.cases is not None:
+        from .convergence import LEAKOFF_PLAN_CASES, leakoff_plan_resolution_rows
+        names = args.cases.split(",")
+        unknown = [n for n in names if n not in LEAKOFF_PLAN_CASES]
+        if unknown:
+            ap.error(f"--cases: names among {', '.join(LEAKOFF_PLAN_CASES)}, got {unknown[0]!r}")
+        rows = leakoff_plan_resolution_rows(ladder, {n: LEAKOFF_PLAN_CASES[n] for n in names})
+        for line in case_lines(rows):
+            print(line, flush=True)
+        return
     plan = load(args.plan, overrides=args.set)
     if not args.diagnose:
         from sweeps.driver import cluster

@@ -110,3 +110,25 @@ def test_plan_lam_snaps_printed_slopes_to_the_plan(plan):
     lam = plan.lams()[6]                                  # 53.34838...
     assert lam != 53.3484 and plan_lam(plan, float(f"{lam:g}")) == lam
     assert plan_lam(plan, 50.0) == 50.0
+
+
+def test_case_lines_judge_neighbouring_rungs():
+    """`--cases`' table: t_plug / l_plug rows of each named case, then per case its kinds and,
+    for each pair of neighbouring rungs, the relative changes and whether both are within 2 %
+    with the same kind (the rows of phasemap.convergence.leakoff_rows)."""
+    from phasemap.plug_ladder import case_lines
+
+    def row(q, kind, v, f):
+        return (f"leak-off caseA [muscl implicit K=32] {q}", "bounded",
+                f"muscl n={24 * f}+{8 * f} r=1.5 growth=0.002 dphib=0.01: {kind} (x/l=0.7)",
+                v, v, 0.0, 1.0)
+    rows = [row("t_plug [s]", "mid", 10.0, 1), row("l_plug [m]", "mid", 2.0, 1),
+            row("t_arrest [s] (first after entry)", "mid", 5.0, 1),
+            row("t_plug [s]", "tip", 11.6, 2), row("l_plug [m]", "tip", 2.05, 2),
+            row("t_plug [s]", "tip", 11.8, 4), row("l_plug [m]", "tip", 2.06, 4)]
+    lines = case_lines(rows)
+    assert sum(line.startswith("| leak-off caseA") for line in lines) == 6   # t_arrest left out
+    verdict = lines[-1]
+    assert verdict.startswith("- leak-off caseA: mid / tip / tip;")
+    assert "rungs 1/2: t 13.79%, l 2.44%, kind changes: NOT within 2%" in verdict
+    assert "rungs 2/3: t 1.69%, l 0.49%, same kind: within 2%" in verdict
