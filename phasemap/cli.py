@@ -393,10 +393,11 @@ def _input_error_text(e):
     param = getattr(e, "param", flag)
     if flag != param:
         head = f"invalid {param}="
-        if text.startswith(head):       # the solver's name -> the flag's, once
+        if flag.replace("-", "_") == param and text.startswith(head):
+            # the same quantity spelled the solver's way (t_end, l_end, n_tip): the flag's name
             text = f"invalid {flag}=" + text[len(head):].replace(f": {param} must be ",
                                                                  f": {flag} must be ", 1)
-        else:
+        else:                           # a solver quantity (K0, A0, C0, ...) behind the flag
             text = f"invalid {flag}: {text}"
     return text
 
@@ -444,7 +445,8 @@ def make_options(values, phys):
         from sweeps.rays import plan_numerics
         plan_kw = plan_numerics(plan, kw["l_end"])
         kw.update(plan_kw)
-    scheme = values.get("scheme") or kw.pop("scheme", "converged")
+    scheme = values.get("scheme") or kw.get("scheme", "converged")
+    kw.pop("scheme", None)
     if scheme not in SCHEMES:
         raise UsageError(f"invalid scheme={scheme!r}: scheme must be one of " + ", ".join(SCHEMES))
     mesh = values.get("mesh")
@@ -459,7 +461,8 @@ def make_options(values, phys):
                              f"({VALID['n']})")
         if n is not None:                       # its range: Options checks it
             kw["n"] = n
-        if plan is None or n is not None or values.get("n_tip") is not None:
+        if (plan is None or n is not None or values.get("n_tip") is not None
+                or values.get("mesh") is not None):
             kw.update(_tip_cells(values, kw, phys, plan))
     else:
         if values.get("n_tip") is not None:
@@ -503,6 +506,8 @@ def make_options(values, phys):
         if plan is not None and e.param in plan_kw and kw.get(e.param) == plan_kw[e.param]:
             text += f" ({e.param} = {plan_kw[e.param]!r} is --plan {values['plan_name']}'s; " \
                     "a flag overrides it)"
+        elif plan is not None:          # e.g. --scheme paper against the plan's transport
+            text += f" (the values no flag gave are --plan {values['plan_name']}'s numerics)"
         raise UsageError(text) from None
     if kw.get("transport_stepping") == "implicit" and opt.transport_stepping != "implicit":
         raise UsageError(f"invalid transport-stepping='implicit': the {opt.transport} flux has "

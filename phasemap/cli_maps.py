@@ -441,6 +441,8 @@ def cmd_predict(args):
     if out.get("check_command"):
         print("  one run of this fracture as the cube's rays run (its numerics, inlet and end): "
               + " ".join(out["check_command"]))
+        if out.get("check_note"):
+            print("  (" + out["check_note"] + ")")
     return EXIT_OK
 
 

@@ -120,6 +120,14 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
             out[k] = v if isinstance(v, str) else (None if math.isinf(float(v)) else float(v))
     out["cube_resolution"] = cube_resolution(ds)
     out["check_command"] = None if physical is None else check_command(ds, physical)
+    out["check_note"] = None
+    if out["check_command"] is not None:
+        start = Plan.from_resolved(ds.attrs["plan"]).start_Lk
+        here = physical.l0 / physical.L_k
+        if not math.isclose(here, start, rel_tol=0.01):
+            out["check_note"] = (f"this fracture starts at l0/L_k = {here:.4g}, the cube's rays "
+                                 f"at {start:.4g}: the run follows the same ray from another "
+                                 "point, its times counted from there")
     return out
 
 
@@ -132,7 +140,10 @@ def check_command(ds, physical):
     ran: at its plan's numerics (--plan, when the cube's plan has the numerics of the shipped
     plan of that name), its inlet (the pump number Qn or the rate number Qr as this fracture's
     SI Qmax / Q0) and its ray end (l/L_k = l_max start_Lk or l/L_a = La_max, t_max T*),
-    stopping at the plug; None for a cube without a plan or with numerics of no shipped plan."""
+    stopping at the plug; None for a cube without a plan or with numerics of no shipped plan.
+    The run starts at this fracture's own l0: where that is not the cube rays' start (l0/L_k =
+    start_Lk), it follows the same ray (lam, Phi, C, Qn) from another point, and its times
+    count from there (check_note says so)."""
     from sweeps.plan import load
     from sweeps.rays import plan_numerics
     from .cli import PLANS_DIR, plan_names
@@ -142,8 +153,10 @@ def check_command(ds, physical):
         return None
     if plan.name not in plan_names():
         return None
+    l_end = min(plan.l_max * plan.start_Lk * physical.L_k, plan.La_max * physical.L_a)
     shipped = load(f"{PLANS_DIR}/{plan.name}.toml")
-    if plan_numerics(shipped, 100.0) != plan_numerics(plan, 100.0):
+    at = l_end / physical.l0 if l_end > physical.l0 else math.inf
+    if plan_numerics(shipped, at) != plan_numerics(plan, at):
         return None
     d = physical.dimensionless()
     # the per-wing pump / rate numbers of the ray as this fracture's totals over both wings
@@ -156,7 +169,6 @@ def check_command(ds, physical):
         argv += ["--inlet", "rate", "--Q0", _arg(plan.Qr * Q_si)]
     elif math.isfinite(plan.Qn):
         argv += ["--Qmax", _arg(plan.Qn * Q_si)]
-    l_end = min(plan.l_max * plan.start_Lk * physical.L_k, plan.La_max * physical.L_a)
     if l_end > physical.l0:
         argv += ["--l-end", _arg(l_end)]
     if math.isfinite(plan.t_max):

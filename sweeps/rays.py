@@ -199,17 +199,19 @@ def ray_options(spec):
     return refine_options(refine_step(opt, spec.get("refine_step", 1)), spec.get("refine", 1))
 
 
-# the Options fields a plan decides for every ray beyond its ends and stopping rules
+# the Options fields a plan decides for every ray beyond its ends and stop_at_plug: the
+# numerics, the start and particle inlet, and the ray's step budget and arrest rule
 NUMERICS = ("scheme", "mesh", "n", "n_tip", "tip_ratio", "dx", "subcells", "start",
             "inlet_blocking", "plug_phib", "plug_entry_max", "plug_tip_min", "plug_length",
-            "transport", "blocking_at", "transport_stepping", "coupling")
+            "transport", "blocking_at", "transport_stepping", "coupling", "max_steps",
+            "stop_at_arrest")
 
 
 def plan_numerics(plan, l_end):
     """The solver Options fields (NUMERICS) with which a ray of `plan` to l_end (in l0; inf:
     open-ended, then the plan's own n_tip) runs: its mesh with the tip-cell rule at l_end,
     sub-cells, transport, coupling, jammed-cell and plug-kind thresholds, start and particle
-    inlet. A single run given them (`phasemap run --plan`) is the cube's ray, whatever its
+    inlet, step budget and whether it stops at an arrest. A single run given them (`phasemap run --plan`) is the cube's ray, whatever its
     ends; taken from the Options `ray_options` builds for a ray's spec, so the two cannot
     drift apart (none of them depends on the ray's lam, Phi or C)."""
     spec = ray_spec(plan, 1.0, 0.0, what="plug")

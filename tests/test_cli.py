@@ -598,7 +598,7 @@ def _ray_physical(plan, lam, Phi, C):
     return argv, spec, T, l0
 
 
-ENDS = ("t_end", "l_end", "stop_at_plug", "stop_at_arrest", "max_steps")
+ENDS = ("t_end", "l_end", "stop_at_plug")
 
 
 @pytest.mark.parametrize("name", cli.plan_names())
@@ -642,6 +642,16 @@ def test_run_plan_flags_override_it():
     assert cli.make_options(values, cli.make_physical(values)).start == plan.start == "griffith"
     r = phasemap("run", *argv, "--plan", "nosuch")
     assert r.returncode == 2 and "plan" in r.stderr and "leakoff" in r.stderr and not r.stdout
+    # --scheme beside a plan: the plan's scheme replaced (no duplicate keyword), and a scheme
+    # that contradicts the plan's transport is a clean exit 2 that names the plan
+    values, _ = cli.resolve_inputs(_args(*argv, "--scheme", "converged"))
+    assert cli.make_options(values, cli.make_physical(values)).subcells == plan.subcells
+    r = phasemap("run", *argv, "--plan", "leakoff", "--scheme", "paper")
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "--plan leakoff" in r.stderr
+    # --mesh bounded beside the paper plan's fixed elements: the plan's tip rule on the cells
+    values, _ = cli.resolve_inputs(_args(*argv[:-2], "--plan", "paper", "--mesh", "bounded"))
+    opt = cli.make_options(values, cli.make_physical(values))
+    assert opt.mesh == "bounded" and opt.n_tip > 0
 
 
 def test_run_plan_reproduces_a_cube_ray():
@@ -657,3 +667,15 @@ def test_run_plan_reproduces_a_cube_ray():
     r = run_json(*argv, "--plan", "leakoff", "--stop-at-plug")
     assert ref["plug"] == r["plug"] == "entry"
     assert r["t_plug"] / T == pytest.approx(ref["t_plug"], rel=1e-9)
+
+
+def test_run_json_arrests_first_and_final():
+    """`t_arrest`, `l_arrest` are the arrest the run ends in (Result.final_arrest, as the
+    cube's), `t_first_arrest` the first: table 4's closed start arrests for a moment at the
+    start and then propagates to its end, so the first is set and the final is null; a
+    solver-unit error behind a flag keeps the solver's value apart from the flag's."""
+    r = run_json("--case", "table4-h", "--l-end", "0.3")
+    assert r["t_first_arrest"] is not None and r["t_first_arrest"] < 1e-3
+    assert r["t_arrest"] is None and r["l_arrest"] is None and r["arrest_cause"] is None
+    p = phasemap("run", *with_value(BASE, "--KIc", "1e200"))
+    assert p.returncode == 2 and "invalid KIc: invalid K0=" in p.stderr

@@ -914,3 +914,15 @@ def test_predict_check_command_runs_the_cube_ray():
     assert {k: getattr(opt, k) for k in plan_numerics(plan, opt.l_end)} == \
         plan_numerics(plan, opt.l_end)
     assert predict(ds, lam=10.0, Phi=0.2, C=0.1)["check_command"] is None   # no physical set
+    # table 5's l0 = 0.1 m is the cube rays' start (l0/L_k = start_Lk); from l0 = 1 m the run
+    # follows the same ray (groups lam, C, Qn) from further on, to the same SI end, and says so
+    q = Physical(**{**{k: getattr(p, k) for k in ("E", "nu", "KIc", "mu", "Pw", "a", "Phi",
+                                                      "CL")}, "l0": 1.0})
+    out = predict(ds, physical=q)
+    values, _ = cli.resolve_inputs(cli.build_parser().parse_args(out["check_command"][1:]))
+    phys = cli.make_physical(values)
+    opt = cli.make_options(values, phys)
+    assert p.l0 / p.L_k == pytest.approx(plan.start_Lk, rel=0.01) and out["check_note"]
+    assert phys.l0 == 1.0 and phys.groups()["Qn"] == pytest.approx(plan.Qn, rel=1e-9)
+    assert phys.groups()["lam"] == pytest.approx(q.groups()["lam"], rel=1e-9)
+    assert opt.l_end * phys.l0 == pytest.approx(plan.l_max * plan.start_Lk * p.L_k, rel=1e-9)
