@@ -25,13 +25,13 @@ from solver.params import InputError
 from sweeps.plan import load as _load_plan
 
 from . import cases as _cases
+from .cli_maps import PLANS, plan_of
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_MAX_STEPS = 0, 1, 2, 3
 
 # particle sub-cells per cell and transport of the leak-off cube (its plan's own keys): a single
 # leak-off run at fewer sub-cells or with another transport says so in its summary
-_LEAKOFF_PLAN = _load_plan(os.path.join(os.path.dirname(os.path.dirname(
-    os.path.abspath(__file__))), "sweeps", "plans", "leakoff.toml"))
+_LEAKOFF_PLAN = _load_plan(PLANS / "leakoff.toml")
 LEAKOFF_SUBCELLS = _LEAKOFF_PLAN.subcells
 LEAKOFF_TRANSPORT = (_LEAKOFF_PLAN.transport, _LEAKOFF_PLAN.transport_stepping)  # resolved
 
@@ -254,24 +254,19 @@ def _join_negative_values(argv, flags):
 
 
 # ---------------------------------------------------------------------------------- inputs
-PLANS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "sweeps",
-                         "plans")
-
-
 def plan_names():
     """The plans shipped in sweeps/plans, by name."""
-    return sorted(f[:-5] for f in os.listdir(PLANS_DIR) if f.endswith(".toml"))
+    return sorted(p.stem for p in PLANS.glob("*.toml"))
 
 
 def load_run_plan(text):
     """--plan: a shipped plan's name or a TOML file -> the Plan. UsageError naming plan."""
-    path = text if text.endswith(".toml") or os.sep in text else os.path.join(PLANS_DIR,
-                                                                              text + ".toml")
-    if not text.endswith(".toml") and os.sep not in text and text not in plan_names():
+    is_file = text.endswith(".toml") or os.sep in text
+    if not is_file and text not in plan_names():
         raise UsageError(f"invalid plan={text!r}: plan must be one of " + ", ".join(plan_names())
                          + " or a PLAN.toml file")
     try:
-        return _load_plan(path)
+        return plan_of(text if is_file else PLANS / f"{text}.toml", ())
     except InputError as e:
         raise UsageError(" ".join(str(e).split())) from None
 
@@ -461,9 +456,7 @@ def make_options(values, phys):
                              f"({VALID['n']})")
         if n is not None:                       # its range: Options checks it
             kw["n"] = n
-        if (plan is None or n is not None or values.get("n_tip") is not None
-                or values.get("mesh") is not None):
-            kw.update(_tip_cells(values, kw, phys, plan))
+        kw.update(_tip_cells(values, kw, phys, plan))
     else:
         if values.get("n_tip") is not None:
             raise UsageError(f"invalid n-tip: n-tip grades the bounded mesh; with --mesh fixed "

@@ -119,15 +119,8 @@ def predict(ds, *, lam=None, Phi=None, K=None, A=None, physical=None, C=None):
             v = ds.attrs[a]
             out[k] = v if isinstance(v, str) else (None if math.isinf(float(v)) else float(v))
     out["cube_resolution"] = cube_resolution(ds)
-    out["check_command"] = None if physical is None else check_command(ds, physical)
-    out["check_note"] = None
-    if out["check_command"] is not None:
-        start = Plan.from_resolved(ds.attrs["plan"]).start_Lk
-        here = physical.l0 / physical.L_k
-        if not math.isclose(here, start, rel_tol=0.01):
-            out["check_note"] = (f"this fracture starts at l0/L_k = {here:.4g}, the cube's rays "
-                                 f"at {start:.4g}: the run follows the same ray from another "
-                                 "point, its times counted from there")
+    out["check_command"], out["check_note"] = ((None, None) if physical is None else
+                                               check_command(ds, physical))
     return out
 
 
@@ -136,29 +129,28 @@ def _arg(x):
 
 
 def check_command(ds, physical):
-    """The `phasemap run` argv that simulates the queried physical fracture as the cube's rays
+    """(argv, note): the `phasemap run` argv that simulates the queried physical fracture as the cube's rays
     ran: at its plan's numerics (--plan, when the cube's plan has the numerics of the shipped
     plan of that name), its inlet (the pump number Qn or the rate number Qr as this fracture's
     SI Qmax / Q0) and its ray end (l/L_k = l_max start_Lk or l/L_a = La_max, t_max T*),
-    stopping at the plug; None for a cube without a plan or with numerics of no shipped plan.
-    The run starts at this fracture's own l0: where that is not the cube rays' start (l0/L_k =
-    start_Lk), it follows the same ray (lam, Phi, C, Qn) from another point, and its times
-    count from there (check_note says so)."""
-    from sweeps.plan import load
-    from sweeps.rays import plan_numerics
-    from .cli import PLANS_DIR, plan_names
+    stopping at the plug; argv None for a cube without a plan or with numerics of no shipped
+    plan. The run starts at this fracture's own l0: where that is not the cube rays' start
+    (l0/L_k = start_Lk), it follows the same ray (lam, Phi, C, Qn) from another point, and its
+    times count from there, which the note says (else None)."""
+    from sweeps.rays import plan_numerics, ray_end
+    from .cli import load_run_plan, plan_names
     try:
         plan = Plan.from_resolved(ds.attrs["plan"])
     except (KeyError, TypeError, ValueError):
-        return None
+        return None, None
     if plan.name not in plan_names():
-        return None
-    l_end = min(plan.l_max * plan.start_Lk * physical.L_k, plan.La_max * physical.L_a)
-    shipped = load(f"{PLANS_DIR}/{plan.name}.toml")
-    at = l_end / physical.l0 if l_end > physical.l0 else math.inf
-    if plan_numerics(shipped, at) != plan_numerics(plan, at):
-        return None
+        return None, None
     d = physical.dimensionless()
+    # the ray's end in the cube rays' l0 (start_Lk L_k), here in metres
+    l_end = ray_end(plan, d.lam) * plan.start_Lk * physical.L_k
+    at = l_end / physical.l0 if l_end > physical.l0 else math.inf
+    if plan_numerics(load_run_plan(plan.name), at) != plan_numerics(plan, at):
+        return None, None
     # the per-wing pump / rate numbers of the ray as this fracture's totals over both wings
     Q_si = 2.0 * d.K0 ** 4 * physical.Q_scale
     argv = ["phasemap", "run"] + [x for f in ("E", "nu", "KIc", "mu", "Pw", "l0", "a", "Phi")
@@ -173,7 +165,12 @@ def check_command(ds, physical):
         argv += ["--l-end", _arg(l_end)]
     if math.isfinite(plan.t_max):
         argv += ["--t-end", _arg(plan.t_max * physical.T_star)]
-    return argv + ["--plan", plan.name, "--stop-at-plug"]
+    here = physical.l0 / physical.L_k
+    note = (None if math.isclose(here, plan.start_Lk, rel_tol=0.01) else
+            f"this fracture starts at l0/L_k = {here:.4g}, the cube's rays at "
+            f"{plan.start_Lk:.4g}: the run follows the same ray from another point, its times "
+            "counted from there")
+    return argv + ["--plan", plan.name, "--stop-at-plug"], note
 
 
 def cube_resolution(ds):
