@@ -26,6 +26,8 @@ more than the inlet can bring (a closing tip during a leak-off arrest, the close
 dries out instead of going negative; once Carter's rate, falling like (t - t0)^{-1/2}, drops
 below the supply, it fills again.
 """
+import math
+
 import numpy as np
 from numba import njit
 
@@ -115,11 +117,28 @@ def step_prefixes(X, T0, m, t_old, dt):
     (README, "A known limit", before this). Here each piece's increment is the difference of
     two integrals over that piece alone, so a cell's loss carries a round-off of ~1e-16 t / dt
     relative to the loss itself (1e-7 at dt = 1e-9 t), whatever the crack's length."""
+    return step_prefixes_from(X, T0, m, t_old, dt, np.zeros(0), 0, np.zeros(0))
+
+
+@njit(cache=True, nogil=True)
+def step_prefixes_from(X, T0, m, t_old, dt, S_old, m_old, S_new):
+    """step_prefixes, with the t_old half of the first m_old - 1 pieces read from S_old instead
+    of computed, and the t_new half of every piece written to S_new (when it has room).
+
+    Why: a step's t_old is the last step's t_new, and the history only grows at its end, so
+    S_old (the last accepted step's S_new, FrontHistory.prefixes) holds exactly the values
+    _sqrt_piece would return again: the same arithmetic, bit for bit, at half the square
+    roots. The O(m) prefix, m ~ the steps so far, was 17 % of the longest plan ray's wall."""
     D = np.zeros(m)
     t_new = t_old + dt
+    keep = S_new.size >= m - 1
     for k in range(m - 1):
-        D[k + 1] = D[k] + _increment_piece(X[k], X[k + 1], X[k], T0[k], X[k + 1], T0[k + 1],
-                                           t_old, t_new)
+        hi = _sqrt_piece(X[k], X[k + 1], X[k], T0[k], X[k + 1], T0[k + 1], t_new)
+        lo = (S_old[k] if k < m_old - 1 else
+              _sqrt_piece(X[k], X[k + 1], X[k], T0[k], X[k + 1], T0[k + 1], t_old))
+        if keep:
+            S_new[k] = hi
+        D[k + 1] = D[k] + (hi - lo)          # = _increment_piece(...), the same operations
     return D
 
 
@@ -271,10 +290,29 @@ class FrontHistory:
         self.T0 = np.zeros(64)
         self.X[1] = l0                 # the initial crack: exposed from t = 0
         self.m = 2
+        # the accepted step's t_new halves of the pieces (step_prefixes_from), at time _S_t,
+        # and the halves of the steps being tried, by their dt
+        self._S, self._S_t, self._tried = np.zeros(0), math.nan, {}
 
     def arrays(self):
         """(X, T0, m): the history's points so far in the first m entries."""
         return self.X, self.T0, self.m
+
+    def prefixes(self, t_old, dt):
+        """step_prefixes(X, T0, m, t_old, dt), bit for bit, reading the t_old halves of the
+        pieces from the accepted step that ended at t_old (`keep`)."""
+        S_old = self._S if self._S_t == t_old else np.zeros(0)
+        S_new = np.empty(max(self.m - 1, 0))
+        D = step_prefixes_from(self.X, self.T0, self.m, t_old, dt, S_old, S_old.size + 1, S_new)
+        self._tried[dt] = S_new
+        return D
+
+    def keep(self, t_new, dt):
+        """The step of length dt that ends at t_new was accepted: its t_new halves (if its
+        prefixes were formed) serve the next step's t_old."""
+        S = self._tried.get(dt)
+        self._S, self._S_t = (S, t_new) if S is not None else (np.zeros(0), math.nan)
+        self._tried = {}
 
     def _room(self):
         if self.m + 2 >= self.X.size:

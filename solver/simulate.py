@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import flow
-from .leakoff import FrontHistory, losses_from_prefixes, step_prefixes, withheld
+from .leakoff import FrontHistory, losses_from_prefixes, withheld
 from .elasticity import (_gauss_legendre, blend_columns, griffith_cell_means, influence_matrix,
                          influence_matrix_power, power_cell_means, stress_intensity)
 from .params import K_STATIC, Dimensionless, InputError, Physical, positive
@@ -625,20 +625,20 @@ class _Mesh:
                     tip_leakoff.viscous_fraction_leak(s, V, K, Cp, T))
 
     def stepper(self, w, l, dt, prm, opt, inlet, inlet_value, mode, phib, A, leak, packed,
-                guess=None):
-        """Newton solve of one step from (w, l) on this mesh; faces scale with l. guess: the
+                prefixes, guess=None):
+        """Newton solve of one step from (w, l) on this mesh; faces scale with l. prefixes: the
+        step's leak-off history increments at this dt (FrontHistory.prefixes; empty without
+        leak-off), which the floor's account and the sub-cells' losses read again. guess: the
         starting iterate (w, l) (default: the old state). Returns (the solve's result, x_old,
-        V_old, the step's leak-off prefixes flow.leak_prefixes at this dt, which the step keeps
-        in these modes and the floor's account and the sub-cells' losses read again)."""
+        V_old)."""
         x_old = l * self.xi_f
         V_old = w * l * self.dxi
         w0, l0 = guess if guess is not None else (w.copy(), l)
-        prefixes = flow.leak_prefixes(leak, dt)
         *out, self.Jinv = flow.newton_solve(
             w0, l0, dt, mode, self.C, self.xi_f, x_old, V_old, l, prm.K0, inlet, inlet_value,
             self.tip_scale, self.row0, phib, A, opt.newton_tol, opt.max_newton, leak, packed,
             self.Jinv, opt.chord and opt.mesh == "bounded" and A > 0.0, prefixes)
-        return out, x_old, V_old, prefixes
+        return out, x_old, V_old
 
 
 def _inflow(mesh, w, l, dt, x_old, V_old, inlet, inlet_value, phib, A, loss0):
@@ -956,9 +956,10 @@ def simulate(params, options=None):
                 prefixes = None             # dt was the unknown: formed once it is known
             else:
                 mode = flow.FROZEN if fixed else flow.PROPAGATE_L
-                (w_new, l_new, dt_new, iters, code, loss), x_old, V_old, prefixes = mesh.stepper(
+                prefixes = history.prefixes(t, dt) if prm.C0 > 0.0 else np.zeros(0)
+                (w_new, l_new, dt_new, iters, code, loss), x_old, V_old = mesh.stepper(
                     w, l, dt, prm, opt, inlet, inlet_value, mode, part.phib_flow, part.A, leak,
-                    part.N, predictor(dt) if guess else None)
+                    part.N, prefixes, predictor(dt) if guess else None)
                 new_mesh = mesh
             n_newton += iters
             if code == flow.CONVERGED:
@@ -999,7 +1000,7 @@ def simulate(params, options=None):
             # where dt was the unknown), read by the floor's account and the sub-cells' losses
             _, _, X_h, T0_h, m_h, _ = leak
             if prefixes is None or dt_new != dt:
-                prefixes = step_prefixes(X_h, T0_h, m_h, t, dt_new)
+                prefixes = history.prefixes(t, dt_new)
             leak_withheld += 2.0 * withheld(loss, l_new * new_mesh.xi_f, X_h, T0_h, m_h,
                                             prefixes, l, t, l_new, dt_new, prm.C0)
         growth = (l_new - l) / l
@@ -1016,6 +1017,7 @@ def simulate(params, options=None):
                         float(np.max(np.abs(part.phib_flow[: w.size] - flow_before))))
         part.refine_near_particles(mesh, w_new)
         history.advance(l, t, l_new, t + dt_new)
+        history.keep(t + dt_new, dt_new)
         w, l, t = w_new, l_new, t + dt_new
         if not fixed:                   # (the fixed mesh's Newton starts from its own guess)
             predictor.push(t, w, l)

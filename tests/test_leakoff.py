@@ -98,6 +98,28 @@ def test_loss_derivative_in_l_is_exact():
     assert err[1] < err[0] / 5 and err[1] < 1e-4, err
 
 
+def test_history_prefixes_reuse_the_last_step_bit_for_bit():
+    """FrontHistory.prefixes reads each piece's t_old half from the step accepted before
+    (step_prefixes_from): the prefixes must equal step_prefixes' exactly (array_equal, not a
+    tolerance: the cache only skips recomputing the same floating-point values), whether the
+    front advanced, stood still or tried several steps before one was accepted."""
+    from solver.leakoff import step_prefixes
+    rng = np.random.default_rng(7)
+    h = FrontHistory()
+    t, l = 0.0, 1.0
+    for k in range(60):
+        X, T0, m = h.arrays()
+        for dt in rng.uniform(1e-4, 1e-2, 3):           # steps tried, the last one accepted
+            D = h.prefixes(t, dt)
+            assert np.array_equal(D, step_prefixes(X, T0, m, t, dt))
+        l_new = l * (1.0 + (0.0 if k % 7 == 3 else rng.uniform(0.0, 0.02)))
+        h.advance(l, t, l_new, t + dt)
+        h.keep(t + dt, dt)
+        t, l = t + dt, l_new
+        assert h._S_t == t and h._S.size == m - 1       # the halves kept are the next step's
+    assert h.m > 40
+
+
 def test_tiny_tip_cells_lose_without_round_off_noise():
     """The loss of each graded cell (down to 1e-7 l) over a step of 1e-9, against adaptive
     quadrature of Carter's increment in its cancellation-free form dt / ((t_new - t0)^1/2 +
