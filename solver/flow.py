@@ -302,7 +302,8 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
 
     prefixes = leak_prefixes(leak, dt0), the caller's: the step's history increments, O(front
     history) to form, which the particle sub-cells' losses of the same step read again
-    (solver.simulate) instead of forming them twice.
+    (solver.simulate) instead of forming them twice (solver.simulate forms them with
+    FrontHistory.prefixes, the same values at half the square roots).
 
     leak = (C0, t_old, X, T0, m, T): Carter leak-off, the front history (solver.leakoff) and
     the tables of the leak-off tip asymptote (solver.tip_leakoff; a dummy when C0 = 0);
