@@ -104,7 +104,10 @@ def agreement(rows, tol=AGREE, pair=None):
     runs = {}
     for q, _, res, v, ref, err, _ in rows:
         ray, quantity = q.split(" -> ")[0].rsplit(" ", 2)[0], q.split(" -> ")[0]
-        runs.setdefault(ray, {}).setdefault(quantity, []).append((res.split(": ")[-1], v, err))
+        # the kind follows the rung's label ("...: tip", or "...: mid (x/l=...; ...)" for the
+        # named cases' rows)
+        kind = res.split(": ", 1)[-1].split(" ")[0]
+        runs.setdefault(ray, {}).setdefault(quantity, []).append((kind, v, err))
     out = {}
     for ray, quantities in runs.items():
         ok = True
@@ -219,29 +222,30 @@ def print_rows(rows, out=print):
 def case_lines(rows, tol=AGREE):
     """The named cases' plug rows (phasemap.convergence.leakoff_rows: quantity, mesh, resolution,
     value, reference, error, wall) as a markdown table of t_plug and l_plug, then one line per
-    case: its kinds, and each pair of neighbouring rungs within tol in both or not."""
+    case: its kinds, and for each pair of neighbouring rungs the relative changes and
+    `agreement`'s verdict on that pair."""
+    plug = [r for r in rows if r[0].split("] ")[-1].startswith(("t_plug", "l_plug"))]
     out = ["| quantity | resolution | value | wall s |", "|---|---|---:|---:|"]
+    out += [f"| {q} | {res} | {v:.6g} | {wall:.1f} |" for q, _, res, v, _, _, wall in plug]
     cases = {}
-    for q, _, res, v, _, _, wall in rows:
-        name, quantity = q.split(" [")[0], q.split("] ")[-1]
-        if not quantity.startswith(("t_plug", "l_plug")):
-            continue
-        out.append(f"| {q} | {res} | {v:.6g} | {wall:.1f} |")
-        c = cases.setdefault(name, {"kind": [], "t_plug": [], "l_plug": []})
-        c[quantity.split(" ")[0]].append(v)
-        if quantity.startswith("t_plug"):
-            c["kind"].append(res.split(": ")[1].split(" ")[0])
-    for name, c in cases.items():
+    for q, _, res, v, _, _, _ in plug:
+        c = cases.setdefault(q.rsplit(" ", 2)[0], {"kind": [], "t_plug": [], "l_plug": []})
+        quantity = q.split("] ")[-1].split(" ")[0]
+        c[quantity].append(v)
+        if quantity == "t_plug":
+            c["kind"].append(res.split(": ", 1)[1].split(" ")[0])
+    verdicts = [agreement(plug, tol, pair=(i, i + 1))
+                for i in range(max(len(c["kind"]) for c in cases.values()) - 1)] if cases else []
+    for ray, c in cases.items():
         pairs = []
         for i in range(len(c["kind"]) - 1):
             dt = abs(c["t_plug"][i] / c["t_plug"][i + 1] - 1.0)
             dl = abs(c["l_plug"][i] / c["l_plug"][i + 1] - 1.0)
             same = c["kind"][i] == c["kind"][i + 1]
-            ok = same and dt <= tol and dl <= tol
             pairs.append(f"rungs {i + 1}/{i + 2}: t {dt:.2%}, l {dl:.2%}, "
                          f"{'same kind' if same else 'kind changes'}: "
-                         f"{'within' if ok else 'NOT within'} {tol:.0%}")
-        out.append(f"- {name}: {' / '.join(c['kind'])}; " + "; ".join(pairs))
+                         f"{'within' if verdicts[i][ray] else 'NOT within'} {tol:.0%}")
+        out.append(f"- {ray.split(' [')[0]}: {' / '.join(c['kind'])}; " + "; ".join(pairs))
     return out
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from . import tip_leakoff as _tl
-from .leakoff import W_FLOOR, carter_losses_d, step_prefixes
+from .leakoff import W_FLOOR, carter_losses_d
 from .rheology import Qs_d, Qs_hat_x, clamp_phib
 from .tip import front_speed, tip_volume  # noqa: F401 (front_speed lives in tip: re-exported)
 
@@ -257,20 +257,11 @@ def _step_size(dX, n, w, l, dt, wscale, mode):
 
 
 @njit(cache=True, nogil=True)
-def leak_prefixes(leak, dt):
-    """The history's exposure-increment prefix of a step (solver.leakoff.step_prefixes), once
-    per Newton solve; empty without leak-off."""
-    C0, t_old, X, T0, m, _T = leak
-    if C0 == 0.0:
-        return np.zeros(0)
-    return step_prefixes(X, T0, m, t_old, dt)
-
-
-@njit(cache=True, nogil=True)
 def step_losses(l, dt, mode, xi_f, leak, l_old, prefixes):
     """The leak-off term of every cell at the iterate (l, dt) and its derivative in the step's
     last unknown; leak = (C0, t_old, X, T0, m, T) (solver.leakoff), C0 = 0: no leak-off;
-    prefixes = leak_prefixes(leak, dt) of the solve."""
+    prefixes: the step's history increments at this dt (solver.leakoff.step_prefixes, which
+    solver.simulate forms with FrontHistory.prefixes), empty without leak-off."""
     C0, t_old, X, T0, m, _T = leak
     n = xi_f.size - 1
     if C0 == 0.0:
@@ -300,10 +291,9 @@ def newton_solve(w0, l0, dt0, mode, C, xi_f, x_old, V_old, l_old, K, inlet, inle
                  tip_scale, row0, phib, A, tol, max_iter, leak, packed, Jinv, reuse, prefixes):
     """Damped Newton for one implicit step. Returns (w, l, dt, iterations, code, loss, Jinv).
 
-    prefixes = leak_prefixes(leak, dt0), the caller's: the step's history increments, O(front
-    history) to form, which the particle sub-cells' losses of the same step read again
-    (solver.simulate) instead of forming them twice (solver.simulate forms them with
-    FrontHistory.prefixes, the same values at half the square roots).
+    prefixes: the step's history increments at dt0, the caller's (FrontHistory.prefixes in
+    solver.simulate; empty without leak-off): O(front history) to form, so formed once per
+    solve and read again by the particle sub-cells' losses of the same step.
 
     leak = (C0, t_old, X, T0, m, T): Carter leak-off, the front history (solver.leakoff) and
     the tables of the leak-off tip asymptote (solver.tip_leakoff; a dummy when C0 = 0);

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from solver import flow, tip_leakoff
+from solver.leakoff import step_prefixes
 from solver.simulate import _griffith_means, _Mesh, tip_graded_faces
 
 K0 = 1.5          # a propagating front: the speed is positive and smooth in the tip opening
@@ -27,7 +28,9 @@ def _leak(on):
 def _residual_jacobian(w, l, dt, mode, args, leak):
     """flow.residual_jacobian with the leak-off term evaluated at (l, dt), as Newton does."""
     xi_f, l_old, phib, A = args[1], args[4], args[10], args[11]
-    loss, dloss = flow.step_losses(l, dt, mode, xi_f, leak, l_old, flow.leak_prefixes(leak, dt))
+    C0, t_old, X, T0, m, _ = leak
+    prefixes = step_prefixes(X, T0, m, t_old, dt) if C0 > 0.0 else np.zeros(0)
+    loss, dloss = flow.step_losses(l, dt, mode, xi_f, leak, l_old, prefixes)
     args = args[:10] + (flow.cell_mobility(phib, A),) + args[11:]
     return flow.residual_jacobian(w, l, dt, mode, *args, loss, dloss, leak[0], leak[5],
                                   np.zeros(w.size), True)[:2]
