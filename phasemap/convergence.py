@@ -326,7 +326,8 @@ def leakoff_rows(cases=LEAKOFF_CASES, ladder=LEAKOFF_LADDER, sensitivity=True, b
             opt = _leakoff_options(base, f, horizon / ph.T_star, transport=transport, **extra)
             r, wall = _timed(simulate, ph, opt)
             res = (f"{transport} n={opt.n}+{opt.n_tip} r={opt.tip_ratio:.3g} growth="
-                   f"{opt.growth:g} dphib={opt.dphib_max:g}")
+                   f"{opt.growth:g} dphib={opt.dphib_max:g}"
+                   + (f" fall={opt.dphib_fall_max:g}" if opt.dphib_fall_max else ""))
             got.append((f"{res}: {_plug_kind(r)}", r, wall, _leakoff_quantities(r, ph, probe)))
         ref = got[-1][3]
         if resolution:
@@ -372,7 +373,8 @@ def leakoff_plan_resolution_rows(ladder=(1, 2), cases=LEAKOFF_PLAN_CASES):
     plan = load(PLANS / "leakoff.toml")
     return leakoff_rows(cases, ladder=tuple((f, plan.transport) for f in ladder), sensitivity=False,
                         resolution=dict(subcells=plan.subcells, stop_at_plug=True,
-                                        transport_stepping=plan.transport_stepping))
+                                        transport_stepping=plan.transport_stepping,
+                                        dphib_fall_max=plan.dphib_fall_max))
 
 
 def _leakoff_options(base, f, t_end, **kw):

@@ -42,8 +42,9 @@ def plugged_rays(plan, client=None):
 def resolution_label(rec):
     """A rung's mesh and step, and the ray's outcome on it."""
     o = ray_options(rec["spec"])
-    return (f"n={o.n}+{o.n_tip} r={o.tip_ratio:.4g} growth={o.growth:g} dphib={o.dphib_max:g} "
-            f"dw={o.dw_max:g}: {ray_kind(rec)}")
+    fall = f" fall={o.dphib_fall_max:g}" if o.dphib_fall_max else ""
+    return (f"n={o.n}+{o.n_tip} r={o.tip_ratio:.4g} growth={o.growth:g} dphib={o.dphib_max:g}"
+            f"{fall} dw={o.dw_max:g}: {ray_kind(rec)}")
 
 
 def ray_rows(lam, Phi, C, recs, multi_Phi=False):

@@ -20,7 +20,9 @@
   sub-cells too (Result.phib_sub). A quarter of all cases, drawn on a third stream, run the
   implicit MUSCL transport (transport "muscl", stepping "implicit": the leak-off plan's), and
   a tenth of the cases without sub-cells, on a fourth stream, the fixed elements (mesh "fixed",
-  dx from FIXED_DX: the paper's mesh under the converged model's physics).
+  dx from FIXED_DX: the paper's mesh under the converged model's physics), and a quarter, on a
+  fifth stream, limit a fall of phibar per step by its own bound (Options.dphib_fall_max from
+  FALL_CHOICES: the leak-off plan's 0.05, or unlimited).
 `check(result)` says which invariant a Result violates (True = violated), see INVARIANTS;
 `run_stress(n, seed, workers)` runs them all (in worker processes when workers > 1) and sums up.
 A pressure above P_w at a record whose inlet flux is negative is backflow out of the fracture
@@ -80,6 +82,9 @@ MUSCL_STREAM = 11          # their own random stream
 FIXED_SHARE = 0.1          # cases on the fixed elements (Options mesh "fixed", dx instead of
 FIXED_STREAM = 13          # n, n_tip; without sub-cells), on a stream of their own
 FIXED_DX = (0.05, 0.1, 0.25)   # element sizes in l0 (l0 / dx an integer, at most l0 / 4)
+FALL_SHARE = 0.25          # cases whose step limiter reads a phibar fall by its own bound
+FALL_STREAM = 17           # (Options.dphib_fall_max: the leak-off plan's 0.05, or unlimited)
+FALL_CHOICES = (0.05, math.inf)
 
 
 # ---------------------------------------------------------------------------------- cases
@@ -230,6 +235,10 @@ def cases(n, seed=0):
             opts = case["options"]
             del opts["n"], opts["n_tip"]
             opts.update(mesh="fixed", dx=float(fix.choice(FIXED_DX)))
+    fall = np.random.default_rng([seed, FALL_STREAM])
+    for case in out:
+        if fall.random() < FALL_SHARE:
+            case["options"]["dphib_fall_max"] = float(fall.choice(FALL_CHOICES))
     return out
 
 

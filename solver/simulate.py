@@ -131,6 +131,12 @@ class Options:
     the fluid sees (the cells' subgrid.flow_phib) and dphib_sub_max that of the sub-cells, for
     the study of what the sub-cell limit buys (README "Time steps of the transport"; with
     subcells = 1 the two are the same).
+    dphib_fall_max: 0 (default): dphib_max limits a fall of a transport cell's phibar as it
+    limits a rise; > 0 (inf allowed): the largest fall per step instead (the rises keep
+    dphib_max). Why a fall may be looser: on the propagating leak-off rays 85-95 % of the steps
+    were set by the rear edge of the tip pile (phibar 0.95 to 0.25 within one sub-cell)
+    sweeping tipward over the sub-cells, each sub-cell's fall taking 70 steps of 0.01, while
+    the plug is a rise to plug_phib (README "Time steps of the transport").
     explicit_upto: with implicit transport stepping, a step that the explicit kernel covers in
     at most this many CFL sub-steps is left to it (IMPLICIT_EXPLICIT_UPTO, the default); 0:
     every step implicit.
@@ -185,6 +191,7 @@ class Options:
     scheme: str = "converged"
     subcells: int = 1
     dphib_sub_max: float = 0.0
+    dphib_fall_max: float = 0.0
     explicit_upto: int = IMPLICIT_EXPLICIT_UPTO
     coupling: str = "split"
     subcells_empty: int = 0
@@ -245,6 +252,9 @@ class Options:
         if not (math.isfinite(self.dphib_sub_max) and self.dphib_sub_max >= 0.0):
             raise InputError("dphib_sub_max", ">= 0 and finite (0: dphib_max on the sub-cells)",
                              self.dphib_sub_max)
+        if not (self.dphib_fall_max >= 0.0):            # also refuses NaN; inf: falls unlimited
+            raise InputError("dphib_fall_max", ">= 0 (0: dphib_max on falls too; inf: falls "
+                             "unlimited)", self.dphib_fall_max)
         if not (isinstance(self.explicit_upto, (int, np.integer)) and self.explicit_upto >= 0):
             raise InputError("explicit_upto", "an integer >= 0", self.explicit_upto)
         if self.coupling not in COUPLINGS:
@@ -857,6 +867,16 @@ class _Particles:
         return l * max(front, 0.0), peak, peak_xi, float(self.packed_share(mesh).sum())
 
 
+def phib_change(phib, phib_before, opt):
+    """The step's change of the transport cells' phibar as the limiter dphib_max reads it: the
+    largest |change|, or (Options.dphib_fall_max > 0) the largest rise and the largest fall
+    weighed by dphib_max / dphib_fall_max, whichever is the larger."""
+    d = phib - phib_before
+    if opt.dphib_fall_max == 0.0:
+        return float(np.max(np.abs(d)))
+    return max(float(np.max(d)), -float(np.min(d)) * (opt.dphib_max / opt.dphib_fall_max), 0.0)
+
+
 def simulate(params, options=None):
     """Simulate one fracture (§2, §4) from its start to t_end / l_end (or its plug, with
     stop_at_plug); returns a Result.
@@ -1011,7 +1031,7 @@ def simulate(params, options=None):
         flow_before = part.phib_flow[: w.size].copy() if split_limit else None
         f_in = part.advance(mesh, w_new, l_new, dt_new, x_old, V_old, q_in, w_new[0] / mesh.m0,
                             loss, leak, l, prefixes)
-        dphib = float(np.max(np.abs(part.phf - phib_before))) if part.on else 0.0
+        dphib = phib_change(part.phf, phib_before, opt) if part.on else 0.0
         if split_limit:     # dphib_max on the fluid's phibar, dphib_sub_max on the sub-cells'
             dphib = max(dphib * opt.dphib_max / opt.dphib_sub_max,
                         float(np.max(np.abs(part.phib_flow[: w.size] - flow_before))))

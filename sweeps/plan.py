@@ -52,6 +52,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     coupling    "split" (default) or "midpoint": the particle sub-cells' flux coefficient at the
                 step's start or at its midpoint from a predictor transport (Options.coupling;
                 midpoint needs subcells > 1; README "Time steps of the transport")
+    dphib_fall_max  0 (default): the step limiter dphib_max on a fall of a sub-cell's phibar
+                as on a rise; > 0 (inf: unlimited): the largest fall per step instead
+                (Options.dphib_fall_max; README "Time steps of the transport")
     plug_length 0 (default): the plug is the first jammed cell (phibar >= plug_phib); > 0, in
                 [0, 1): instead the deposit's packed length reaching plug_length l
                 (Options.plug_length; a comparison criterion, README "Second-order transport
@@ -133,6 +136,7 @@ class Plan:
     plug_phib: float = None
     transport_stepping: str = "implicit"
     coupling: str = "split"
+    dphib_fall_max: float = 0.0
     plug_length: float = 0.0
     plug_entry_max: float = 1.0 / 3.0
     plug_tip_min: float = 2.0 / 3.0
@@ -256,11 +260,18 @@ def _check(p):
     object.__setattr__(p, "dx", float(p.dx))
     _floats("plug_length", p.plug_length, 0.0, 1.0, lo_open=False)
     object.__setattr__(p, "plug_length", float(p.plug_length))
+    try:
+        object.__setattr__(p, "dphib_fall_max", float(p.dphib_fall_max))
+    except (TypeError, ValueError):
+        raise InputError("dphib_fall_max", ">= 0 (0: dphib_max on falls too; inf: falls "
+                         "unlimited)", p.dphib_fall_max) from None
+    object.__setattr__(p, "plug_length", float(p.plug_length))
     # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0,
     # a deposit criterion only with plug_phib above the deposit's concentration)
     Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
             mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max,
             subcells=p.subcells, coupling=p.coupling, plug_length=p.plug_length,
+            dphib_fall_max=p.dphib_fall_max,
             plug_phib=p.plug_phib)
     _check_leakoff(p)
     if p.scheme == "converged":          # the paper scheme's fixed elements have no grading

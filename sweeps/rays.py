@@ -75,6 +75,8 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
             spec["subcells"] = plan.subcells
         if plan.coupling != "split":
             spec["coupling"] = plan.coupling
+        if plan.dphib_fall_max != 0.0:   # likewise
+            spec["dphib_fall_max"] = plan.dphib_fall_max
     if plan.plug_length > 0.0:           # likewise: the jammed cell's specs keep their hash
         spec["plug_length"] = plan.plug_length
     return spec
@@ -86,7 +88,7 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
 SPEC_DEFAULTS = dict(C=0.0, fluid_inlet="pressure", Qr=0.0, Qn=math.inf, start="closed",
                      t_max=math.inf, stop_at_arrest=False, plug_entry_max=0.5, plug_tip_min=0.5,
                      scheme="converged", transport_stepping="explicit", tip_ratio=1.5,
-                     subcells=1, coupling="split", plug_length=0.0)
+                     subcells=1, coupling="split", plug_length=0.0, dphib_fall_max=0.0)
 
 
 def positions(spec):
@@ -143,7 +145,7 @@ def ray_kind(rec):
 
 # the step limiters that `refine` divides (Options.growth, dphib_max, dw_max): together they set
 # every fluid step, so dividing all three divides the time step wherever it is controlled
-REFINED_STEP = ("growth", "dphib_max", "dw_max", "dphib_sub_max")
+REFINED_STEP = ("growth", "dphib_max", "dw_max", "dphib_sub_max", "dphib_fall_max")
 # solver Options a ladder's spec may set (phasemap.time_ladder, space_ladder); ray_spec never
 # writes them
 LADDER_OPTIONS = ("dphib_sub_max", "explicit_upto", "subcells_empty")
@@ -192,7 +194,8 @@ def ray_options(spec):
                          plug_entry_max=s["plug_entry_max"], plug_tip_min=s["plug_tip_min"],
                          transport=s["transport"], blocking_at=s["blocking_at"],
                          transport_stepping=s["transport_stepping"], coupling=s["coupling"],
-                         plug_length=s["plug_length"], stop_at_plug=True,
+                         plug_length=s["plug_length"], dphib_fall_max=s["dphib_fall_max"],
+                         stop_at_plug=True,
                          stop_at_arrest=s["stop_at_arrest"], max_steps=400_000,
                          **mesh,
                          **{k: spec[k] for k in LADDER_OPTIONS if k in spec})
@@ -203,7 +206,8 @@ def ray_options(spec):
 # numerics, the start and particle inlet, and the ray's step budget and arrest rule
 NUMERICS = ("scheme", "mesh", "n", "n_tip", "tip_ratio", "dx", "subcells", "start",
             "inlet_blocking", "plug_phib", "plug_entry_max", "plug_tip_min", "plug_length",
-            "transport", "blocking_at", "transport_stepping", "coupling", "max_steps",
+            "transport", "blocking_at", "transport_stepping", "coupling", "dphib_fall_max",
+            "max_steps",
             "stop_at_arrest")
 
 

@@ -148,9 +148,10 @@ def test_ray_spec_carries_the_leakoff_keys():
     assert (s["C"], s["Qn"], s["fluid_inlet"], s["Qr"]) == (0.05, 1.0, "pressure", 0.0)
     assert (s["start"], s["t_max"], s["stop_at_arrest"]) == ("griffith", 30.0, True)
     # a converged spec names no scheme, subcells only when it is not 1, coupling only when it
-    # is not split and plug_length only when it is not 0 (so that the specs, and their
-    # run-store hashes, of plans without them are as before them)
-    assert set(SPEC_DEFAULTS) - {"scheme", "subcells", "coupling", "plug_length"} <= set(s)
+    # is not split, plug_length and dphib_fall_max only when they are not 0 (so that the specs,
+    # and their run-store hashes, of plans without them are as before them)
+    assert set(SPEC_DEFAULTS) - {"scheme", "subcells", "coupling", "plug_length",
+                                 "dphib_fall_max"} <= set(s)
     assert [x["C"] for x in jobs.sweep_specs(plan)] == [0.0] * len(plan.lams()) + [0.05] * len(plan.lams())
 
 

@@ -382,6 +382,25 @@ def test_plan_coupling_reaches_the_rays_options_and_only_then_the_spec():
         assert e.value.param == "coupling"
 
 
+def test_plan_fall_limit_reaches_the_rays_options_and_only_then_the_spec():
+    """dphib_fall_max > 0 reaches every ray's Options (and `phasemap run --plan`'s numerics);
+    0, the Options default, writes nothing into the spec, so the specs (and run-store hashes)
+    of a plan without it are as before; bad values name the key."""
+    from sweeps.rays import plan_numerics, ray_options, ray_spec
+    plain = ray_spec(load(PLANS / "leakoff.toml", ["dphib_fall_max=0"]), 22.5, 0.2, 0.1,
+                     what="plug")
+    assert "dphib_fall_max" not in plain and ray_options(plain).dphib_fall_max == 0.0
+    plan = load(PLANS / "leakoff.toml", ["dphib_fall_max=inf"])
+    spec = ray_spec(plan, 22.5, 0.2, 0.1, what="plug")
+    assert spec["dphib_fall_max"] == float("inf") and ray_options(spec).dphib_fall_max == float("inf")
+    assert {k: v for k, v in spec.items() if k != "dphib_fall_max"} == plain
+    assert plan_numerics(plan, 200.0)["dphib_fall_max"] == float("inf")
+    for bad in ("dphib_fall_max=-0.01", "dphib_fall_max=nan", "dphib_fall_max='x'"):
+        with pytest.raises(InputError) as e:
+            load(PLANS / "leakoff.toml", [bad])
+        assert e.value.param == "dphib_fall_max"
+
+
 def test_plan_plug_length_reaches_the_rays_options_and_only_then_the_spec():
     """plug_length > 0 marks each ray's plug by the deposit's packed length instead of the
     jammed cell (Options.plug_length); 0, the default, writes nothing into the spec. Bad values

@@ -8,7 +8,9 @@ import dataclasses
 import pytest
 
 from solver.params import InputError
-from solver.simulate import Options, simulate
+import numpy as np
+
+from solver.simulate import Options, phib_change, simulate
 from sweeps.plan import load
 from sweeps.rays import ray_options, ray_params, ray_spec, refine_options, refine_step
 from phasemap.cli_maps import PLANS
@@ -19,7 +21,9 @@ from phasemap.time_ladder import richardson
 @pytest.mark.parametrize("key,bad", [("dphib_sub_max", -0.1), ("dphib_sub_max", float("nan")),
                                      ("dphib_sub_max", float("inf")), ("explicit_upto", -1),
                                      ("explicit_upto", 1.5), ("coupling", "implicit"),
-                                     ("coupling", "midpoint")])   # the latter at subcells 1
+                                     ("coupling", "midpoint"),    # the latter at subcells 1
+                                     ("dphib_fall_max", -0.01),
+                                     ("dphib_fall_max", float("nan"))])
 def test_step_knobs_refuse_bad_values_naming_them(key, bad):
     with pytest.raises(InputError) as e:
         Options(**{key: bad})
@@ -27,10 +31,11 @@ def test_step_knobs_refuse_bad_values_naming_them(key, bad):
 
 
 def test_refine_step_divides_the_step_limits_and_keeps_the_mesh():
-    opt = Options(n=24, n_tip=8, subcells=4, dphib_sub_max=0.04, l_end=2.0)
+    opt = Options(n=24, n_tip=8, subcells=4, dphib_sub_max=0.04, dphib_fall_max=0.05,
+                  l_end=2.0)
     got = refine_step(opt, 4)
     assert (got.n, got.n_tip, got.tip_ratio, got.subcells) == (24, 8, opt.tip_ratio, 4)
-    for k in ("growth", "dphib_max", "dw_max", "dphib_sub_max"):
+    for k in ("growth", "dphib_max", "dw_max", "dphib_sub_max", "dphib_fall_max"):
         assert getattr(got, k) == getattr(opt, k) / 4
     assert got.max_steps == 4 * opt.max_steps
     assert refine_step(opt, 1) is opt
@@ -194,3 +199,40 @@ def test_midpoint_coupling_has_a_fraction_of_the_split_step_error():
     assert mid.particle_mass_error < 1e-12
     # the predictor's transport is counted in the work, not in the state
     assert mid.transport_work > 1.5 * split.transport_work * mid.n_steps / split.n_steps
+
+
+def test_phib_change_reads_a_fall_by_its_own_limit():
+    """The limiter's reading of a step's phibar change (Options.dphib_fall_max): by default the
+    largest |change| (the arithmetic of before, exactly); with a fall limit the largest rise and
+    the largest fall scaled by dphib_max / dphib_fall_max; with inf the rises alone."""
+    before = np.array([0.0, 0.5, 0.95, 0.3])
+    after = np.array([0.004, 0.49, 0.25, 0.3])          # rise 0.004, falls 0.01 and 0.7
+    opt = Options(l_end=2.0)
+    assert phib_change(after, before, opt) == float(np.max(np.abs(after - before)))
+    got = phib_change(after, before, dataclasses.replace(opt, dphib_fall_max=0.05))
+    assert got == pytest.approx(0.7 * 0.01 / 0.05, rel=1e-12)
+    assert phib_change(after, before, dataclasses.replace(opt, dphib_fall_max=float("inf"))) \
+        == pytest.approx(0.004, rel=1e-12)
+    assert phib_change(before, before, dataclasses.replace(opt, dphib_fall_max=0.05)) == 0.0
+
+
+@pytest.mark.slow
+def test_a_looser_fall_limit_costs_fewer_steps_at_no_larger_step_error():
+    """The plan's fall limit (dphib_fall_max = 0.05, five times the rise limit) on lam = 53.35,
+    C = 0.03, a tip plug after the crack has grown to 7 l0, where most of the default's steps are
+    set by the tip pile's rear edge falling across the sub-cells (README "Time steps of the
+    transport"). The reference is the default limiter at half the plan's step; the fall limit's
+    plug time at the plan's step must be no farther from it than the default's own at that step
+    (measured 0.3 % against 0.9 %), the kind kept, in at most 3/4 of the default's steps
+    (measured 0.6: a count, not a time)."""
+    prm, opt = _plan_ray(53.35, 0.03, dphib_fall_max=0.0)
+    ref = simulate(prm, refine_step(opt, 2))
+    default = simulate(prm, opt)
+    fall = simulate(prm, dataclasses.replace(opt, dphib_fall_max=0.05))
+    assert ref.plug == default.plug == fall.plug == "tip"
+    t_ref = ref.event("plug")["t"]
+    e_default = abs(default.event("plug")["t"] / t_ref - 1.0)
+    e_fall = abs(fall.event("plug")["t"] / t_ref - 1.0)
+    assert e_fall <= e_default, (e_fall, e_default)
+    assert fall.n_steps <= 0.75 * default.n_steps, (fall.n_steps, default.n_steps)
+    assert fall.particle_mass_error < 1e-12
