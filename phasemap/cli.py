@@ -689,7 +689,10 @@ def build_report(phys, opt, res, values, case, error=None):
                     "transport_stepping": opt.transport_stepping,
                     "blocking_at": opt.blocking_at, "inlet_blocking": opt.inlet_blocking,
                     "plug_phib": opt.plug_phib, "subcells": int(opt.subcells),
-                    "coupling": opt.coupling, "plan": values.get("plan_name")},
+                    "coupling": opt.coupling,
+                    # the step limiter's bound on a fall of phibar: 0 = dphib_max's, null = none
+                    "dphib_fall_max": _finite_or_none(opt.dphib_fall_max),
+                    "plan": values.get("plan_name")},
         "series": series,
     }
 

@@ -190,6 +190,9 @@ def cube_resolution(ds):
                             or SCHEME_DEFAULTS[plan.get("scheme", "converged")]["transport"])
         out["transport_stepping"] = plan.get("transport_stepping") or Plan.transport_stepping
         out["coupling"] = plan.get("coupling") or Plan.coupling
+        # a sub-cell's phibar fall per step: 0 = the rise limit's (a plan from before the key)
+        fall = float(plan.get("dphib_fall_max", Plan.dphib_fall_max))
+        out["dphib_fall_max"] = None if math.isinf(fall) else fall
     return out
 
 

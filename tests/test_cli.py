@@ -541,7 +541,7 @@ def test_subcells_reach_the_options_and_the_json(capsys):
     assert code == 0, err
     d = json.loads(out)
     assert d["options"]["subcells"] == 4 and d["status"] == "success"
-    assert d["options"]["coupling"] == "split"
+    assert d["options"]["coupling"] == "split" and d["options"]["dphib_fall_max"] == 0.0
     code, out, err = main_io(capsys, "run", "--case", "table2-midplug", "--subcells", "4",
                              "--coupling", "midpoint", "--t-end", "2", "--json")
     assert code == 0, err

@@ -404,7 +404,7 @@ def test_predict_on_a_C_slice(syn):
     assert out["cube_resolution"] == dict(n=8, n_tip=2, tip_cell=SYN_PLAN.tip_cell,
                                           tip_ratio=SYN_PLAN.tip_ratio, subcells=1,
                                           transport="godunov", transport_stepping="implicit",
-                                          coupling="split")
+                                          coupling="split", dphib_fall_max=0.0)
 
 
 def test_predict_names_the_cubes_subcells(syn):
@@ -417,6 +417,10 @@ def test_predict_names_the_cubes_subcells(syn):
                       for lam, k in zip(LAMS, kinds)], LAMBDA_C)
     res = predict(ds, lam=10.0, Phi=0.2, C=0.1)["cube_resolution"]
     assert res["subcells"] == 32 and res["transport"] == "muscl"
+    ds = _cube.build(replace(SYN_PLAN, subcells=32, transport="muscl", dphib_fall_max=0.05),
+                     [fake_record(SYN_PLAN, lam, P, C, k) for (P, C), kinds in KINDS.items()
+                      for lam, k in zip(LAMS, kinds)], LAMBDA_C)
+    assert predict(ds, lam=10.0, Phi=0.2, C=0.1)["cube_resolution"]["dphib_fall_max"] == 0.05
     bare = ds.copy()
     del bare.attrs["plan"]
     assert predict(bare, lam=10.0, Phi=0.2, C=0.1)["cube_resolution"] is None
