@@ -692,6 +692,7 @@ def build_report(phys, opt, res, values, case, error=None):
                     "coupling": opt.coupling,
                     # the step limiter's bound on a fall of phibar: 0 = dphib_max's, null = none
                     "dphib_fall_max": _finite_or_none(opt.dphib_fall_max),
+                    "dw_thin": opt.dw_thin,
                     "plan": values.get("plan_name")},
         "series": series,
     }

@@ -374,7 +374,8 @@ def leakoff_plan_resolution_rows(ladder=(1, 2), cases=LEAKOFF_PLAN_CASES):
     return leakoff_rows(cases, ladder=tuple((f, plan.transport) for f in ladder), sensitivity=False,
                         resolution=dict(subcells=plan.subcells, stop_at_plug=True,
                                         transport_stepping=plan.transport_stepping,
-                                        dphib_fall_max=plan.dphib_fall_max))
+                                        dphib_fall_max=plan.dphib_fall_max,
+                                        dw_thin=plan.dw_thin))
 
 
 def _leakoff_options(base, f, t_end, **kw):

@@ -193,6 +193,7 @@ def cube_resolution(ds):
         # a sub-cell's phibar fall per step: 0 = the rise limit's (a plan from before the key)
         fall = float(plan.get("dphib_fall_max", Plan.dphib_fall_max))
         out["dphib_fall_max"] = None if math.isinf(fall) else fall
+        out["dw_thin"] = float(plan.get("dw_thin", Plan.dw_thin))
     return out
 
 

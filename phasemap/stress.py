@@ -22,7 +22,8 @@
   a tenth of the cases without sub-cells, on a fourth stream, the fixed elements (mesh "fixed",
   dx from FIXED_DX: the paper's mesh under the converged model's physics), and a quarter, on a
   fifth stream, limit a fall of phibar per step by its own bound (Options.dphib_fall_max from
-  FALL_CHOICES: the leak-off plan's 0.05, or unlimited).
+  FALL_CHOICES: the leak-off plan's 0.05, or unlimited), and a quarter, on a sixth, count thin
+  cells against a larger share of the widest opening (Options.dw_thin from THIN_CHOICES).
 `check(result)` says which invariant a Result violates (True = violated), see INVARIANTS;
 `run_stress(n, seed, workers)` runs them all (in worker processes when workers > 1) and sums up.
 A pressure above P_w at a record whose inlet flux is negative is backflow out of the fracture
@@ -85,6 +86,9 @@ FIXED_DX = (0.05, 0.1, 0.25)   # element sizes in l0 (l0 / dx an integer, at mos
 FALL_SHARE = 0.25          # cases whose step limiter reads a phibar fall by its own bound
 FALL_STREAM = 17           # (Options.dphib_fall_max: the leak-off plan's 0.05, or unlimited)
 FALL_CHOICES = (0.05, math.inf)
+THIN_SHARE = 0.25          # cases whose opening limit counts thin cells against a larger share
+THIN_STREAM = 19           # of the widest opening (Options.dw_thin: the leak-off plan's 0.01,
+THIN_CHOICES = (0.01, 0.1)     # and ten times that)
 
 
 # ---------------------------------------------------------------------------------- cases
@@ -239,6 +243,10 @@ def cases(n, seed=0):
     for case in out:
         if fall.random() < FALL_SHARE:
             case["options"]["dphib_fall_max"] = float(fall.choice(FALL_CHOICES))
+    thin = np.random.default_rng([seed, THIN_STREAM])
+    for case in out:
+        if thin.random() < THIN_SHARE:
+            case["options"]["dw_thin"] = float(thin.choice(THIN_CHOICES))
     return out
 
 

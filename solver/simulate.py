@@ -137,6 +137,10 @@ class Options:
     were set by the rear edge of the tip pile (phibar 0.95 to 0.25 within one sub-cell)
     sweeping tipward over the sub-cells, each sub-cell's fall taking 70 steps of 0.01, while
     the plug is a rise to plug_phib (README "Time steps of the transport").
+    dw_thin: with leak-off, the opening change the step limiter dw_max reads is relative to
+    max(w, dw_thin x the widest w) (solver.flow.step_changes; default flow.DW_THIN = 1e-3):
+    a cell that leak-off drains towards its floor holds little of the crack's fluid, and its
+    relative change would otherwise set the step (README "Time steps of the transport").
     explicit_upto: with implicit transport stepping, a step that the explicit kernel covers in
     at most this many CFL sub-steps is left to it (IMPLICIT_EXPLICIT_UPTO, the default); 0:
     every step implicit.
@@ -192,6 +196,7 @@ class Options:
     subcells: int = 1
     dphib_sub_max: float = 0.0
     dphib_fall_max: float = 0.0
+    dw_thin: float = flow.DW_THIN
     explicit_upto: int = IMPLICIT_EXPLICIT_UPTO
     coupling: str = "split"
     subcells_empty: int = 0
@@ -255,6 +260,9 @@ class Options:
         if not (self.dphib_fall_max >= 0.0):            # also refuses NaN; inf: falls unlimited
             raise InputError("dphib_fall_max", ">= 0 (0: dphib_max on falls too; inf: falls "
                              "unlimited)", self.dphib_fall_max)
+        if not (0.0 <= self.dw_thin < 1.0):             # also refuses NaN
+            raise InputError("dw_thin", "in [0, 1) (a share of the widest cell's opening)",
+                             self.dw_thin)
         if not (isinstance(self.explicit_upto, (int, np.integer)) and self.explicit_upto >= 0):
             raise InputError("explicit_upto", "an integer >= 0", self.explicit_upto)
         if self.coupling not in COUPLINGS:
@@ -920,7 +928,7 @@ def simulate(params, options=None):
     # the leak-off tip asymptote's tables are built (once per process) only when they are used
     tables = tip_leakoff.tables() if prm.C0 > 0.0 else tip_leakoff.NO_TABLES
     predictor = _Predictor()
-    thin_share = flow.DW_THIN if prm.C0 > 0.0 else 0.0   # the step measure's thin cells (flow)
+    thin_share = opt.dw_thin if prm.C0 > 0.0 else 0.0    # the step measure's thin cells (flow)
 
     def record(q_in, propagating):
         rec["t"].append(t)

@@ -55,6 +55,9 @@ overrides replace (values in TOML syntax: `Phi=[0.1,0.2]`, `n=32`, `name="x"`):
     dphib_fall_max  0 (default): the step limiter dphib_max on a fall of a sub-cell's phibar
                 as on a rise; > 0 (inf: unlimited): the largest fall per step instead
                 (Options.dphib_fall_max; README "Time steps of the transport")
+    dw_thin     with leak-off, the share of the widest cell's opening below which a cell's
+                opening change counts against dw_max relative to that share, not to itself
+                (Options.dw_thin; default 1e-3, solver.flow.DW_THIN)
     plug_length 0 (default): the plug is the first jammed cell (phibar >= plug_phib); > 0, in
                 [0, 1): instead the deposit's packed length reaching plug_length l
                 (Options.plug_length; a comparison criterion, README "Second-order transport
@@ -95,6 +98,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
+from solver.flow import DW_THIN
 from solver.params import INLETS, InputError
 from solver.simulate import (BLOCKING_AT, PAPER, SCHEMES, STARTS, TRANSPORT_STEPPING, TRANSPORTS,
                              Options, n_tip_max)
@@ -137,6 +141,7 @@ class Plan:
     transport_stepping: str = "implicit"
     coupling: str = "split"
     dphib_fall_max: float = 0.0
+    dw_thin: float = DW_THIN
     plug_length: float = 0.0
     plug_entry_max: float = 1.0 / 3.0
     plug_tip_min: float = 2.0 / 3.0
@@ -261,6 +266,11 @@ def _check(p):
     _floats("plug_length", p.plug_length, 0.0, 1.0, lo_open=False)
     object.__setattr__(p, "plug_length", float(p.plug_length))
     try:
+        object.__setattr__(p, "dw_thin", float(p.dw_thin))
+    except (TypeError, ValueError):
+        raise InputError("dw_thin", "in [0, 1) (a share of the widest cell's opening)",
+                         p.dw_thin) from None
+    try:
         object.__setattr__(p, "dphib_fall_max", float(p.dphib_fall_max))
     except (TypeError, ValueError):
         raise InputError("dphib_fall_max", ">= 0 (0: dphib_max on falls too; inf: falls "
@@ -271,7 +281,7 @@ def _check(p):
     Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
             mesh="fixed" if p.scheme == "paper" else "bounded", dx=p.dx, l_end=p.l_max,
             subcells=p.subcells, coupling=p.coupling, plug_length=p.plug_length,
-            dphib_fall_max=p.dphib_fall_max,
+            dphib_fall_max=p.dphib_fall_max, dw_thin=p.dw_thin,
             plug_phib=p.plug_phib)
     _check_leakoff(p)
     if p.scheme == "converged":          # the paper scheme's fixed elements have no grading

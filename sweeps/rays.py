@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 
+from solver.flow import DW_THIN
 from solver.params import Dimensionless, InputError
 from solver.simulate import (FAILED, JAM_MECHANISMS, n_tip_max, scheme_options, simulate,
                              tip_graded_faces)
@@ -77,6 +78,8 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
             spec["coupling"] = plan.coupling
         if plan.dphib_fall_max != 0.0:   # likewise
             spec["dphib_fall_max"] = plan.dphib_fall_max
+        if plan.dw_thin != DW_THIN:      # likewise
+            spec["dw_thin"] = plan.dw_thin
     if plan.plug_length > 0.0:           # likewise: the jammed cell's specs keep their hash
         spec["plug_length"] = plan.plug_length
     return spec
@@ -88,7 +91,8 @@ def ray_spec(plan, lam, Phi, C=0.0, *, what="trajectory"):
 SPEC_DEFAULTS = dict(C=0.0, fluid_inlet="pressure", Qr=0.0, Qn=math.inf, start="closed",
                      t_max=math.inf, stop_at_arrest=False, plug_entry_max=0.5, plug_tip_min=0.5,
                      scheme="converged", transport_stepping="explicit", tip_ratio=1.5,
-                     subcells=1, coupling="split", plug_length=0.0, dphib_fall_max=0.0)
+                     subcells=1, coupling="split", plug_length=0.0, dphib_fall_max=0.0,
+                     dw_thin=DW_THIN)
 
 
 def positions(spec):
@@ -195,6 +199,7 @@ def ray_options(spec):
                          transport=s["transport"], blocking_at=s["blocking_at"],
                          transport_stepping=s["transport_stepping"], coupling=s["coupling"],
                          plug_length=s["plug_length"], dphib_fall_max=s["dphib_fall_max"],
+                         dw_thin=s["dw_thin"],
                          stop_at_plug=True,
                          stop_at_arrest=s["stop_at_arrest"], max_steps=400_000,
                          **mesh,
@@ -207,6 +212,7 @@ def ray_options(spec):
 NUMERICS = ("scheme", "mesh", "n", "n_tip", "tip_ratio", "dx", "subcells", "start",
             "inlet_blocking", "plug_phib", "plug_entry_max", "plug_tip_min", "plug_length",
             "transport", "blocking_at", "transport_stepping", "coupling", "dphib_fall_max",
+            "dw_thin",
             "max_steps",
             "stop_at_arrest")
 

@@ -151,7 +151,7 @@ def test_ray_spec_carries_the_leakoff_keys():
     # is not split, plug_length and dphib_fall_max only when they are not 0 (so that the specs,
     # and their run-store hashes, of plans without them are as before them)
     assert set(SPEC_DEFAULTS) - {"scheme", "subcells", "coupling", "plug_length",
-                                 "dphib_fall_max"} <= set(s)
+                                 "dphib_fall_max", "dw_thin"} <= set(s)
     assert [x["C"] for x in jobs.sweep_specs(plan)] == [0.0] * len(plan.lams()) + [0.05] * len(plan.lams())
 
 
@@ -404,7 +404,7 @@ def test_predict_on_a_C_slice(syn):
     assert out["cube_resolution"] == dict(n=8, n_tip=2, tip_cell=SYN_PLAN.tip_cell,
                                           tip_ratio=SYN_PLAN.tip_ratio, subcells=1,
                                           transport="godunov", transport_stepping="implicit",
-                                          coupling="split", dphib_fall_max=0.0)
+                                          coupling="split", dphib_fall_max=0.0, dw_thin=1e-3)
 
 
 def test_predict_names_the_cubes_subcells(syn):

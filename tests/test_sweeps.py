@@ -401,6 +401,24 @@ def test_plan_fall_limit_reaches_the_rays_options_and_only_then_the_spec():
         assert e.value.param == "dphib_fall_max"
 
 
+def test_plan_thin_share_reaches_the_rays_options_and_only_then_the_spec():
+    """dw_thin other than the Options' 1e-3 (the leak-off plan's 0.01) reaches every ray's
+    Options and `phasemap run --plan`'s numerics; the default writes nothing into the spec
+    (the run-store hashes of plans without it are as before); bad values name the key."""
+    from sweeps.rays import plan_numerics, ray_options, ray_spec
+    plain = ray_spec(load(PLANS / "leakoff.toml", ["dw_thin=0.001"]), 53.35, 0.2, 0.3,
+                     what="plug")
+    assert "dw_thin" not in plain and ray_options(plain).dw_thin == 1e-3
+    plan = load(PLANS / "leakoff.toml")
+    spec = ray_spec(plan, 53.35, 0.2, 0.3, what="plug")
+    assert spec["dw_thin"] == 0.01 == ray_options(spec).dw_thin == plan_numerics(plan, 200.0)["dw_thin"]
+    assert {k: v for k, v in spec.items() if k != "dw_thin"} == plain
+    for bad in ("dw_thin=-0.01", "dw_thin=1.0", "dw_thin=nan", "dw_thin='x'"):
+        with pytest.raises(InputError) as e:
+            load(PLANS / "leakoff.toml", [bad])
+        assert e.value.param == "dw_thin"
+
+
 def test_plan_plug_length_reaches_the_rays_options_and_only_then_the_spec():
     """plug_length > 0 marks each ray's plug by the deposit's packed length instead of the
     jammed cell (Options.plug_length); 0, the default, writes nothing into the spec. Bad values

@@ -23,7 +23,9 @@ from phasemap.time_ladder import richardson
                                      ("explicit_upto", 1.5), ("coupling", "implicit"),
                                      ("coupling", "midpoint"),    # the latter at subcells 1
                                      ("dphib_fall_max", -0.01),
-                                     ("dphib_fall_max", float("nan"))])
+                                     ("dphib_fall_max", float("nan")),
+                                     ("dw_thin", -0.01), ("dw_thin", 1.0),
+                                     ("dw_thin", float("nan"))])
 def test_step_knobs_refuse_bad_values_naming_them(key, bad):
     with pytest.raises(InputError) as e:
         Options(**{key: bad})
@@ -236,3 +238,22 @@ def test_a_looser_fall_limit_costs_fewer_steps_at_no_larger_step_error():
     assert e_fall <= e_default, (e_fall, e_default)
     assert fall.n_steps <= 0.75 * default.n_steps, (fall.n_steps, default.n_steps)
     assert fall.particle_mass_error < 1e-12
+
+
+def test_a_larger_thin_share_costs_fewer_steps_at_the_same_step_error():
+    """Options.dw_thin (the leak-off plan's 0.01, the Options' 1e-3 before): on a static-crack
+    entry plug at C = 0.3 (lam = 53.35, the plan's mesh and fall limit) most steps
+    were set by cells that leak-off drains towards their floor, relative to their own small
+    opening. With the larger share the plug time must stay within the default's own step error
+    (its distance from the default at step / 2: measured 0.07 % against 0.13 %; the two agree
+    within 0.07 % at every step of the ladder / 1, 2, 4, README "Time steps of the transport"),
+    the kind kept, in fewer steps (measured 0.57x: a count, not a time)."""
+    prm, opt = _plan_ray(53.35, 0.3, dw_thin=1e-3)
+    default = simulate(prm, opt)
+    half = simulate(prm, refine_step(opt, 2))
+    thin = simulate(prm, dataclasses.replace(opt, dw_thin=0.01))
+    assert default.plug == half.plug == thin.plug == "entry"
+    t_def, t_half, t_thin = (r.event("plug")["t"] for r in (default, half, thin))
+    assert abs(t_thin - t_def) <= abs(t_half - t_def), (t_thin, t_def, t_half)
+    assert thin.n_steps < 0.8 * default.n_steps, (thin.n_steps, default.n_steps)
+    assert thin.particle_mass_error < 1e-12 and abs(thin.mass_error) < 1e-10
