@@ -239,15 +239,18 @@ def cases(n, seed=0):
             opts = case["options"]
             del opts["n"], opts["n_tip"]
             opts.update(mesh="fixed", dx=float(fix.choice(FIXED_DX)))
-    fall = np.random.default_rng([seed, FALL_STREAM])
-    for case in out:
-        if fall.random() < FALL_SHARE:
-            case["options"]["dphib_fall_max"] = float(fall.choice(FALL_CHOICES))
-    thin = np.random.default_rng([seed, THIN_STREAM])
-    for case in out:
-        if thin.random() < THIN_SHARE:
-            case["options"]["dw_thin"] = float(thin.choice(THIN_CHOICES))
+    _draw_option(out, [seed, FALL_STREAM], FALL_SHARE, "dphib_fall_max", FALL_CHOICES)
+    _draw_option(out, [seed, THIN_STREAM], THIN_SHARE, "dw_thin", THIN_CHOICES)
     return out
+
+
+def _draw_option(out, stream, share, key, choices):
+    """Set the solver option `key` to one of `choices` on a `share` of the cases, drawn from a
+    random stream of its own (so every other draw of a case stays what it was before it)."""
+    rng = np.random.default_rng(stream)
+    for case in out:
+        if rng.random() < share:
+            case["options"][key] = float(rng.choice(choices))
 
 
 # ---------------------------------------------------------------------------------- checks

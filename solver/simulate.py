@@ -133,7 +133,7 @@ class Options:
     subcells = 1 the two are the same).
     dphib_fall_max: 0 (default): dphib_max limits a fall of a transport cell's phibar as it
     limits a rise; > 0 (inf allowed): the largest fall per step instead (the rises keep
-    dphib_max). Why a fall may be looser: on the propagating leak-off rays 85-95 % of the steps
+    dphib_max). Why a fall may be looser: on the propagating leak-off rays 75-96 % of the steps
     were set by the rear edge of the tip pile (phibar 0.95 to 0.25 within one sub-cell)
     sweeping tipward over the sub-cells, each sub-cell's fall taking 70 steps of 0.01, while
     the plug is a rise to plug_phib (README "Time steps of the transport").

@@ -265,17 +265,14 @@ def _check(p):
     object.__setattr__(p, "dx", float(p.dx))
     _floats("plug_length", p.plug_length, 0.0, 1.0, lo_open=False)
     object.__setattr__(p, "plug_length", float(p.plug_length))
-    try:
-        object.__setattr__(p, "dw_thin", float(p.dw_thin))
-    except (TypeError, ValueError):
-        raise InputError("dw_thin", "in [0, 1) (a share of the widest cell's opening)",
-                         p.dw_thin) from None
-    try:
-        object.__setattr__(p, "dphib_fall_max", float(p.dphib_fall_max))
-    except (TypeError, ValueError):
-        raise InputError("dphib_fall_max", ">= 0 (0: dphib_max on falls too; inf: falls "
-                         "unlimited)", p.dphib_fall_max) from None
-    object.__setattr__(p, "plug_length", float(p.plug_length))
+    # the step limiters' keys: numbers here, their ranges Options' (below)
+    for name, valid in (("dw_thin", "in [0, 1) (a share of the widest cell's opening)"),
+                        ("dphib_fall_max", ">= 0 (0: dphib_max on falls too; inf: falls "
+                                           "unlimited)")):
+        try:
+            object.__setattr__(p, name, float(getattr(p, name)))
+        except (TypeError, ValueError):
+            raise InputError(name, valid, getattr(p, name)) from None
     # the scheme's own rules (transport and scheme together, blocking_at, dx a divisor of l0,
     # a deposit criterion only with plug_phib above the deposit's concentration)
     Options(scheme=p.scheme, transport=p.transport, blocking_at=p.blocking_at,
