@@ -31,18 +31,26 @@ must use the same convention.
 Tabulation and interpolation
 ----------------------------
 Variable theta in [0, pi/2] with phib = sin^2(theta) (so sqrt(phib) = sin, sqrt(1 - phib) = cos);
-the uniform theta grid clusters nodes toward both phib -> 0 and phib -> 1.  Tabulated are the
-smooth, non-vanishing-at-the-jam functions
+theta clusters nodes toward both phib -> 0 and phib -> 1.  Tabulated are the smooth,
+non-vanishing-at-the-jam functions
 
     G_s(theta) = Q^s / (1 - phib)^{3/2},    G_p(theta) = Q^p / (1 - phib)^{3/2}
 
 (removing the Q ~ (1 - phib)^{3/2} jammed behaviour: both are analytic in cos(theta) at the jam),
-with their exact theta-derivatives from the parametrisation, and interpolated by cubic Hermite
-splines (C^1, O(h^4)); N_TABLE = 4096 cells.  Interpolation error vs the exact parametrisation
-<= 5e-9 relative (largest next to the jam), dQ/dphib <= 4e-7 relative (median 1e-10).  Against every row
-of the reference table: <= 1e-8 relative wherever its 13-digit phib resolves 1 - phib (the
-residual there is the reference's own ~5e-9 level), see tests/test_rheology.py.  The derivatives
-returned are the exact derivatives of the interpolant (consistent with finite differences).
+with their exact derivatives from the parametrisation, on a uniform grid of
+
+    z = sin(theta) - cos(theta) = sqrt(phib) - sqrt(1 - phib)  in [-1, 1],
+
+i.e. theta = pi/4 + arcsin(z/sqrt 2), analytic in z over the whole range (|z/sqrt 2| <= 0.71),
+with dz/dtheta = sin + cos in [1, sqrt 2]: the same clustering at both ends as a uniform theta
+grid, but a lookup needs two square roots and no inverse trigonometric function (2-2.5x
+cheaper than the arctan2 of a theta grid; the transport's residual is mostly these lookups).
+Interpolated by cubic Hermite splines (C^1, O(h^4)); N_TABLE = 4096 cells.  Interpolation
+error vs the exact parametrisation <= 5e-9 relative (largest next to the jam), dQ/dphib <= 4e-7
+relative (median 1e-10).  Against every row of the reference table: <= 1e-8 relative wherever
+its 13-digit phib resolves 1 - phib (the residual there is the reference's own ~5e-9 level),
+see tests/test_rheology.py.  The derivatives returned are the exact derivatives of the
+interpolant (consistent with finite differences).
 
 numba kernels (all @njit(cache=True, nogil=True), scalars in/out, tables frozen as constants)
 -----------------------------------------------------------------------------------------------
@@ -76,8 +84,8 @@ D_PERM = 8.0 * (1.0 - PHI_M) ** ALPHA / (3.0 * PHI_M)   # D of eq. (2.8), ~0.123
 M_BLOCK = 3.0                      # M of eq. (2.7)
 X_MIN = 1e-12                      # floor on w/a in Qhat
 
-N_TABLE = 4096                     # Hermite cells in theta
-_H = 0.5 * np.pi / N_TABLE
+N_TABLE = 4096                     # Hermite cells in z = sin(theta) - cos(theta)
+_HZ = 2.0 / N_TABLE
 
 _B25 = 2.5 * PHI_M
 _DMU = MU2 - MU1
@@ -240,9 +248,19 @@ def _g_values(s):
     return theta, gs, dgs, gp, dgp
 
 
+def _table_theta(z):
+    """theta of the table node z: sin(theta) - cos(theta) = z, i.e. theta = pi/4 + arcsin(z/sqrt 2)
+    (analytic on [-1, 1], ends exact)."""
+    th = 0.25 * np.pi + np.arcsin(z / np.sqrt(2.0))
+    th[0], th[-1] = 0.0, 0.5 * np.pi
+    return th
+
+
 def _build_tables():
+    """(z, G_s, dG_s/dz, G_p, dG_p/dz) at the N_TABLE + 1 uniform nodes z_j = -1 + j _HZ."""
     n = N_TABLE
-    th = _H * np.arange(n + 1)
+    z = -1.0 + _HZ * np.arange(n + 1)
+    th = _table_theta(z)
     tw = _solve_tw(th[-2:0:-1])                          # increasing t_w <-> decreasing theta
     _, gs_i, dgs_i, gp_i, dgp_i = (v[::-1] for v in _g_values(_state_cum(tw)))
     gs = np.empty(n + 1)
@@ -261,18 +279,20 @@ def _build_tables():
     gp[-1] = gp_e[0] + d * dgp_e[0]
     dgs[-1] = dgs_e[0] + d * (dgs_e[0] - dgs_e[1]) / (th_e[0] - th_e[1])
     dgp[-1] = dgp_e[0] + d * (dgp_e[0] - dgp_e[1]) / (th_e[0] - th_e[1])
-    return th, gs, dgs, gp, dgp
+    dth_dz = 1.0 / np.sqrt(2.0 - z * z)                  # the chain rule to the table variable
+    return z, gs, dgs * dth_dz, gp, dgp * dth_dz
 
 
-_TH, _GS, _DGS, _GP, _DGP = _build_tables()
-for _a in (_TH, _GS, _DGS, _GP, _DGP):
+_Z, _GS, _DGS, _GP, _DGP = _build_tables()
+for _a in (_Z, _GS, _DGS, _GP, _DGP):
     _a.setflags(write=False)
-# d G/d phib at phib = 0 from the cell-0 cubic (G = y0 + c2 theta^2 + ..., phib ~ theta^2)
-_C2S = float((3.0 * (_GS[1] - _GS[0]) / _H - 2.0 * _DGS[0] - _DGS[1]) / _H)
-_C2P = float((3.0 * (_GP[1] - _GP[0]) / _H - 2.0 * _DGP[0] - _DGP[1]) / _H)
+# d G/d phib at phib = 0 from the cell-0 cubic (G = y0 + c2 (1 + z)^2 + ..., phib ~ (1 + z)^2)
+_C2S = float((3.0 * (_GS[1] - _GS[0]) / _HZ - 2.0 * _DGS[0] - _DGS[1]) / _HZ)
+_C2P = float((3.0 * (_GP[1] - _GP[0]) / _HZ - 2.0 * _DGP[0] - _DGP[1]) / _HZ)
 
 # Exposed (read-only) for tests / inspection
-TABLE_THETA = _TH
+TABLE_Z = _Z
+TABLE_THETA = _table_theta(_Z)
 TABLE_GS = _GS
 TABLE_GP = _GP
 
@@ -282,7 +302,8 @@ TABLE_GP = _GP
 # --------------------------------------------------------------------------------------------
 @njit(cache=True, nogil=True)
 def _lookup(phib):
-    """Clamp phib, return (cell i, local u in [0,1], sin, cos)."""
+    """Clamp phib, return (cell i, local u in [0,1], sin, cos): z = sin - cos needs no inverse
+    trigonometric function (module docstring)."""
     x = phib
     if not (x > 0.0):          # also catches NaN -> treated as 0
         x = 0.0
@@ -290,37 +311,38 @@ def _lookup(phib):
         x = 1.0
     sn = np.sqrt(x)
     cn = np.sqrt(1.0 - x)
-    th = np.arctan2(sn, cn)
-    i = int(th / _H)
+    r = (sn - cn + 1.0) / _HZ
+    i = int(r)
     if i > N_TABLE - 1:
         i = N_TABLE - 1
-    u = th / _H - i
+    u = r - i
     return i, u, sn, cn
 
 
 @njit(cache=True, nogil=True)
 def _hermite(y, d, i, u):
-    """Cubic Hermite value and theta-derivative in cell i at local coordinate u."""
+    """Cubic Hermite value and z-derivative in cell i at local coordinate u."""
     y0 = y[i]
     y1 = y[i + 1]
-    m0 = d[i] * _H
-    m1 = d[i + 1] * _H
+    m0 = d[i] * _HZ
+    m1 = d[i + 1] * _HZ
     u2 = u * u
     u3 = u2 * u
     v = (2.0 * u3 - 3.0 * u2 + 1.0) * y0 + (u3 - 2.0 * u2 + u) * m0 \
         + (-2.0 * u3 + 3.0 * u2) * y1 + (u3 - u2) * m1
     dv = ((6.0 * u2 - 6.0 * u) * y0 + (3.0 * u2 - 4.0 * u + 1.0) * m0
-          + (-6.0 * u2 + 6.0 * u) * y1 + (3.0 * u2 - 2.0 * u) * m1) / _H
+          + (-6.0 * u2 + 6.0 * u) * y1 + (3.0 * u2 - 2.0 * u) * m1) / _HZ
     return v, dv
 
 
 @njit(cache=True, nogil=True)
 def _q_from_g(g, dg, sn, cn, c2):
-    """Q = g cos^3 and dQ/dphib, with phib = sin^2(theta)."""
+    """Q = g cos^3 and dQ/dphib, with phib = sin^2(theta), z = sin - cos and
+    dz/dphib = (sin + cos) / (2 sin cos)."""
     c2n = cn * cn
     q = g * c2n * cn
     if sn > 0.0:
-        dq = dg * c2n / (2.0 * sn) - 1.5 * g * cn
+        dq = dg * c2n * (cn + sn) / (2.0 * sn) - 1.5 * g * cn
     else:
         dq = c2 - 1.5 * g
     return q, dq

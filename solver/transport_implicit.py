@@ -167,10 +167,12 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
         norm = residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, dL, dR, H)
     evals = 1
     last = np.inf                        # the last Newton update (relative, phibar units)
+    before = np.inf                      # the update before it, when both were full steps
+    full = False                         # the last update a full Newton step
     for _ in range(max_newton):
-        # converged: residual at the round-off of the totals and the last update small (the
+        # converged: residual at the round-off of the totals and the next update small (the
         # first alone would leave the smallest tip cells, ~1e-8 of the crack, unconverged)
-        if norm == 0.0 or (norm <= 1e-15 * scale and last <= 1e-10):
+        if norm == 0.0 or (norm <= 1e-15 * scale and next_update(last, before) <= 1e-10):
             return True, evals
         for i in range(n):
             rhs[i] = -H[i]
@@ -233,10 +235,28 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
                 dL[f] = dLt[f]
                 dR[f] = dRt[f]
         norm = nt
+        before = last if (full and alpha == 1.0) else np.inf
+        full = alpha == 1.0
         last = alpha * step
         if alpha == 1.0 and step <= 1e-12:   # a full step this small: quadratic convergence
             return True, evals
-    return norm <= 1e-15 * scale and last <= 1e-10, evals
+    return norm <= 1e-15 * scale and next_update(last, before) <= 1e-10, evals
+
+
+@njit(cache=True, nogil=True)
+def next_update(last, before):
+    """A bound on the Newton update after `last` (phibar units), from the two last updates.
+
+    Two full steps in a row that contract at order 1.5 or more (last <= before^1.5 and
+    last <= 0.1 before) put Newton in its quadratic range: the next update is about C last^2
+    with C = last / before^2, i.e. last^3 / before^2, taken as the bound when it is below
+    `last`. Otherwise (a damped step, a first step, a linear contraction, which this test
+    does not mistake for quadratic: 1e-8 then 1e-9 is not) the bound is `last` itself. Why:
+    the update that only confirmed convergence (typically 1e-2, 1e-4, 4e-9, then 5e-16, a
+    change at round-off) was a fifth of the transport's residual evaluations."""
+    if before < np.inf and last <= 0.1 * before and last <= before ** 1.5:
+        return min(last, last * (last / before) ** 2)
+    return last
 
 
 @njit(cache=True, nogil=True)

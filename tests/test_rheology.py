@@ -281,15 +281,20 @@ def test_hat_partials_vs_fd(pb, x):
     The FD step in phibar: 1e-5 of the distance to the jamming singularity at phibar = 1 (the
     scale on which Q^s, Q^p vary), at most half the distance to phibar = 0 (the domain's edge,
     where they are smooth). A step of 1e-5 phibar at phibar = 1e-5 (1e-10) put the quotient's
-    own round-off, eps |Q^s| / h ~ 2e-6, above the tolerance (it failed in the fresh environment of 2026-12-23)."""
+    own round-off, eps |Q^s| / h ~ 2e-6, above the tolerance (it failed in the fresh environment of 2026-12-23).
+    The same round-off bounds the x-quotient: where Qhat^p hardly depends on x (phibar = 1e-5,
+    x = 0.7: d ln Qhat^p / d ln x ~ 5e-6) the two values differ by ~1e6 ulps, so the quotient
+    is known only to ~ eps |Qhat| / hx (a few ulps of each value, over 2 hx): that is its
+    absolute allowance, 8 eps |v| / hx (2.2e-15 there, against dx = 5e-11)."""
     hp = min(1e-5 * (1.0 - pb), 0.5 * pb)
     hx = 1e-6 * x
+    eps = np.finfo(float).eps
     for fun in (rh.Qs_hat_d, rh.Qp_hat_d):
         v, dp, dx = fun(pb, x)
         fdp = (fun(pb + hp, x)[0] - fun(pb - hp, x)[0]) / (2 * hp)
         fdx = (fun(pb, x + hx)[0] - fun(pb, x - hx)[0]) / (2 * hx)
         assert dp == pytest.approx(fdp, rel=1e-6, abs=1e-10 * abs(v))
-        assert dx == pytest.approx(fdx, rel=1e-6, abs=1e-10 * abs(v))
+        assert dx == pytest.approx(fdx, rel=1e-6, abs=1e-10 * abs(v) + 8.0 * eps * abs(v) / hx)
         assert v == fun(pb, x)[0]
     assert rh.Qs_hat(pb, x) == rh.Qs_hat_d(pb, x)[0] and rh.Qp_hat(pb, x) == rh.Qp_hat_d(pb, x)[0]
     a = 0.2
