@@ -42,14 +42,19 @@ with their exact derivatives from the parametrisation, on a uniform grid of
     z = sin(theta) - cos(theta) = sqrt(phib) - sqrt(1 - phib)  in [-1, 1],
 
 i.e. theta = pi/4 + arcsin(z/sqrt 2), analytic in z over the whole range (|z/sqrt 2| <= 0.71),
-with dz/dtheta = sin + cos in [1, sqrt 2]: the same clustering at both ends as a uniform theta
-grid, but a lookup needs two square roots and no inverse trigonometric function (2-2.5x
-cheaper than the arctan2 of a theta grid; the transport's residual is mostly these lookups).
-Interpolated by cubic Hermite splines (C^1, O(h^4)); N_TABLE = 4096 cells.  Interpolation
-error vs the exact parametrisation <= 5e-9 relative (largest next to the jam), dQ/dphib <= 4e-7
-relative (median 1e-10).  Against every row of the reference table: <= 1e-8 relative wherever
-its 13-digit phib resolves 1 - phib (the residual there is the reference's own ~5e-9 level),
-see tests/test_rheology.py.  The derivatives returned are the exact derivatives of the
+with dz/dtheta = sin + cos in [1, sqrt 2]: clustered at both ends as a uniform theta grid is,
+its end cells 4/pi coarser in theta at equal cell count (so N_TABLE = 5216 = 4096 * 4/pi keeps
+the end cells of the former 4096-cell theta grid), but a lookup needs two square roots and no
+inverse trigonometric function (28-35 ns against 70-75 ns with the arctan2 of a theta grid; the
+transport's residual is mostly these lookups).  1 + z is formed as sqrt(phib) + phib/(1 + cos),
+not sqrt(phib) - cos + 1, which would lose sqrt(phib) to round-off (Q^p 23 % off at phib =
+1e-32, 0 below 3e-33).  Interpolated by cubic Hermite splines (C^1, O(h^4)).  Interpolation
+error vs the exact parametrisation <= 3e-9 relative where 1 - phib > 1e-6 (largest next to the
+jam), except dilute Q^p: 2e-7 relative for phib < 1e-6 (G_p is not even in 1 + z, so the
+cell-0 cubic's (1 + z)^2 coefficient, dQ^p/dphib at 0, carries an O(h^2) error: 1.2 phi_m to
+2e-7); dQ/dphib <= 4e-7 relative.  Against every row of the reference table: <= 1e-8 relative
+wherever its 13-digit phib resolves 1 - phib (the residual there is the reference's own ~5e-9
+level), see tests/test_rheology.py.  The derivatives returned are the exact derivatives of the
 interpolant (consistent with finite differences).
 
 numba kernels (all @njit(cache=True, nogil=True), scalars in/out, tables frozen as constants)
@@ -84,8 +89,8 @@ D_PERM = 8.0 * (1.0 - PHI_M) ** ALPHA / (3.0 * PHI_M)   # D of eq. (2.8), ~0.123
 M_BLOCK = 3.0                      # M of eq. (2.7)
 X_MIN = 1e-12                      # floor on w/a in Qhat
 
-N_TABLE = 4096                     # Hermite cells in z = sin(theta) - cos(theta)
-_HZ = 2.0 / N_TABLE
+N_TABLE = 5216                     # Hermite cells in z = sin(theta) - cos(theta): ~4096 * 4/pi,
+_HZ = 2.0 / N_TABLE                # the end cells as fine in theta as a 4096-cell theta grid's
 
 _B25 = 2.5 * PHI_M
 _DMU = MU2 - MU1
@@ -311,7 +316,8 @@ def _lookup(phib):
         x = 1.0
     sn = np.sqrt(x)
     cn = np.sqrt(1.0 - x)
-    r = (sn - cn + 1.0) / _HZ
+    r = (sn + x / (1.0 + cn)) / _HZ     # 1 + z, with 1 - cn = x / (1 + cn): no cancellation
+                                        # at small phib (sn - cn + 1 loses sqrt(phib) to eps)
     i = int(r)
     if i > N_TABLE - 1:
         i = N_TABLE - 1

@@ -204,8 +204,12 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
         accepted = False
         nt = norm
         for _ in range(12):              # backtracking on |H|_1 (Armijo, factor 1/2)
+            clipped = False
             for i in range(n):
-                trial[i] = max(ph[i] + alpha * dx[i], 0.0)
+                trial[i] = ph[i] + alpha * dx[i]
+                if trial[i] < 0.0:       # projected onto phibar >= 0
+                    trial[i] = 0.0
+                    clipped = True
             if muscl:
                 nt = residual_muscl(trial, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar,
                                     Ft, Dt, Ht)
@@ -235,8 +239,8 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
                 dL[f] = dLt[f]
                 dR[f] = dRt[f]
         norm = nt
-        before = last if (full and alpha == 1.0) else np.inf
-        full = alpha == 1.0
+        before = last if (full and alpha == 1.0 and not clipped) else np.inf
+        full = alpha == 1.0 and not clipped
         last = alpha * step
         if alpha == 1.0 and step <= 1e-12:   # a full step this small: quadratic convergence
             return True, evals
@@ -245,17 +249,17 @@ def backward_euler(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, max
 
 @njit(cache=True, nogil=True)
 def next_update(last, before):
-    """A bound on the Newton update after `last` (phibar units), from the two last updates.
+    """An estimate of the Newton update after `last` (phibar units), from the two last updates.
 
-    Two full steps in a row that contract at order 1.5 or more (last <= before^1.5 and
-    last <= 0.1 before) put Newton in its quadratic range: the next update is about C last^2
-    with C = last / before^2, i.e. last^3 / before^2, taken as the bound when it is below
-    `last`. Otherwise (a damped step, a first step, a linear contraction, which this test
-    does not mistake for quadratic: 1e-8 then 1e-9 is not) the bound is `last` itself. Why:
-    the update that only confirmed convergence (typically 1e-2, 1e-4, 4e-9, then 5e-16, a
-    change at round-off) was a fifth of the transport's residual evaluations."""
-    if before < np.inf and last <= 0.1 * before and last <= before ** 1.5:
-        return min(last, last * (last / before) ** 2)
+    After two full steps that contract (last < before), the next update is last * (last /
+    before) = last^2 / before if the contraction goes on at the same rate (linear
+    convergence); Newton's quadratic convergence leaves less, last^3 / before^2, so the
+    estimate holds for either as long as the rate does not worsen. Otherwise (a damped or
+    clipped step, a first step, no contraction) it is `last` itself. Why: the update that only
+    confirmed convergence (typically 1e-2, 1e-4, 4e-9, then 5e-16, a change at round-off) was a
+    fifth of the transport's residual evaluations; the estimate after 4e-9 is 1.3e-13."""
+    if before < np.inf and last < before:
+        return last * (last / before)
     return last
 
 

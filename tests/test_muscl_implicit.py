@@ -187,16 +187,17 @@ def test_window_solves_the_whole_mesh_bit_for_bit(muscl):
     assert smaller >= 150, smaller
 
 
-def test_next_update_trusts_only_a_superlinear_contraction():
-    """The stopping rule's bound on the update Newton would take next: last^3 / before^2 after
-    two full steps contracting at order >= 1.5 (1e-2 -> 1.2e-4 -> 3.8e-9, the typical sequence
-    of a plan ray: then ~4e-18), else the last update itself (a linear contraction, a first or
-    damped step)."""
-    assert next_update(3.8e-9, 1.2e-4) == pytest.approx(3.8e-9 ** 3 / 1.2e-4 ** 2, rel=1e-12)
-    assert next_update(3.8e-9, 1.2e-4) < 1e-17
-    assert next_update(1e-9, 1e-8) == 1e-9                 # linear, rate 0.1: not quadratic
-    assert next_update(1e-4, 1e-3) == 1e-4                 # order 4/3
-    assert next_update(1e-3, np.inf) == 1e-3               # first or damped step
+def test_next_update_is_the_contraction_carried_on():
+    """The stopping rule's estimate of the update Newton would take next: last^2 / before after
+    two full steps that contract (the same rate once more, which bounds Newton's quadratic
+    last^3 / before^2 too: 1.2e-4 -> 3.8e-9, the typical end of a plan ray's solve, gives
+    1.2e-13, where the quadratic model says 4e-18), else the last update itself (a first,
+    damped or clipped step, or no contraction)."""
+    assert next_update(3.8e-9, 1.2e-4) == pytest.approx(3.8e-9 ** 2 / 1.2e-4, rel=1e-12)
+    assert 3.8e-9 ** 3 / 1.2e-4 ** 2 < next_update(3.8e-9, 1.2e-4) < 1e-10
+    assert next_update(1e-9, 1e-8) == pytest.approx(1e-10, rel=1e-12)   # linear, rate 0.1
+    assert next_update(1e-4, 1e-5) == 1e-4                 # growing: no estimate
+    assert next_update(1e-3, np.inf) == 1e-3               # first, damped or clipped step
     assert next_update(np.inf, np.inf) == np.inf
 
 

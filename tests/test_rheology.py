@@ -243,7 +243,7 @@ _PB = np.concatenate([[1e-7, 1e-4, 1e-2], np.linspace(0.05, 0.95, 19),
 
 @pytest.mark.parametrize("fd_fun", [rh.Qs_d, rh.Qp_d])
 def test_univariate_derivatives_vs_fd(fd_fun):
-    """Returned derivative = derivative of the interpolant (C^1 piecewise cubic in theta):
+    """Returned derivative = derivative of the interpolant (C^1 piecewise cubic in z):
     4-point central FD with h = 1e-2 min(phib, 1 - phib, 1e-3): O((h/(1-phib))^4) ~ 1e-8
     truncation, ~1e-16/h rounding, and only O(h) contamination where the stencil straddles a
     knot (the interpolant is C^1); all below rel 1e-6."""
@@ -282,19 +282,19 @@ def test_hat_partials_vs_fd(pb, x):
     scale on which Q^s, Q^p vary), at most half the distance to phibar = 0 (the domain's edge,
     where they are smooth). A step of 1e-5 phibar at phibar = 1e-5 (1e-10) put the quotient's
     own round-off, eps |Q^s| / h ~ 2e-6, above the tolerance (it failed in the fresh environment of 2026-12-23).
-    The same round-off bounds the x-quotient: where Qhat^p hardly depends on x (phibar = 1e-5,
-    x = 0.7: d ln Qhat^p / d ln x ~ 5e-6) the two values differ by ~1e6 ulps, so the quotient
-    is known only to ~ eps |Qhat| / hx (a few ulps of each value, over 2 hx): that is its
-    absolute allowance, 8 eps |v| / hx (2.2e-15 there, against dx = 5e-11)."""
+    The step in x is 1e-5 x for the same reason: where Qhat^p hardly depends on x (phibar =
+    1e-5, x = 0.7: d ln Qhat^p / d ln x ~ 5e-6) a step of 1e-6 x left the two values ~8e4 ulps
+    apart, the quotient's round-off (~ eps |Qhat| / hx) at 0.99 of the tolerance (it passed by
+    luck and failed after the table moved to z, 2026-12-24); at 1e-5 x it is 0.02 of it, the
+    truncation error (hx^2 times the third derivative) still far below."""
     hp = min(1e-5 * (1.0 - pb), 0.5 * pb)
-    hx = 1e-6 * x
-    eps = np.finfo(float).eps
+    hx = 1e-5 * x
     for fun in (rh.Qs_hat_d, rh.Qp_hat_d):
         v, dp, dx = fun(pb, x)
         fdp = (fun(pb + hp, x)[0] - fun(pb - hp, x)[0]) / (2 * hp)
         fdx = (fun(pb, x + hx)[0] - fun(pb, x - hx)[0]) / (2 * hx)
         assert dp == pytest.approx(fdp, rel=1e-6, abs=1e-10 * abs(v))
-        assert dx == pytest.approx(fdx, rel=1e-6, abs=1e-10 * abs(v) + 8.0 * eps * abs(v) / hx)
+        assert dx == pytest.approx(fdx, rel=1e-6, abs=1e-10 * abs(v))
         assert v == fun(pb, x)[0]
     assert rh.Qs_hat(pb, x) == rh.Qs_hat_d(pb, x)[0] and rh.Qp_hat(pb, x) == rh.Qp_hat_d(pb, x)[0]
     a = 0.2
@@ -320,9 +320,25 @@ def test_callable_inside_njit():
     assert particle_flux_coeff(0.3, 5.0) == 0.0
 
 
+def test_tiny_phib_has_the_dilute_limit():
+    """Down to the smallest floats the lookup gives the phib -> 0 limit: Q^p / phib and dQ^p /
+    dphib equal dQ^p/dphib at 0 to 1e-9 (the interpolant's own change from phib = 1e-16 to 0
+    is ~ sqrt(phib) of it), dQ^s / dphib = -1.5 phi_m to table accuracy (2e-7). Forming 1 + z
+    as sqrt(phib) - sqrt(1 - phib) + 1 lost sqrt(phib) to round-off: Q^p 4.5e-5 off at 1e-24,
+    23 % at 1e-32, and 0 (dQ^s/dphib -1.5) below 3e-33."""
+    d0 = rh.Qp_d(0.0)[1]
+    for pb in (1e-16, 1e-24, 1e-32, 1e-100, 1e-300, 5e-324):
+        q, d = rh.Qp_d(pb)
+        if pb > 1e-305:                     # a subnormal Q^p cannot hold 9 digits
+            assert q / pb == pytest.approx(d0, rel=1e-9), pb
+        assert d == pytest.approx(d0, rel=1e-9), pb
+        assert rh.Qs_d(pb)[1] == pytest.approx(-1.5 * PHI_M, rel=2e-7), pb
+    assert d0 == pytest.approx(1.2 * PHI_M, rel=2e-7)
+
+
 def test_table_build_matches_the_module_tables():
     t0 = time.perf_counter()
-    th, gs, dgs, gp, dgp = rh._build_tables()
+    z, gs, dgs, gp, dgp = rh._build_tables()
     print(f"rheology table build: {time.perf_counter() - t0:.3f} s")   # ~20 ms; printed, not asserted
     assert np.array_equal(gs, rh.TABLE_GS) and np.array_equal(gp, rh.TABLE_GP)
     assert np.all(np.isfinite(dgs)) and np.all(np.isfinite(dgp))
