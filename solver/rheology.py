@@ -45,8 +45,8 @@ i.e. theta = pi/4 + arcsin(z/sqrt 2), analytic in z over the whole range (|z/sqr
 with dz/dtheta = sin + cos in [1, sqrt 2]: clustered at both ends as a uniform theta grid is,
 its end cells 4/pi coarser in theta at equal cell count (so N_TABLE = 5216 = 4096 * 4/pi keeps
 the end cells of the former 4096-cell theta grid), but a lookup needs two square roots and no
-inverse trigonometric function (28-35 ns against 70-75 ns with the arctan2 of a theta grid; the
-transport's residual is mostly these lookups).  1 + z is formed as sqrt(phib) + phib/(1 + cos),
+inverse trigonometric function (about 32 ns against 65-75 ns with the arctan2 of a theta grid;
+the transport's residual is mostly these lookups).  1 + z is formed as sqrt(phib) + phib/(1 + cos),
 not sqrt(phib) - cos + 1, which would lose sqrt(phib) to round-off (Q^p 23 % off at phib =
 1e-32, 0 below 3e-33).  Interpolated by cubic Hermite splines (C^1, O(h^4)).  Interpolation
 error vs the exact parametrisation <= 3e-9 relative where 1 - phib > 1e-6 (largest next to the
@@ -297,7 +297,6 @@ _C2P = float((3.0 * (_GP[1] - _GP[0]) / _HZ - 2.0 * _DGP[0] - _DGP[1]) / _HZ)
 
 # Exposed (read-only) for tests / inspection
 TABLE_Z = _Z
-TABLE_THETA = _table_theta(_Z)
 TABLE_GS = _GS
 TABLE_GP = _GP
 

@@ -57,6 +57,11 @@ IMPLICIT_EXPLICIT_UPTO = 4   # a step the explicit kernel does in <= 4 CFL sub-s
                              # explicit (a Newton solve costs ~4-5 residual evaluations)
 
 
+# the valid ranges of the step limiters' keys, as Options and a plan (sweeps.plan) state them
+LIMITER_RANGES = {"dphib_fall_max": ">= 0 (0: dphib_max on falls too; inf: falls unlimited)",
+                  "dw_thin": "in [0, 1) (a share of the widest cell's opening)"}
+
+
 @dataclass(frozen=True)
 class Options:
     """Numerical and stopping controls (dimensionless: lengths in l0, times in T*).
@@ -258,11 +263,10 @@ class Options:
             raise InputError("dphib_sub_max", ">= 0 and finite (0: dphib_max on the sub-cells)",
                              self.dphib_sub_max)
         if not (self.dphib_fall_max >= 0.0):            # also refuses NaN; inf: falls unlimited
-            raise InputError("dphib_fall_max", ">= 0 (0: dphib_max on falls too; inf: falls "
-                             "unlimited)", self.dphib_fall_max)
+            raise InputError("dphib_fall_max", LIMITER_RANGES["dphib_fall_max"],
+                             self.dphib_fall_max)
         if not (0.0 <= self.dw_thin < 1.0):             # also refuses NaN
-            raise InputError("dw_thin", "in [0, 1) (a share of the widest cell's opening)",
-                             self.dw_thin)
+            raise InputError("dw_thin", LIMITER_RANGES["dw_thin"], self.dw_thin)
         if not (isinstance(self.explicit_upto, (int, np.integer)) and self.explicit_upto >= 0):
             raise InputError("explicit_upto", "an integer >= 0", self.explicit_upto)
         if self.coupling not in COUPLINGS:

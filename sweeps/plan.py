@@ -100,8 +100,8 @@ import numpy as np
 
 from solver.flow import DW_THIN
 from solver.params import INLETS, InputError
-from solver.simulate import (BLOCKING_AT, PAPER, SCHEMES, STARTS, TRANSPORT_STEPPING, TRANSPORTS,
-                             Options, n_tip_max)
+from solver.simulate import (BLOCKING_AT, LIMITER_RANGES, PAPER, SCHEMES, STARTS,
+                             TRANSPORT_STEPPING, TRANSPORTS, Options, n_tip_max)
 
 from .bisect import KINDS as BISECT_KINDS
 
@@ -266,9 +266,7 @@ def _check(p):
     _floats("plug_length", p.plug_length, 0.0, 1.0, lo_open=False)
     object.__setattr__(p, "plug_length", float(p.plug_length))
     # the step limiters' keys: numbers here, their ranges Options' (below)
-    for name, valid in (("dw_thin", "in [0, 1) (a share of the widest cell's opening)"),
-                        ("dphib_fall_max", ">= 0 (0: dphib_max on falls too; inf: falls "
-                                           "unlimited)")):
+    for name, valid in LIMITER_RANGES.items():
         try:
             object.__setattr__(p, name, float(getattr(p, name)))
         except (TypeError, ValueError):

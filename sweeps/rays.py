@@ -199,8 +199,7 @@ def ray_options(spec):
                          transport=s["transport"], blocking_at=s["blocking_at"],
                          transport_stepping=s["transport_stepping"], coupling=s["coupling"],
                          plug_length=s["plug_length"], dphib_fall_max=s["dphib_fall_max"],
-                         dw_thin=s["dw_thin"],
-                         stop_at_plug=True,
+                         dw_thin=s["dw_thin"], stop_at_plug=True,
                          stop_at_arrest=s["stop_at_arrest"], max_steps=400_000,
                          **mesh,
                          **{k: spec[k] for k in LADDER_OPTIONS if k in spec})
@@ -212,9 +211,7 @@ def ray_options(spec):
 NUMERICS = ("scheme", "mesh", "n", "n_tip", "tip_ratio", "dx", "subcells", "start",
             "inlet_blocking", "plug_phib", "plug_entry_max", "plug_tip_min", "plug_length",
             "transport", "blocking_at", "transport_stepping", "coupling", "dphib_fall_max",
-            "dw_thin",
-            "max_steps",
-            "stop_at_arrest")
+            "dw_thin", "max_steps", "stop_at_arrest")
 
 
 def plan_numerics(plan, l_end):
