@@ -206,9 +206,13 @@ def test_newton_stops_where_the_next_update_is_below_its_tolerance(muscl):
     """Where the solve stops on the estimate of the next update, one more Newton update moves
     no cell by more than the rule's 1e-10 (phibar units): on 300 hard random steps (one piece,
     the whole step) the solve is continued from its result and compared. Measured: at most
-    2.9e-14 (the skipped update is at round-off, as the estimate says)."""
+    2.9e-14 (the skipped update is at round-off, as the estimate says). And the estimate is
+    what stopped them: replayed iteration by iteration, 114 (Godunov) and 77 (MUSCL) of the
+    compared solves stop after a last update above 1e-10, where only the estimate can stop
+    (0 with the estimate disabled; at least 50 asserted)."""
     rng = np.random.default_rng(3)
     compared = 0
+    by_estimate = 0
     worst = 0.0
     for _ in range(300):
         M = int(rng.integers(2, 60))
@@ -216,16 +220,36 @@ def test_newton_stops_where_the_next_update_is_below_its_tolerance(muscl):
         dt = 10.0 ** rng.uniform(-3, 1)
         V = V_new.copy()
         V[V <= 1e-12 * V.max()] = 0.0
-        ph = np.where(V > 0.0, N / np.where(V > 0.0, V, 1.0), 0.0)
+        ph0 = np.where(V > 0.0, N / np.where(V > 0.0, V, 1.0), 0.0)
         scale = float(np.sum(V + N))
-        args = (N, V, kap, swept, kin, phi_in, dt, PHIB_STAR, IMPLICIT_MAX_NEWTON)
-        ok, _ = backward_euler(ph, *args, np.empty(M + 1), muscl, scale)
+
+        def solve(iterations):
+            ph = ph0.copy()
+            ok, _ = backward_euler(ph, N, V, kap, swept, kin, phi_in, dt, PHIB_STAR, iterations,
+                                   np.empty(M + 1), muscl, scale)
+            return ok, ph
+
+        ok, ph = solve(IMPLICIT_MAX_NEWTON)
         if not ok:
             continue
-        again = ph.copy()
-        ok2, _ = backward_euler(again, *args, np.empty(M + 1), muscl, scale)
+        ph_start, ph0 = ph0, ph          # the solve continued from its result: one update
+        ok2, again = solve(IMPLICIT_MAX_NEWTON)
         assert ok2
         worst = max(worst, float(np.max(np.abs(again - ph) / np.maximum(1.0, ph))))
         compared += 1
+        # which rule stopped it: replay with 1, 2, ... iterations; the first that reports
+        # converged ends on the stop rule, and if its last update was above the update's
+        # tolerance 1e-10 only the estimate could stop it (what this test is about)
+        ph0 = ph_start
+        prev = ph0
+        for j in range(1, IMPLICIT_MAX_NEWTON + 1):
+            okj, phj = solve(j)
+            if okj:
+                last = float(np.max(np.abs(phj - prev) / np.maximum(1.0, phj)))
+                by_estimate += last > 1e-10
+                break
+            prev = phj
     assert compared >= 150, compared
+    print(f"compared {compared}, stopped by the estimate {by_estimate}, worst {worst:.2g}")
+    assert by_estimate >= 50, by_estimate
     assert worst <= 1e-10, worst
