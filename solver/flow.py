@@ -27,7 +27,7 @@ from numba import njit
 
 from . import tip_leakoff as _tl
 from .leakoff import W_FLOOR, carter_losses_d
-from .rheology import Qs_d, Qs_hat_x, clamp_phib
+from .rheology import Qs_d, Qs_hat_x, Qs_many, clamp_phib
 from .tip import front_speed, tip_volume  # noqa: F401 (front_speed lives in tip: re-exported)
 
 PROPAGATE_L = 0
@@ -96,7 +96,7 @@ def cell_mobility(phib, A):
     if A > 0.0:
         for i in range(phib.size):
             mob[0, i] = clamp_phib(phib[i])
-            mob[1, i] = Qs_d(mob[0, i])[0]
+        Qs_many(mob[0], mob[1])             # batched: SIMD lanes (the same values)
     return mob
 
 

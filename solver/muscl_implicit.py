@@ -30,7 +30,7 @@ solver.transport_implicit's (backward_euler and transport_implicit with muscl=Tr
 import numpy as np
 from numba import njit
 
-from .rheology import Qp, Qp_d
+from .rheology import Qp, Qp_d, Qp_d_many
 from .transport import cell_balances, cell_slope, godunov_q
 
 KL = 2          # sub-diagonals of the Jacobian; its super-diagonals too
@@ -40,7 +40,12 @@ WIDTH = 3 * KL + 1   # a row's stored columns: r - KL ... r + 2 KL (room for the
 @njit(cache=True, nogil=True)
 def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H):
     """H(phibar) of the module docstring and the face fluxes F (n + 1) with D[f, c] = dF_f /
-    d phibar_{f-2+c} (c = 0 ... 3); returns the L1 norm of H."""
+    d phibar_{f-2+c} (c = 0 ... 3); returns the L1 norm of H.
+
+    In three passes: every face's two MUSCL states, then their Q^p and dQ^p in one batched
+    lookup (rheology.Qp_d_many, on SIMD lanes: the scalar lookups inside the face loop were
+    three quarters of this function's time), then the faces' Godunov fluxes and derivatives.
+    The same arithmetic as a single loop, bit for bit (tests/test_muscl_implicit.py)."""
     n = ph.size
     qstar = Qp(phstar)
     qi, dqi = Qp_d(phi_in)
@@ -49,25 +54,32 @@ def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H):
     F[0] = dt * g
     D[0, 0] = D[0, 1] = D[0, 3] = 0.0
     D[0, 2] = dt * b                    # face 0's right cell is cell 0 (c = 2: f - 2 + 2)
+    W = np.empty((6, n))                # face f's states and their Q^p, dQ^p at index f
+    phl, phr, qL, dqL, qR, dqR = W[0], W[1], W[2], W[3], W[4], W[5]
+    sr = cell_slope(ph, 0)[0]
+    for f in range(1, n):
+        sl = sr
+        sr = cell_slope(ph, f)[0]
+        phl[f] = ph[f - 1] + 0.5 * sl
+        phr[f] = ph[f] - 0.5 * sr
+    Qp_d_many(phl[1:], qL[1:], dqL[1:])
+    Qp_d_many(phr[1:], qR[1:], dqR[1:])
     sr, r0, r1, r2 = cell_slope(ph, 0)
     for f in range(1, n):
-        i = f - 1
-        sl, l0, l1, l2 = sr, r0, r1, r2      # cell i's slope, in cells i - 1, i, i + 1
+        sl, l0, l1, l2 = sr, r0, r1, r2      # cell f-1's slope, in cells f - 2, f - 1, f
         sr, r0, r1, r2 = cell_slope(ph, f)   # cell f's, in cells f - 1, f, f + 1
-        phl = ph[i] + 0.5 * sl
-        phr = ph[f] - 0.5 * sr
-        qL, dqL = Qp_d(phl)
-        qR, dqR = Qp_d(phr)
-        g, a, b = godunov_q(kappa[f], phl, phr, phstar, qL, dqL, qR, dqR, qstar)
+        g, a, b = godunov_q(kappa[f], phl[f], phr[f], phstar, qL[f], dqL[f], qR[f], dqR[f],
+                            qstar)
         s = swept[f]
         # ALE upwind on the face state, at most packed slurry (solver.transport_implicit)
         if s > 0.0:
-            F[f] = dt * g - s * min(phr, 1.0)
-            a_l, a_r = dt * a, dt * b - (s if phr < 1.0 else 0.0)
+            F[f] = dt * g - s * min(phr[f], 1.0)
+            a_l, a_r = dt * a, dt * b - (s if phr[f] < 1.0 else 0.0)
         else:
-            F[f] = dt * g - s * min(phl, 1.0)
-            a_l, a_r = dt * a - (s if phl < 1.0 else 0.0), dt * b
-        # chain rule: phl = ph[i] + sl/2 over cells f-2, f-1, f; phr = ph[f] - sr/2 over f-1, f, f+1
+            F[f] = dt * g - s * min(phl[f], 1.0)
+            a_l, a_r = dt * a - (s if phl[f] < 1.0 else 0.0), dt * b
+        # chain rule: phl = ph[f-1] + sl/2 over cells f-2, f-1, f; phr = ph[f] - sr/2 over
+        # f-1, f, f+1
         D[f, 0] = a_l * 0.5 * l0
         D[f, 1] = a_l * (1.0 + 0.5 * l1) - a_r * 0.5 * r0
         D[f, 2] = a_l * 0.5 * l2 + a_r * (1.0 - 0.5 * r1)
@@ -102,7 +114,7 @@ def jacobian(V, D, A):
                 A[i, j - i + KL] += D[i + 1, c]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def band_solve(A, rhs, x):
     """Solve the banded system of `jacobian` (overwritten) for x by Gaussian elimination with
     partial pivoting among the KL rows below each pivot. Returns False on a zero pivot.
@@ -111,7 +123,10 @@ def band_solve(A, rhs, x):
     among rows k ... k + KL, whose column k sits at offsets KL ... 0; a swap exchanges row k's
     columns k ... k + 2 KL with row p's (whose offsets always lie inside the row: c - p + KL <=
     3 KL - 1), and the eliminations read row k in place (no copy of it, no bounds tests in the
-    inner loops: 1.3x faster than the first version, the same arithmetic bit for bit)."""
+    inner loops: 1.3x faster than the first version, the same arithmetic bit for bit); an
+    interior row runs loops of constant length, the last rows the general ones (2.2x faster
+    again, bit for bit, tests/test_muscl_implicit.py). error_model="numpy": no zero-division
+    branch on the multipliers (a zero pivot returns False before any division by it)."""
     n = rhs.size
     b = rhs.copy()
     for k in range(n):
@@ -137,6 +152,18 @@ def band_solve(A, rhs, x):
             b[p] = v
         piv = A[k, KL]
         bk = b[k]
+        if below == KL and ce == 2 * KL + 1:     # an interior row: loops of constant length,
+            rk = A[k]                           # which LLVM unrolls (the same operations)
+            for d in range(1, KL + 1):
+                row = A[k + d]
+                m = row[KL - d] / piv
+                if m == 0.0:
+                    continue
+                row[KL - d] = 0.0
+                for j in range(1, 2 * KL + 1):
+                    row[j + KL - d] -= m * rk[j + KL]
+                b[k + d] -= m * bk
+            continue
         for d in range(1, below + 1):
             m = A[k + d, KL - d] / piv
             if m == 0.0:
@@ -147,7 +174,12 @@ def band_solve(A, rhs, x):
             b[k + d] -= m * bk
     for k in range(n - 1, -1, -1):
         s = b[k]
-        for j in range(1, min(k + 2 * KL + 1, n) - k):
-            s -= A[k, j + KL] * x[k + j]
+        if k + 2 * KL + 1 <= n:
+            rk = A[k]
+            for j in range(1, 2 * KL + 1):
+                s -= rk[j + KL] * x[k + j]
+        else:
+            for j in range(1, n - k):
+                s -= A[k, j + KL] * x[k + j]
         x[k] = s / A[k, KL]
     return True

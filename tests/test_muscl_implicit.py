@@ -7,7 +7,7 @@ import pytest
 
 from solver.muscl_implicit import KL, WIDTH, band_solve, jacobian, residual
 from solver.simulate import IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION
-from solver.transport import DQP_MAX, PHIB_STAR
+from solver.transport import DQP_MAX, PHIB_STAR, godunov_d, muscl_states
 from solver.transport_implicit import backward_euler, next_update, transport_implicit
 from tests.test_transport import _hard_case, exact_riemann
 
@@ -69,6 +69,36 @@ def test_jacobian_is_the_residuals_derivative():
             assert np.allclose(J[:, j], fd, rtol=1e-6, atol=1e-8), (j, J[:, j], fd)
             checked += 1
     assert checked > 400
+
+
+def test_residual_fluxes_are_godunov_fluxes_of_the_muscl_states():
+    """The residual's face fluxes, formed in passes with one batched Q^p lookup, are exactly
+    (==) the face-by-face Godunov fluxes of the MUSCL states with the ALE term
+    (solver.transport.godunov_d and muscl_states, scalar lookups), and H is the cells' balance
+    of them, on random states with extrema, packed and empty cells, pinched cells and both
+    signs of kappa and of the swept volumes."""
+    rng = np.random.default_rng(8)
+    for trial in range(300):
+        n = int(rng.integers(1, 50))
+        ph = np.where(rng.random(n) < 0.2, rng.choice([0.0, 1.0, 0.99], n),
+                      np.clip(np.cumsum(rng.normal(0, 0.1, n)) + 0.4, 0.0, 1.0))
+        V = rng.uniform(0.1, 1.0, n)
+        V[rng.random(n) < 0.1] = 0.0
+        N_old = rng.uniform(0, 1, n) * V
+        kap = rng.normal(0, 1, n + 1)
+        swept = rng.normal(0, 0.1, n + 1)
+        dt, kin, phi_in = rng.uniform(0.01, 1.0), rng.uniform(0, 2), rng.uniform(0, 0.6)
+        F, D, H = np.empty(n + 1), np.empty((n + 1, 4)), np.empty(n)
+        norm = residual(ph, N_old, V, kap, swept, kin, phi_in, dt, PHIB_STAR, F, D, H)
+        assert F[0] == dt * godunov_d(kin, phi_in, ph[0], PHIB_STAR)[0]
+        for f in range(1, n):
+            phl, phr = muscl_states(ph, f)
+            s = swept[f]
+            ale = s * min(phr if s > 0.0 else phl, 1.0)
+            assert F[f] == dt * godunov_d(kap[f], phl, phr, PHIB_STAR)[0] - ale, (trial, f)
+        assert F[n] == 0.0
+        balance = np.where(V > 0.0, V * ph - N_old - F[:-1] + F[1:], 0.0)
+        assert np.array_equal(H, balance) and norm == sum(abs(float(h)) for h in balance)
 
 
 def test_band_solve_with_pivoting():

@@ -344,3 +344,22 @@ def test_table_build_matches_the_module_tables():
     assert np.all(np.isfinite(dgs)) and np.all(np.isfinite(dgp))
     # G's at the jam end: finite limits, ratio phi_m
     assert gp[-1] / gs[-1] == pytest.approx(PHI_M, rel=1e-6)
+
+
+def test_batched_lookups_are_the_scalar_ones_bit_for_bit():
+    """Qp_d_many and Qs_many (the SIMD loops the transport and the sub-cells use) return the
+    scalar Qp_d and Qs_d values exactly (==, not a tolerance: the same operations, only on
+    vector lanes), over the whole range, at the table's ends, at tiny and near-packed phib
+    and on inputs outside [0, 1] (clamped), NaN (treated as 0) and infinities."""
+    rng = np.random.default_rng(11)
+    x = np.concatenate([rng.random(4000), 10.0 ** rng.uniform(-320, 0, 1000),
+                        1.0 - 10.0 ** rng.uniform(-17, 0, 1000), rh.TABLE_Z * 0 + 0.5,
+                        [0.0, 1.0, -0.1, 1.2, np.nan, -np.inf, np.inf, 5e-324, -0.0]])
+    q, dq, qs = np.empty_like(x), np.empty_like(x), np.empty_like(x)
+    rh.Qp_d_many(x, q, dq)
+    rh.Qs_many(x, qs)
+    scalar_p = np.array([rh.Qp_d(v) for v in x])
+    scalar_s = np.array([rh.Qs_d(v)[0] for v in x])
+    assert np.array_equal(q, scalar_p[:, 0]) and np.array_equal(dq, scalar_p[:, 1])
+    assert np.array_equal(qs, scalar_s)
+    assert np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(qs).all()
