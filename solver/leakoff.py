@@ -34,32 +34,34 @@ from numba import njit
 W_FLOOR = 1e-6      # the opening of a dried-out cell, in P_w l0/E' (far below any flowing one)
 
 
-@njit(cache=True, nogil=True)
+# _g and _sqrt_piece are written without branches (conditional expressions that LLVM turns
+# into selects; error_model="numpy": no zero-division branch either, and the values of a
+# division that is not selected do not matter), so that the O(history) loops of
+# step_prefixes_from run on SIMD lanes; the values are the former branchy code's bit for bit
+# (tests/test_leakoff.py).
+@njit(cache=True, nogil=True, error_model="numpy")
 def _g(ua, ub):
     """(2/3) (ua + sqrt(ua ub) + ub) / (sqrt ua + sqrt ub): the mean of sqrt(u) over an interval
     on which u runs linearly from ua to ub, written without the cancellation of
     (ua^{3/2} - ub^{3/2}) / (ua - ub) when the two are close."""
     ra = np.sqrt(ua)
     rb = np.sqrt(ub)
-    if ra + rb == 0.0:
-        return 0.0
-    return (2.0 / 3.0) * (ua + ra * rb + ub) / (ra + rb)
+    den = ra + rb
+    v = (2.0 / 3.0) * (ua + ra * rb + ub) / den
+    return 0.0 if den == 0.0 else v
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _sqrt_piece(a, b, xa, ta, xb, tb, T):
     """int_a^b (T - t0(x))^{1/2}_+ dx for t0 linear from (xa, ta) to (xb, tb), xa <= a < b <= xb."""
-    if b <= a:
-        return 0.0
     s = (tb - ta) / (xb - xa) if xb > xa else 0.0
     ua = T - (ta + s * (a - xa))
     ub = T - (ta + s * (b - xa))
-    if ua <= 0.0:
-        return 0.0                                    # t0 >= T over the whole piece (s >= 0)
-    if ub < 0.0:                                      # not yet exposed beyond x* where t0 = T
-        b = a + ua / s
-        ub = 0.0
-    return (b - a) * _g(ua, ub)
+    cut = ub < 0.0                      # not yet exposed beyond x* where t0 = T
+    bx = a + ua / s if cut else b
+    v = (bx - a) * _g(ua, 0.0 if cut else ub)
+    # nothing if the piece is empty or t0 >= T over all of it (s >= 0)
+    return 0.0 if (b <= a or ua <= 0.0) else v
 
 
 @njit(cache=True, nogil=True)
@@ -99,7 +101,7 @@ def exposure_integrals(x_f, X, T0, m, T):
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _increment_piece(a, b, xa, ta, xb, tb, t_old, t_new):
     """int_a^b [(t_new - t0)^{1/2}_+ - (t_old - t0)^{1/2}_+] dx on one linear piece of t0."""
     return (_sqrt_piece(a, b, xa, ta, xb, tb, t_new) - _sqrt_piece(a, b, xa, ta, xb, tb, t_old))
@@ -132,13 +134,13 @@ def step_prefixes_from(X, T0, m, t_old, dt, S_old, m_old, S_new):
     D = np.zeros(m)
     t_new = t_old + dt
     keep = S_new.size >= m - 1
+    hi = S_new if keep else np.empty(max(m - 1, 0))
+    for k in range(m - 1):              # the t_new halves: independent, on SIMD lanes
+        hi[k] = _sqrt_piece(X[k], X[k + 1], X[k], T0[k], X[k + 1], T0[k + 1], t_new)
     for k in range(m - 1):
-        hi = _sqrt_piece(X[k], X[k + 1], X[k], T0[k], X[k + 1], T0[k + 1], t_new)
         lo = (S_old[k] if k < m_old - 1 else
               _sqrt_piece(X[k], X[k + 1], X[k], T0[k], X[k + 1], T0[k + 1], t_old))
-        if keep:
-            S_new[k] = hi
-        D[k + 1] = D[k] + (hi - lo)          # = _increment_piece(...), the same operations
+        D[k + 1] = D[k] + (hi[k] - lo)       # = _increment_piece(...), the same operations
     return D
 
 

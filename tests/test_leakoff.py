@@ -40,6 +40,48 @@ def test_exposure_integral_matches_quadrature():
         assert np.allclose(got, ref, rtol=1e-9, atol=1e-12)
 
 
+def _sqrt_piece_reference(a, b, xa, ta, xb, tb, T):
+    """int_a^b (T - t0(x))^{1/2}_+ dx, t0 linear through (xa, ta), (xb, tb): the case analysis
+    written out with branches, in the kernel's floating-point operations."""
+    if b <= a:
+        return 0.0
+    s = (tb - ta) / (xb - xa) if xb > xa else 0.0
+    ua = T - (ta + s * (a - xa))
+    ub = T - (ta + s * (b - xa))
+    if ua <= 0.0:
+        return 0.0                      # exposed after T over the whole piece
+    if ub < 0.0:                        # exposed up to x* only, where t0 = T
+        b, ub = a + ua / s, 0.0
+    ra, rb = math.sqrt(ua), math.sqrt(ub)
+    return (b - a) * ((2.0 / 3.0) * (ua + ra * rb + ub) / (ra + rb))
+
+
+def test_sqrt_piece_without_branches_is_the_case_analysis_bit_for_bit():
+    """The kernel's _sqrt_piece is written with selects so that the history loops run on SIMD
+    lanes; it must return exactly (==) what the case analysis returns: empty and reversed
+    pieces, a piece not yet exposed, one exposed in part (the cut at t0 = T), a vertical piece
+    (xb = xa) and ordinary ones, and the exposure it integrates against quadrature."""
+    from solver.leakoff import _sqrt_piece
+    rng = np.random.default_rng(12)
+    cases = rng.uniform(0.0, 2.0, (4000, 7))
+    cases[::5, 1] = cases[::5, 0]                # empty
+    cases[1::5, 1] = cases[1::5, 0] - 0.1        # reversed
+    cases[2::7, 4] = cases[2::7, 2]              # xb = xa
+    cases[3::9, 6] = 0.0                         # before any exposure
+    kinds = set()
+    for a, b, xa, ta, xb, tb, T in cases:
+        got = _sqrt_piece(a, b, xa, ta, xb, tb, T)
+        assert got == _sqrt_piece_reference(a, b, xa, ta, xb, tb, T)
+        s = (tb - ta) / (xb - xa) if xb > xa else 0.0
+        kinds.add("empty" if b <= a else "unexposed" if T - (ta + s * (a - xa)) <= 0.0 else
+                  "cut" if T - (ta + s * (b - xa)) < 0.0 else "whole")
+    assert kinds == {"empty", "unexposed", "cut", "whole"}
+    xa, ta, xb, tb, T = 1.0, 0.2, 1.5, 0.9, 0.6                 # cut at x* = 1 + 0.4 / 1.4
+    ref = quad(lambda x: math.sqrt(max(T - (ta + (tb - ta) * (x - xa) / (xb - xa)), 0.0)),
+               1.1, 1.45, points=[1.0 + 0.4 / 1.4], epsabs=1e-14)[0]
+    assert _sqrt_piece(1.1, 1.45, xa, ta, xb, tb, T) == pytest.approx(ref, rel=1e-12)
+
+
 def test_step_loss_is_the_exact_carter_integral_at_the_front():
     """A front moving steadily at V from l_old: the newly exposed stretch [l_old, l] loses
     2 C0 int sqrt((l - x)/V) dx = (4/3) C0 (l - l_old) dt^{1/2} over the step (t0 linear), the
@@ -219,8 +261,12 @@ def test_particle_mass_with_leakoff():
 
 def test_ray_is_one_dimensionless_run():
     """Two physical sets with the same (K0, lam, Phi, Cn, Qn): the same dimensionless inputs
-    (1e-12) and, simulated from the SI sets themselves, the same run to round-off (the same
-    steps; l and w(0) to 1e-12, measured 3e-14 and 8e-14: K0, A0 differ in their last digits)."""
+    (1e-12) and, simulated from the SI sets themselves, the same run (the same steps; l to
+    1e-12, measured 3e-14; w(0) to Newton's tolerance newton_tol = 1e-11, the bound each step
+    is solved to: K0, A0 differ in their last digits, so the two runs' iterates stop at
+    different points inside it. Measured: median 8e-15 over the 704 records, at most 8e-14 on
+    one machine and 2.3e-12 at a single step on another, whose OpenBLAS picks other kernels,
+    hence another summation order, at run time)."""
     a = Physical(**TABLE5, a=1.183e-4, Phi=0.2, CL=2e-7, Qmax=1e-3)
     # the same groups from other rock, fluid and wellbore values: scale E', mu' and P_w, then
     # pick KIc, a, CL, Qmax and l0 that restore K0, A0, C0 and Qmax in solver units
@@ -241,7 +287,7 @@ def test_ray_is_one_dimensionless_run():
     ra, rb = simulate(a, opt), simulate(b, opt)
     assert ra.n_steps == rb.n_steps
     np.testing.assert_allclose(rb.l, ra.l, rtol=1e-12)
-    np.testing.assert_allclose(rb.w0, ra.w0, rtol=1e-12)
+    np.testing.assert_allclose(rb.w0, ra.w0, rtol=opt.newton_tol)
     # and a ray's own constructor gives that run (to round-off: from_ray rebuilds A0, C0, Qmax)
     rr = simulate(Dimensionless.from_ray(da.K0, da.lam, 0.2, da.Cn, da.Qn), opt)
     assert rr.n_steps == ra.n_steps
