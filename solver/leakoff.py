@@ -37,8 +37,9 @@ W_FLOOR = 1e-6      # the opening of a dried-out cell, in P_w l0/E' (far below a
 # _g and _sqrt_piece are written without branches (conditional expressions that LLVM turns
 # into selects; error_model="numpy": no zero-division branch either, and the values of a
 # division that is not selected do not matter), so that the O(history) loops of
-# step_prefixes_from run on SIMD lanes; the values are the former branchy code's bit for bit
-# (tests/test_leakoff.py).
+# step_prefixes_from run on SIMD lanes; for finite inputs the values are the former branchy
+# code's bit for bit (tests/test_leakoff.py). (With a non-finite a and a vertical piece the
+# former code raised ZeroDivisionError where this returns NaN; the history never holds one.)
 @njit(cache=True, nogil=True, error_model="numpy")
 def _g(ua, ub):
     """(2/3) (ua + sqrt(ua ub) + ub) / (sqrt ua + sqrt ub): the mean of sqrt(u) over an interval
@@ -130,7 +131,8 @@ def step_prefixes_from(X, T0, m, t_old, dt, S_old, m_old, S_new):
     Why: a step's t_old is the last step's t_new, and the history only grows at its end, so
     S_old (the last accepted step's S_new, FrontHistory.prefixes) holds exactly the values
     _sqrt_piece would return again: the same arithmetic, bit for bit, at half the square
-    roots. The O(m) prefix, m ~ the steps so far, was 17 % of the longest plan ray's wall."""
+    roots. The O(m) prefix, m ~ the steps so far, was 17 % of the longest plan ray's wall.
+    S_new must not be S_old: the t_new halves are written before the t_old ones are read."""
     D = np.zeros(m)
     t_new = t_old + dt
     keep = S_new.size >= m - 1

@@ -124,8 +124,8 @@ def band_solve(A, rhs, x):
     columns k ... k + 2 KL with row p's (whose offsets always lie inside the row: c - p + KL <=
     3 KL - 1), and the eliminations read row k in place (no copy of it, no bounds tests in the
     inner loops: 1.3x faster than the first version, the same arithmetic bit for bit); an
-    interior row runs loops of constant length, the last rows the general ones (2.2x faster
-    again, bit for bit, tests/test_muscl_implicit.py). error_model="numpy": no zero-division
+    interior row runs loops of constant length, the last rows the general ones (with the
+    Jacobian 28.6 -> 17.7 us at 640 rows; bit for bit, tests/test_muscl_implicit.py). error_model="numpy": no zero-division
     branch on the multipliers (a zero pivot returns False before any division by it)."""
     n = rhs.size
     b = rhs.copy()

@@ -309,7 +309,7 @@ TABLE_GP = _GP
 # division for a zero divisor is a branch to a raise, and that branch is what kept LLVM from
 # running a loop of lookups on SIMD lanes. No division here can be by zero (1 + cos >= 1, the
 # table step is a constant, 2 sin is taken only where sin > 0), so the values are the same bit
-# for bit; the batched kernels (Qp_d_many, QsQp_d_many) are 4-5x faster per value than a
+# for bit; the batched kernels (Qp_d_many, Qs_many) are 4-5x faster per value than a
 # loop of scalar calls (5.2 against 24 ns on this machine), the scalar calls no slower.
 @njit(cache=True, nogil=True, error_model="numpy")
 def _lookup(phib):

@@ -262,11 +262,11 @@ def test_particle_mass_with_leakoff():
 def test_ray_is_one_dimensionless_run():
     """Two physical sets with the same (K0, lam, Phi, Cn, Qn): the same dimensionless inputs
     (1e-12) and, simulated from the SI sets themselves, the same run (the same steps; l to
-    1e-12, measured 3e-14; w(0) to Newton's tolerance newton_tol = 1e-11, the bound each step
-    is solved to: K0, A0 differ in their last digits, so the two runs' iterates stop at
-    different points inside it. Measured: median 8e-15 over the 704 records, at most 8e-14 on
-    one machine and 2.3e-12 at a single step on another, whose OpenBLAS picks other kernels,
-    hence another summation order, at run time)."""
+    1e-12, measured 3e-14 on one machine and 4.3e-13 on another; w(0) to 1e-11, the size of
+    Newton's tolerance newton_tol on each step's scaled residual: K0, A0 differ in their last
+    digits, so the two runs' iterates stop at different points inside it. Measured: median
+    8e-15 over the 704 records, at most 8e-14 on one machine and 2.3e-12 at a single step on
+    another, whose OpenBLAS picks other kernels, hence another summation order, at run time)."""
     a = Physical(**TABLE5, a=1.183e-4, Phi=0.2, CL=2e-7, Qmax=1e-3)
     # the same groups from other rock, fluid and wellbore values: scale E', mu' and P_w, then
     # pick KIc, a, CL, Qmax and l0 that restore K0, A0, C0 and Qmax in solver units

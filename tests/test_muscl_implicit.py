@@ -7,7 +7,7 @@ import pytest
 
 from solver.muscl_implicit import KL, WIDTH, band_solve, jacobian, residual
 from solver.simulate import IMPLICIT_MAX_NEWTON, IMPLICIT_MIN_FRACTION
-from solver.transport import DQP_MAX, PHIB_STAR, godunov_d, muscl_states
+from solver.transport import DQP_MAX, PHIB_STAR, cell_slope, godunov_d, muscl_states
 from solver.transport_implicit import backward_euler, next_update, transport_implicit
 from tests.test_transport import _hard_case, exact_riemann
 
@@ -72,10 +72,10 @@ def test_jacobian_is_the_residuals_derivative():
 
 
 def test_residual_fluxes_are_godunov_fluxes_of_the_muscl_states():
-    """The residual's face fluxes, formed in passes with one batched Q^p lookup, are exactly
-    (==) the face-by-face Godunov fluxes of the MUSCL states with the ALE term
-    (solver.transport.godunov_d and muscl_states, scalar lookups), and H is the cells' balance
-    of them, on random states with extrema, packed and empty cells, pinched cells and both
+    """The residual's face fluxes and their derivatives, formed in passes with one batched Q^p
+    lookup, are exactly (==) the face-by-face Godunov fluxes of the MUSCL states with the ALE
+    term and their chain rule through the minmod slopes (solver.transport.godunov_d,
+    muscl_states and cell_slope, scalar lookups), and H is the cells' balance of them, on random states with extrema, packed and empty cells, pinched cells and both
     signs of kappa and of the swept volumes."""
     rng = np.random.default_rng(8)
     for trial in range(300):
@@ -90,15 +90,87 @@ def test_residual_fluxes_are_godunov_fluxes_of_the_muscl_states():
         dt, kin, phi_in = rng.uniform(0.01, 1.0), rng.uniform(0, 2), rng.uniform(0, 0.6)
         F, D, H = np.empty(n + 1), np.empty((n + 1, 4)), np.empty(n)
         norm = residual(ph, N_old, V, kap, swept, kin, phi_in, dt, PHIB_STAR, F, D, H)
-        assert F[0] == dt * godunov_d(kin, phi_in, ph[0], PHIB_STAR)[0]
+        g0, _, b0 = godunov_d(kin, phi_in, ph[0], PHIB_STAR)
+        assert F[0] == dt * g0 and tuple(D[0]) == (0.0, 0.0, dt * b0, 0.0)
         for f in range(1, n):
             phl, phr = muscl_states(ph, f)
             s = swept[f]
-            ale = s * min(phr if s > 0.0 else phl, 1.0)
-            assert F[f] == dt * godunov_d(kap[f], phl, phr, PHIB_STAR)[0] - ale, (trial, f)
-        assert F[n] == 0.0
+            g, a, b = godunov_d(kap[f], phl, phr, PHIB_STAR)
+            if s > 0.0:
+                ale, a_l, a_r = s * min(phr, 1.0), dt * a, dt * b - (s if phr < 1.0 else 0.0)
+            else:
+                ale, a_l, a_r = s * min(phl, 1.0), dt * a - (s if phl < 1.0 else 0.0), dt * b
+            assert F[f] == dt * g - ale, (trial, f)
+            _, l0, l1, l2 = cell_slope(ph, f - 1)       # the chain rule through the slopes
+            _, r0, r1, r2 = cell_slope(ph, f)
+            assert tuple(D[f]) == (a_l * 0.5 * l0, a_l * (1.0 + 0.5 * l1) - a_r * 0.5 * r0,
+                                   a_l * 0.5 * l2 + a_r * (1.0 - 0.5 * r1), -a_r * 0.5 * r2)
+        assert F[n] == 0.0 and not D[n].any()
         balance = np.where(V > 0.0, V * ph - N_old - F[:-1] + F[1:], 0.0)
         assert np.array_equal(H, balance) and norm == sum(abs(float(h)) for h in balance)
+
+
+def _band_solve_reference(A, b):
+    """Banded Gaussian elimination with partial pivoting among the KL rows below each pivot,
+    band_solve's general loops written out in Python (the same floating-point operations in
+    the same order): x, or None on a zero pivot. A is overwritten."""
+    n = b.size
+    b = b.copy()
+    for k in range(n):
+        below = min(KL, n - 1 - k)
+        p, best = k, abs(A[k, KL])
+        for d in range(1, below + 1):
+            if abs(A[k + d, KL - d]) > best:
+                p, best = k + d, abs(A[k + d, KL - d])
+        if best == 0.0:
+            return None
+        ce = min(k + 2 * KL + 1, n) - k
+        if p != k:
+            d = p - k
+            for j in range(ce):
+                A[k, j + KL], A[p, j + KL - d] = A[p, j + KL - d], A[k, j + KL]
+            b[k], b[p] = b[p], b[k]
+        for d in range(1, below + 1):
+            m = A[k + d, KL - d] / A[k, KL]
+            if m == 0.0:
+                continue
+            A[k + d, KL - d] = 0.0
+            for j in range(1, ce):
+                A[k + d, j + KL - d] -= m * A[k, j + KL]
+            b[k + d] -= m * b[k]
+    x = np.empty(n)
+    for k in range(n - 1, -1, -1):
+        s = b[k]
+        for j in range(1, min(k + 2 * KL + 1, n) - k):
+            s -= A[k, j + KL] * x[k + j]
+        x[k] = s / A[k, KL]
+    return x
+
+
+def test_band_solve_is_the_general_elimination_bit_for_bit():
+    """band_solve runs the interior rows with loops of constant length (unrolled): its solution
+    and its eliminated band must be exactly (==) those of the general loops, on random systems
+    with and without pivoting, sparse rows and zero pivots."""
+    rng = np.random.default_rng(4)
+    pivoted = 0
+    for trial in range(400):
+        n = int(rng.integers(1, 40))
+        A = np.zeros((n, WIDTH))
+        A[:, :2 * KL + 1] = rng.normal(size=(n, 2 * KL + 1))
+        if trial % 3 == 0:
+            A[rng.random((n, WIDTH)) < 0.3] = 0.0
+        elif trial % 3 == 1:
+            A[:, KL] += 6.0                        # diagonally dominant: no swaps
+        b = rng.normal(size=n)
+        A1, A2 = A.copy(), A.copy()
+        x = np.empty(n)
+        ok = band_solve(A1, b, x)
+        ref = _band_solve_reference(A2, b)
+        assert ok == (ref is not None)
+        if ok:
+            assert np.array_equal(x, ref) and np.array_equal(A1, A2), trial
+            pivoted += trial % 3 != 1
+    assert pivoted > 100
 
 
 def test_band_solve_with_pivoting():

@@ -346,20 +346,51 @@ def test_table_build_matches_the_module_tables():
     assert gp[-1] / gs[-1] == pytest.approx(PHI_M, rel=1e-6)
 
 
-def test_batched_lookups_are_the_scalar_ones_bit_for_bit():
-    """Qp_d_many and Qs_many (the SIMD loops the transport and the sub-cells use) return the
-    scalar Qp_d and Qs_d values exactly (==, not a tolerance: the same operations, only on
-    vector lanes), over the whole range, at the table's ends, at tiny and near-packed phib
-    and on inputs outside [0, 1] (clamped), NaN (treated as 0) and infinities."""
+def _lookup_reference(phib, y, d, c2):
+    """(Q, dQ/dphib) from the table (y, d) with the case analysis written out with branches, in
+    the kernels' floating-point operations: clamp (NaN -> 0), the cell in z, the Hermite cubic,
+    Q = g cos^3 and its derivative (the limit c2 - 3/2 g at phib = 0)."""
+    x = phib
+    if not (x > 0.0):
+        x = 0.0
+    elif x > 1.0:
+        x = 1.0
+    sn, cn = math.sqrt(x), math.sqrt(1.0 - x)
+    r = (sn + x / (1.0 + cn)) / rh._HZ
+    i = min(int(r), rh.N_TABLE - 1)
+    u = r - i
+    m0, m1 = d[i] * rh._HZ, d[i + 1] * rh._HZ
+    u2 = u * u
+    u3 = u2 * u
+    g = ((2.0 * u3 - 3.0 * u2 + 1.0) * y[i] + (u3 - 2.0 * u2 + u) * m0
+         + (-2.0 * u3 + 3.0 * u2) * y[i + 1] + (u3 - u2) * m1)
+    dg = ((6.0 * u2 - 6.0 * u) * y[i] + (3.0 * u2 - 4.0 * u + 1.0) * m0
+          + (-6.0 * u2 + 6.0 * u) * y[i + 1] + (3.0 * u2 - 2.0 * u) * m1) / rh._HZ
+    c2n = cn * cn
+    if sn > 0.0:
+        return g * c2n * cn, dg * c2n * (cn + sn) / (2.0 * sn) - 1.5 * g * cn
+    return g * c2n * cn, c2 - 1.5 * g
+
+
+def test_lookups_without_branches_are_the_case_analysis_bit_for_bit():
+    """The lookup helpers are written with selects (and error_model="numpy") so that batched
+    loops run on SIMD lanes; Qp_d, Qs_d and the batched Qp_d_many, Qs_many must all return
+    exactly (==) what the case analysis returns: over the range, at the table's nodes
+    (phib = sin^2 theta, sin theta = (z + sqrt(2 - z^2)) / 2), at tiny and near-packed phib,
+    outside [0, 1] (clamped), at NaN (as phib = 0) and at the infinities."""
     rng = np.random.default_rng(11)
-    x = np.concatenate([rng.random(4000), 10.0 ** rng.uniform(-320, 0, 1000),
-                        1.0 - 10.0 ** rng.uniform(-17, 0, 1000), rh.TABLE_Z * 0 + 0.5,
+    z = rh.TABLE_Z[::7]
+    nodes = ((z + np.sqrt(2.0 - z * z)) / 2.0) ** 2
+    x = np.concatenate([rng.random(3000), nodes, 10.0 ** rng.uniform(-320, 0, 800),
+                        1.0 - 10.0 ** rng.uniform(-17, 0, 800),
                         [0.0, 1.0, -0.1, 1.2, np.nan, -np.inf, np.inf, 5e-324, -0.0]])
     q, dq, qs = np.empty_like(x), np.empty_like(x), np.empty_like(x)
     rh.Qp_d_many(x, q, dq)
     rh.Qs_many(x, qs)
-    scalar_p = np.array([rh.Qp_d(v) for v in x])
-    scalar_s = np.array([rh.Qs_d(v)[0] for v in x])
-    assert np.array_equal(q, scalar_p[:, 0]) and np.array_equal(dq, scalar_p[:, 1])
-    assert np.array_equal(qs, scalar_s)
+    for k, v in enumerate(x):
+        ref_p = _lookup_reference(v, rh._GP, rh._DGP, rh._C2P)
+        ref_s = _lookup_reference(v, rh._GS, rh._DGS, rh._C2S)
+        assert rh.Qp_d(v) == ref_p and (q[k], dq[k]) == ref_p, v
+        assert rh.Qs_d(v) == ref_s and qs[k] == ref_s[0], v
+    assert rh.Qp_d(np.nan) == rh.Qp_d(0.0) and rh.Qs_d(np.nan) == rh.Qs_d(0.0)
     assert np.isfinite(q).all() and np.isfinite(dq).all() and np.isfinite(qs).all()
