@@ -42,10 +42,11 @@ def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H):
     """H(phibar) of the module docstring and the face fluxes F (n + 1) with D[f, c] = dF_f /
     d phibar_{f-2+c} (c = 0 ... 3); returns the L1 norm of H.
 
-    In three passes: every face's two MUSCL states, then their Q^p and dQ^p in one batched
-    lookup (rheology.Qp_d_many, on SIMD lanes: the scalar lookups inside the face loop were
-    three quarters of this function's time), then the faces' Godunov fluxes and derivatives.
-    The same arithmetic as a single loop, bit for bit (tests/test_muscl_implicit.py)."""
+    In passes: every cell's minmod slope (once: each enters two faces), every face's two MUSCL
+    states, their Q^p and dQ^p in one batched lookup (rheology.Qp_d_many, on SIMD lanes: the
+    scalar lookups inside the face loop were three quarters of this function's time), then the
+    faces' Godunov fluxes and derivatives. The same arithmetic as a single loop, bit for bit
+    (tests/test_muscl_implicit.py)."""
     n = ph.size
     qstar = Qp(phstar)
     qi, dqi = Qp_d(phi_in)
@@ -54,20 +55,19 @@ def residual(ph, N_old, V, kappa, swept, kappa_in, phi_in, dt, phstar, F, D, H):
     F[0] = dt * g
     D[0, 0] = D[0, 1] = D[0, 3] = 0.0
     D[0, 2] = dt * b                    # face 0's right cell is cell 0 (c = 2: f - 2 + 2)
-    W = np.empty((6, n))                # face f's states and their Q^p, dQ^p at index f
-    phl, phr, qL, dqL, qR, dqR = W[0], W[1], W[2], W[3], W[4], W[5]
-    sr = cell_slope(ph, 0)[0]
+    W = np.empty((10, n))   # each cell's slope and its derivatives in cells c - 1, c, c + 1;
+    S, S0, S1, S2 = W[0], W[1], W[2], W[3]            # face f's states, their Q^p and dQ^p
+    phl, phr, qL, dqL, qR, dqR = W[4], W[5], W[6], W[7], W[8], W[9]
+    for c in range(n):
+        S[c], S0[c], S1[c], S2[c] = cell_slope(ph, c)
     for f in range(1, n):
-        sl = sr
-        sr = cell_slope(ph, f)[0]
-        phl[f] = ph[f - 1] + 0.5 * sl
-        phr[f] = ph[f] - 0.5 * sr
+        phl[f] = ph[f - 1] + 0.5 * S[f - 1]
+        phr[f] = ph[f] - 0.5 * S[f]
     Qp_d_many(phl[1:], qL[1:], dqL[1:])
     Qp_d_many(phr[1:], qR[1:], dqR[1:])
-    sr, r0, r1, r2 = cell_slope(ph, 0)
     for f in range(1, n):
-        sl, l0, l1, l2 = sr, r0, r1, r2      # cell f-1's slope, in cells f - 2, f - 1, f
-        sr, r0, r1, r2 = cell_slope(ph, f)   # cell f's, in cells f - 1, f, f + 1
+        l0, l1, l2 = S0[f - 1], S1[f - 1], S2[f - 1]   # cell f-1's slope, in cells f-2 ... f
+        r0, r1, r2 = S0[f], S1[f], S2[f]               # cell f's, in cells f-1 ... f+1
         g, a, b = godunov_q(kappa[f], phl[f], phr[f], phstar, qL[f], dqL[f], qR[f], dqR[f],
                             qstar)
         s = swept[f]
@@ -125,8 +125,9 @@ def band_solve(A, rhs, x):
     3 KL - 1), and the eliminations read row k in place (no copy of it, no bounds tests in the
     inner loops: 1.3x faster than the first version, the same arithmetic bit for bit); an
     interior row runs loops of constant length, the last rows the general ones (with the
-    Jacobian 28.6 -> 17.7 us at 640 rows; bit for bit, tests/test_muscl_implicit.py). error_model="numpy": no zero-division
-    branch on the multipliers (a zero pivot returns False before any division by it)."""
+    Jacobian 28.6 -> 17.7 us at 640 rows; bit for bit, tests/test_muscl_implicit.py).
+    error_model="numpy": no zero-division branch on the multipliers (a zero pivot returns
+    False before any division by it)."""
     n = rhs.size
     b = rhs.copy()
     for k in range(n):

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from .flow import cell_mobility, face_mobility, face_mobility_q
-from .rheology import PHI_M, Qs_hat_d, Qs_hat_x, Qs_many, blocking, clamp_phib
+from .rheology import PHI_M, Qs_hat_d, Qs_hat_x, blocking
 from .transport import _minmod, face_gradient
 
 
@@ -153,11 +153,7 @@ def flow_phib(phf, w, A, off):
     sub-cells' smallest and largest phibar; Newton, kept inside that bracket, finds it."""
     n = w.size
     out = np.empty(n)
-    p = np.empty(phf.size)              # Qhat^s's clamped phibar and Q^s, every sub-cell at once
-    for j in range(phf.size):           # (batched lookup on SIMD lanes: Qs_hat_d's values)
-        p[j] = clamp_phib(phf[j])
-    qs = np.empty(phf.size)
-    Qs_many(p, qs)
+    mob = cell_mobility(phf, A)         # every sub-cell's clamped phibar and Q^s, batched
     for i in range(n):
         lo = hi = phf[off[i]]
         for j in range(off[i] + 1, off[i + 1]):
@@ -170,7 +166,7 @@ def flow_phib(phf, w, A, off):
         x = w[i] / A
         r = 0.0
         for j in range(off[i], off[i + 1]):
-            r += 1.0 / Qs_hat_x(qs[j], p[j], x)[0]
+            r += 1.0 / Qs_hat_x(mob[1, j], mob[0, j], x)[0]
         target = (off[i + 1] - off[i]) / r
         # Newton from the bracket's lower end, kept inside the bracket (which each iterate
         # narrows: Qhat^s decreases in phibar); bisection where a Newton step would leave it
